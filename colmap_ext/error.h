@@ -1,0 +1,32 @@
+#pragma once
+
+#include <stdexcept>
+#include <string>
+
+namespace treemorph {
+
+// Bad user input: a file, an option or an annotation that the toolkit must
+// reject. The message always names the offending file (or option) first, so
+// the command line can print it as one line: "error: <file>: <problem>".
+class InputError : public std::runtime_error {
+ public:
+  InputError(const std::string& path, const std::string& problem)
+      : std::runtime_error(path.empty() ? problem : path + ": " + problem),
+        path_(path),
+        problem_(problem) {}
+
+  const std::string& path() const { return path_; }
+  const std::string& problem() const { return problem_; }
+
+ private:
+  std::string path_;
+  std::string problem_;
+};
+
+// Throws InputError(path, problem) when `condition` is false.
+inline void RequireInput(bool condition, const std::string& path,
+                         const std::string& problem) {
+  if (!condition) throw InputError(path, problem);
+}
+
+}  // namespace treemorph

@@ -1,0 +1,55 @@
+#pragma once
+
+// ground_truth.json of the row dataset contract (optional file). Fields a
+// dataset does not know are std::nullopt and are left out when written.
+
+#include <map>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "colmap_ext/geometry.h"
+
+namespace treemorph {
+
+struct GroundTruthTrunk {
+  Eigen::Vector3d base = Eigen::Vector3d::Zero();
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+  std::optional<double> diameter_m;
+  std::optional<double> measurement_height_m;
+};
+
+struct GroundTruthTree {
+  std::string id;
+  std::optional<GroundTruthTrunk> trunk;
+  std::optional<double> height_m;
+  std::optional<double> canopy_volume_m3;
+  std::optional<double> canopy_convex_hull_volume_m3;
+  std::optional<Plane> ground;
+  // Any other per-tree fields of the file, kept verbatim (JSON text), so that
+  // generators can add details without breaking readers.
+  std::string extra_json;
+};
+
+struct GroundTruthCamera {
+  std::string frame;  // file stem
+  Rigid3d world_from_camera;
+};
+
+struct GroundTruth {
+  std::string world = "row frame: x along the row, z up";
+  std::vector<GroundTruthTree> trees;
+  // "front" / "back" -> poses in frame order.
+  std::map<std::string, std::vector<GroundTruthCamera>> cameras;
+  std::string extra_json;  // other top-level fields, verbatim
+
+  const GroundTruthTree* FindTree(const std::string& id) const;
+};
+
+GroundTruth ReadGroundTruth(const std::string& path);
+GroundTruth ParseGroundTruth(const std::string& json_text,
+                             const std::string& path);
+std::string GroundTruthToJson(const GroundTruth& gt);
+void WriteGroundTruth(const std::string& path, const GroundTruth& gt);
+
+}  // namespace treemorph

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Installs every system dependency of treemorph from Debian 12's packages.
+# Idempotent: when everything is present it only checks (no apt-get update).
+# Needs root (or sudo) only when something is missing.
+set -euo pipefail
+
+PACKAGES=(
+  # build
+  build-essential cmake ninja-build pkg-config git
+  # COLMAP 3.8 (the stock binary the pipeline drives) and the sqlite CLI
+  colmap sqlite3
+  # libraries
+  libeigen3-dev libceres-dev libgoogle-glog-dev libgflags-dev
+  libopencv-dev libflann-dev libpcl-dev libcgal-dev libsqlite3-dev
+  nlohmann-json3-dev libgtest-dev libgmock-dev
+  # report plots, report checks and the batch workflow
+  python3 python3-numpy python3-matplotlib chromium snakemake
+)
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    missing+=("$p")
+  fi
+done
+
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install_deps: all ${#PACKAGES[@]} packages present"
+  exit 0
+fi
+
+echo "install_deps: installing ${missing[*]}"
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+echo "install_deps: done"

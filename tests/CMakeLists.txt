@@ -1,0 +1,20 @@
+# Test support shared by every library's *_test.cc, and the integration
+# tests that run the `treemorph` binary and stock COLMAP.
+add_library(treemorph_test_support STATIC test_support.cc)
+target_include_directories(treemorph_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(treemorph_test_support PUBLIC treemorph_colmap_ext GTest::gtest)
+target_compile_definitions(treemorph_test_support PRIVATE
+  TREEMORPH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  TREEMORPH_BINARY_DIR="${PROJECT_BINARY_DIR}"
+  COLMAP_EXECUTABLE="${COLMAP_EXECUTABLE}")
+
+# Integration tests: *_itest.cc drive the built binaries.
+file(GLOB _itests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_itest.cc)
+foreach(t ${_itests})
+  get_filename_component(_tn ${t} NAME_WE)
+  add_executable(${_tn} ${t})
+  target_link_libraries(${_tn} PRIVATE treemorph_test_support treemorph_colmap_ext
+                        GTest::gtest GTest::gtest_main)
+  add_dependencies(${_tn} treemorph)
+  gtest_discover_tests(${_tn} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration)
+endforeach()

@@ -1,0 +1,50 @@
+#pragma once
+
+// Helpers shared by the test suite.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace treemorph::test {
+
+// A fresh temporary folder, removed (with its contents) on destruction
+// unless TREEMORPH_KEEP_TEST_DIRS is set in the environment.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& prefix = "treemorph_test");
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::string& path() const { return path_; }
+  std::string operator/(const std::string& name) const {
+    return path_ + "/" + name;
+  }
+
+ private:
+  std::string path_;
+};
+
+// The project's source and build folders and the colmap binary, as
+// configured by CMake.
+std::string SourceDir();
+std::string BinaryDir();
+std::string TreemorphExecutable();
+// Empty when CMake found no colmap binary.
+std::string ColmapExecutable();
+
+// ../shared/data/real beside the checkout (or $TREEMORPH_SHARED_DIR/data/real)
+// when present; nullopt in a user's clone, where tests that need it skip.
+std::optional<std::string> RealDataDir();
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr, interleaved
+};
+// Runs a shell command line (with GLOG_logtostderr=1) and captures output.
+CommandResult RunCommand(const std::string& command_line);
+
+// Quotes a string for /bin/sh.
+std::string ShellQuote(const std::string& s);
+
+}  // namespace treemorph::test
