@@ -83,8 +83,8 @@ void ImageFromNormalized(CameraModelId model, const T* p, T u, T v, T* px,
     }
     case CameraModelId::kFullOpenCv: {
       fx = p[0], fy = p[1], cx = p[2], cy = p[3];
-      const T k1 = p[4], k2 = p[5], p1 = p[6], p2 = p[7], k3 = p[8],
-              k4 = p[9], k5 = p[10], k6 = p[11];
+      const T k1 = p[4], k2 = p[5], p1 = p[6], p2 = p[7], k3 = p[8], k4 = p[9],
+              k5 = p[10], k6 = p[11];
       const T u2 = u * u, v2 = v * v, uv = u * v, r2 = u2 + v2;
       const T r4 = r2 * r2, r6 = r4 * r2;
       const T radial = (T(1) + k1 * r2 + k2 * r4 + k3 * r6) /
@@ -129,15 +129,20 @@ void ImageFromNormalized(CameraModelId model, const T* p, T u, T v, T* px,
     }
     case CameraModelId::kThinPrismFisheye: {
       fx = p[0], fy = p[1], cx = p[2], cy = p[3];
-      const T k[4] = {p[4], p[5], p[8], p[9]};
-      const T p1 = p[6], p2 = p[7], sx1 = p[10], sy1 = p[11];
+      // As COLMAP: equidistant projection (uu, vv) = theta / r * (u, v)
+      // first, then radial (in theta^2), tangential and thin-prism terms all
+      // evaluated at (uu, vv).
+      const T k1 = p[4], k2 = p[5], p1 = p[6], p2 = p[7], k3 = p[8], k4 = p[9],
+              sx1 = p[10], sy1 = p[11];
       bool ok;
-      const T s = internal::FisheyeThetaOverR(u, v, k, 4, &ok);
-      T ur = u, vr = v;
-      if (ok) ur = u * s, vr = v * s;
-      const T u2 = ur * ur, v2 = vr * vr, uv = ur * vr, r2 = u2 + v2;
-      ud = ur + T(2) * p1 * uv + p2 * (r2 + T(2) * u2) + sx1 * r2;
-      vd = vr + T(2) * p2 * uv + p1 * (r2 + T(2) * v2) + sy1 * r2;
+      const T s = internal::FisheyeThetaOverR(u, v, p, 0, &ok);
+      T uu = u, vv = v;
+      if (ok) uu = u * s, vv = v * s;
+      const T u2 = uu * uu, v2 = vv * vv, uv = uu * vv, r2 = u2 + v2;
+      const T r4 = r2 * r2, r6 = r4 * r2, r8 = r4 * r4;
+      const T radial = k1 * r2 + k2 * r4 + k3 * r6 + k4 * r8;
+      ud = uu + uu * radial + T(2) * p1 * uv + p2 * (r2 + T(2) * u2) + sx1 * r2;
+      vd = vv + vv * radial + T(2) * p2 * uv + p1 * (r2 + T(2) * v2) + sy1 * r2;
       break;
     }
     default:

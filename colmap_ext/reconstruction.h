@@ -58,7 +58,10 @@ struct ModelPoint3D {
   std::vector<TrackElement> track;
 };
 
-// Items are kept in file order; the maps give id -> index.
+// Items are kept in file order; the maps give id -> index. Call Reindex()
+// after adding, removing or renumbering items (the readers do): the Find*
+// functions stay correct without it but fall back to a linear search. On
+// duplicate ids or names the first item wins (the readers reject them).
 class Reconstruction {
  public:
   std::vector<ModelCamera> cameras;
@@ -75,6 +78,18 @@ class Reconstruction {
   ModelCamera* FindCamera(camera_t id);
   ModelImage* FindImage(image_t id);
   ModelPoint3D* FindPoint3D(point3D_t id);
+
+  // Image names in file order.
+  std::vector<std::string> ImageNames() const;
+
+  // Camera centre of image `id` in world coordinates (metres of the model's
+  // frame): c = -R^T t for cam_from_world = (R, t). Throws std::out_of_range
+  // for an unknown image id.
+  Eigen::Vector3d ProjectionCenter(image_t id) const;
+
+  // world_from_camera (the inverse of the stored cam_from_world) of every
+  // image, keyed by image id.
+  std::unordered_map<image_t, Rigid3d> WorldFromCameras() const;
 
  private:
   std::unordered_map<camera_t, size_t> camera_index_;

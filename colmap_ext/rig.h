@@ -20,8 +20,8 @@ struct Rig {
   CameraIntrinsics ir;
   Rigid3d ir_from_color;
   bool has_ir = false;
-  double depth_scale = 0.001;                 // metres per depth unit
-  std::optional<double> stereo_baseline_m;    // for the stereo noise model
+  double depth_scale = 0.001;               // metres per depth unit
+  std::optional<double> stereo_baseline_m;  // for the stereo noise model
   std::optional<double> fps;
 
   // Throws InputError(path, ...) for a malformed or inconsistent rig

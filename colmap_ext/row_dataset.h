@@ -83,6 +83,35 @@ void WriteDepthPng(const std::string& path, const cv::Mat& depth_m,
 // Writes an 8-bit BGR image atomically (PNG or JPEG by extension).
 void WriteColorImage(const std::string& path, const cv::Mat& bgr);
 
+// Reads an 8-bit colour image (PNG or JPEG; 1, 3 or 4 channels) as BGR
+// (CV_8UC3). Throws InputError naming the file if it is missing, unreadable,
+// not 8-bit, or (when expected_size is non-empty) of another size.
+cv::Mat ReadColorImage(const std::string& path,
+                       cv::Size expected_size = cv::Size());
+
+// Image size and format read from a PNG or JPEG header only (no decoding).
+struct ImageHeader {
+  cv::Size size;
+  int bit_depth = 0;  // bits per channel sample
+  int channels = 0;
+  bool is_png = false;
+};
+// Throws InputError naming the file if it is missing or not a PNG / JPEG.
+ImageHeader ReadImageHeader(const std::string& path);
+
+// Lists and validates the frames of one folder holding color/, depth/ and
+// optionally annotations/ (a side of a row, or a trunk frame set): pairs
+// frames by stem, sorted by name; checks every colour and depth header
+// (8-bit colour of rig.color's size, 16-bit single-channel depth of the same
+// size) and parses every annotation (image size = rig.color's). Throws
+// InputError naming the offending file.
+std::vector<Frame> ListFrames(const std::string& dir, const Rig& rig,
+                              const RowLoadOptions& options = {});
+
+// Reads and validates a LabelMe file whose image must be width x height.
+LabelMeFile ReadAnnotationForImage(const std::string& path, int width,
+                                   int height);
+
 // Back-projection of a depth pixel (OpenCV convention) with depth z (metres
 // along the optical axis) to a 3D point in the colour camera frame.
 Eigen::Vector3d BackProjectDepthPixel(const CameraIntrinsics& color,

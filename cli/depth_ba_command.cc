@@ -1,0 +1,169 @@
+// treemorph depth_ba: metric scale + depth-aware bundle adjustment (Eq. (2))
+// of one side's stock COLMAP model.
+
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "cli/command_registry.h"
+#include "cli/options.h"
+#include "colmap_ext/atomic_file.h"
+#include "colmap_ext/depth_ba.h"
+#include "colmap_ext/error.h"
+#include "colmap_ext/model_io.h"
+#include "colmap_ext/row_dataset.h"
+
+namespace treemorph::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+int RunDepthBa(int argc, char** argv) {
+  std::string row_path, side_name, input_path, output_path, report_path;
+  std::string output_type = "BIN";
+  bool allow_missing_depth = false;
+  bool skip_ba = false;
+  std::string scale_method = "robust";
+  DepthObservationOptions obs_options;
+  DepthBundleAdjustmentOptions ba_options;
+  Options options("depth_ba",
+                  "Makes one side's COLMAP model metric (median depth ratio, "
+                  "then a robust scale fit) and refines it with the "
+                  "depth-aware bundle adjustment of Eq. (2): reprojection "
+                  "error E_o plus the depth term E_i in the rig's IR camera, "
+                  "each under a Huber loss.");
+  options.AddRequired("row_path", &row_path, "row dataset folder (rig.json, front/, back/)");
+  options.AddRequired("side", &side_name, "front or back");
+  options.AddRequired("input_path", &input_path, "stock COLMAP model of that side (bin or txt)");
+  options.AddRequired("output_path", &output_path, "folder for the metric model");
+  options.Add("output_type", &output_type, "BIN or TXT");
+  options.Add("report_path", &report_path, "optional JSON report");
+  options.Add("allow_missing_depth", &allow_missing_depth,
+              "frames without a depth file are used for reprojection only");
+  options.Add("scale_method", &scale_method,
+              "median (median depth ratio only) or robust (median, then a "
+              "Huber fit of the back-projected keypoints)");
+  options.Add("skip_ba", &skip_ba,
+              "1: only apply the metric scale (benchmark baseline)");
+  options.Add("min_depth_m", &obs_options.min_depth_m, "nearest valid depth");
+  options.Add("max_depth_m", &obs_options.max_depth_m, "farthest valid depth");
+  options.Add("flying_pixel_rel_threshold", &obs_options.flying_pixel_rel_threshold,
+              "a keypoint whose 3x3 depth neighbourhood spans more than this "
+              "fraction of its depth is a flying pixel and gets no depth term");
+  options.Add("huber_reprojection_px", &ba_options.huber_reprojection_px,
+              "Huber threshold of E_o (colour pixels)");
+  options.Add("huber_depth_px", &ba_options.huber_depth_px,
+              "Huber threshold of E_i (IR pixels)");
+  options.Add("depth_weight", &ba_options.depth_weight, "weight of E_i");
+  options.Add("use_depth", &ba_options.use_depth,
+              "0: plain reprojection BA after the metric scale");
+  options.Add("max_num_iterations", &ba_options.max_num_iterations,
+              "Levenberg-Marquardt iterations");
+  options.Add("num_threads", &ba_options.num_threads, "Ceres threads");
+  options.Add("print_progress", &ba_options.print_progress, "one line per iteration");
+  return RunGuarded("depth_ba", [&]() -> int {
+    if (!options.Parse(argc, argv)) return 0;
+    obs_options.Check();
+    ba_options.Check();
+    if (scale_method != "median" && scale_method != "robust") {
+      throw std::invalid_argument("--scale_method must be median or robust");
+    }
+    if (output_type != "BIN" && output_type != "TXT") {
+      throw std::invalid_argument("--output_type must be BIN or TXT");
+    }
+    const Side side = ParseSide(side_name);
+    RowLoadOptions load;
+    load.allow_missing_depth = allow_missing_depth;
+    const RowDataset row = RowDataset::Load(row_path, load);
+    Reconstruction rec = ReadModel(input_path);
+    if (rec.images.size() < 3) {
+      throw InputError(input_path,
+                       "model has " + std::to_string(rec.images.size()) +
+                           " registered images; depth_ba needs at least 3");
+    }
+    std::map<std::string, const Frame*> frames;
+    for (const Frame& f : row.frames(side)) {
+      frames[fs::path(f.color_path).filename().string()] = &f;
+    }
+    size_t unknown = 0;
+    const DepthProvider depth = [&](const ModelImage& image) -> cv::Mat {
+      const auto it = frames.find(fs::path(image.name).filename().string());
+      if (it == frames.end()) {
+        ++unknown;
+        return cv::Mat();
+      }
+      if (it->second->depth_path.empty()) return cv::Mat();
+      return row.ReadDepthMetres(*it->second);
+    };
+    std::cout << "depth_ba: " << rec.images.size() << " images, "
+              << rec.points3D.size() << " points" << std::endl;
+    DepthObservationStats stats;
+    const std::vector<DepthObservation> obs =
+        CollectDepthObservations(rec, row.rig(), depth, obs_options, &stats);
+    if (unknown > 0) {
+      throw InputError(input_path, std::to_string(unknown) +
+                                       " model images are not frames of " +
+                                       row.SideDir(side));
+    }
+    std::cout << "depth_ba: keypoints with depth " << stats.num_used << " of "
+              << stats.num_keypoints_with_point3D << " (invalid "
+              << stats.num_invalid << ", flying " << stats.num_flying
+              << ", images without depth " << stats.num_images_without_depth
+              << ")" << std::endl;
+    MetricScaleReport scale = EstimateMetricScale(rec, obs);
+    if (scale_method == "median") {
+      scale.world_metric_from_world_model = Sim3d();
+      scale.world_metric_from_world_model.scale = scale.median_ratio;
+    }
+    ApplySimilarity(scale.world_metric_from_world_model, &rec);
+    std::cout << std::setprecision(6) << "depth_ba: metric scale "
+              << scale.world_metric_from_world_model.scale
+              << " (median depth ratio " << scale.median_ratio << ", "
+              << scale.num_alignment_inliers << " inliers, rms "
+              << scale.alignment_rms_m << " m)" << std::endl;
+    // With --skip_ba the adjustment only evaluates the scaled model.
+    if (skip_ba) ba_options.max_num_iterations = 0;
+    DepthBundleAdjustmentReport report =
+        DepthBundleAdjust(row.rig(), obs, ba_options, &rec);
+    report.num_depth_rejected = stats.num_invalid + stats.num_flying;
+    std::cout << report.ToString() << std::endl;
+    WriteModel(output_path, rec,
+               output_type == "BIN" ? ModelFormat::kBinary : ModelFormat::kText);
+    if (!report_path.empty()) {
+      nlohmann::json j;
+      j["scale_applied"] = scale.world_metric_from_world_model.scale;
+      j["median_depth_ratio"] = scale.median_ratio;
+      j["num_images"] = report.num_images;
+      j["num_points"] = report.num_points;
+      j["num_reprojection_residuals"] = report.num_reprojection_residuals;
+      j["num_depth_residuals"] = report.num_depth_residuals;
+      j["num_depth_rejected"] = report.num_depth_rejected;
+      j["num_depth_invalid"] = stats.num_invalid;
+      j["num_depth_flying"] = stats.num_flying;
+      j["depth_residual_kind"] = report.depth_residual_kind;
+      j["rms_reprojection_px_initial"] = report.rms_reprojection_px_initial;
+      j["rms_reprojection_px"] = report.rms_reprojection_px;
+      j["rms_depth_px_initial"] = report.rms_depth_px_initial;
+      j["rms_depth_px"] = report.rms_depth_px;
+      j["rms_depth_m_initial"] = report.rms_depth_m_initial;
+      j["rms_depth_m"] = report.rms_depth_m;
+      j["iterations"] = report.num_iterations;
+      j["converged"] = report.converged;
+      j["time_s"] = report.time_s;
+      WriteStringAtomically(report_path, j.dump(2) + "\n");
+    }
+    std::cout << "depth_ba: wrote " << output_path << std::endl;
+    return 0;
+  });
+}
+
+}  // namespace
+
+TREEMORPH_REGISTER_COMMAND("depth_ba",
+                           "metric scale + depth-aware bundle adjustment of "
+                           "one side (Eq. (2))",
+                           RunDepthBa);
+
+}  // namespace treemorph::cli

@@ -1,0 +1,178 @@
+// treemorph semantic_ba --row_path ROW --workspace WS [options]
+//
+// Semantic bundle adjustment of the two sides (Eq. (9),
+// merge/semantic_ba.h). Reads
+//   WS/front/metric, WS/back/metric          (metric COLMAP models)
+//   WS/front/semantics.json, WS/back/semantics.json
+//   WS/initial_transform.json                (treemorph align_sides)
+//   ROW/rig.json and ROW/SIDE/depth/         (depth terms of Eq. (2))
+// and writes, atomically,
+//   WS/merged/                both sides in the front frame, one COLMAP
+//                             model, image names "front/..." / "back/...";
+//                             plus front_semantics.json / back_semantics.json
+//                             (each side's objects in the merged frame)
+//   WS/alignment.json         per tree the front/back trunk axis distance at
+//                             the measurement height after the initial
+//                             transformation and after semantic BA, and the
+//                             cost of every iteration.
+
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <string>
+
+#include "cli/command_registry.h"
+#include "cli/options.h"
+#include "colmap_ext/atomic_file.h"
+#include "colmap_ext/depth_ba.h"
+#include "colmap_ext/error.h"
+#include "colmap_ext/model_io.h"
+#include "colmap_ext/row_dataset.h"
+#include "merge/alignment_metrics.h"
+#include "merge/initial_transform.h"
+#include "merge/merge_reconstructions.h"
+#include "merge/semantic_ba.h"
+#include "semantic/semantic_objects.h"
+
+namespace treemorph::cli {
+namespace {
+
+namespace fs = std::filesystem;
+
+SideSemantics ReadSide(const std::string& path, const std::string& expected) {
+  SideSemantics s = ReadSideSemantics(path);
+  if (s.side != expected) {
+    throw InputError(path, "holds side \"" + s.side + "\", expected \"" +
+                               expected + "\"");
+  }
+  return s;
+}
+
+std::vector<DepthObservation> SideDepth(const RowDataset& row, Side side,
+                                        const Reconstruction& rec,
+                                        const std::string& model_path) {
+  std::map<std::string, const Frame*> frames;
+  for (const Frame& f : row.frames(side)) {
+    frames[fs::path(f.color_path).filename().string()] = &f;
+  }
+  size_t unknown = 0;
+  const DepthProvider depth = [&](const ModelImage& image) -> cv::Mat {
+    const auto it = frames.find(fs::path(image.name).filename().string());
+    if (it == frames.end()) {
+      ++unknown;
+      return cv::Mat();
+    }
+    if (it->second->depth_path.empty()) return cv::Mat();
+    return row.ReadDepthMetres(*it->second);
+  };
+  DepthObservationStats stats;
+  std::vector<DepthObservation> obs =
+      CollectDepthObservations(rec, row.rig(), depth, DepthObservationOptions(),
+                               &stats);
+  if (unknown > 0) {
+    throw InputError(model_path, std::to_string(unknown) +
+                                     " model images are not frames of " +
+                                     row.SideDir(side));
+  }
+  std::cout << "semantic_ba: " << SideName(side) << ": " << rec.images.size()
+            << " images, " << rec.points3D.size() << " points, "
+            << stats.num_used << " depth observations" << std::endl;
+  return obs;
+}
+
+int RunSemanticBa(int argc, char** argv) {
+  return RunGuarded("semantic_ba", [&] {
+    std::string row_path, workspace, initial_path, output_type = "BIN";
+    bool allow_missing_depth = false;
+    SemanticBundleAdjustmentOptions o;
+    bool use_depth = o.use_depth, use_semantics = o.use_semantics;
+    Options options("semantic_ba",
+                    "Semantic bundle adjustment of both sides (Eq. (9)): "
+                    "writes WORKSPACE/merged/ and WORKSPACE/alignment.json.");
+    options.AddRequired("row_path", &row_path, "row dataset (rig.json, sides)");
+    options.AddRequired("workspace", &workspace, "workspace of the row");
+    options.Add("initial_transform", &initial_path,
+                "initial transformation JSON (default "
+                "WORKSPACE/initial_transform.json)");
+    options.Add("lambda_s", &o.lambda_s, "semantic weight lambda_s (1/m^2)");
+    options.Add("huber_reprojection_px", &o.huber_reprojection_px,
+                "Huber threshold of E_o (px)");
+    options.Add("huber_depth_px", &o.huber_depth_px,
+                "Huber threshold of E_i (px)");
+    options.Add("huber_semantic_m", &o.huber_semantic_m,
+                "Huber threshold of phi (m)");
+    options.Add("depth_weight", &o.depth_weight, "weight of E_i");
+    options.Add("use_depth", &use_depth, "include the E_i terms");
+    options.Add("use_semantics", &use_semantics,
+                "include the semantic terms (0: Eq. (2) only)");
+    options.Add("max_points_per_observation", &o.max_points_per_observation,
+                "annotated depth points used per frame and object");
+    options.Add("max_num_iterations", &o.max_num_iterations, "LM iterations");
+    options.Add("num_threads", &o.num_threads, "Ceres threads");
+    options.Add("allow_missing_depth", &allow_missing_depth,
+                "accept frames without depth");
+    options.Add("output_type", &output_type, "BIN or TXT");
+    if (!options.Parse(argc, argv)) return 0;
+    o.use_depth = use_depth;
+    o.use_semantics = use_semantics;
+    o.Check();
+    if (output_type != "BIN" && output_type != "TXT") {
+      throw std::invalid_argument("--output_type must be BIN or TXT");
+    }
+    if (initial_path.empty()) initial_path = workspace + "/initial_transform.json";
+
+    RowLoadOptions load;
+    load.allow_missing_depth = allow_missing_depth;
+    const RowDataset row = RowDataset::Load(row_path, load);
+    SemanticBundleAdjustmentInput in;
+    const std::string front_model = workspace + "/front/metric";
+    const std::string back_model = workspace + "/back/metric";
+    in.front = ReadModel(front_model);
+    in.back = ReadModel(back_model);
+    in.front_semantics = ReadSide(workspace + "/front/semantics.json", "front");
+    in.back_semantics = ReadSide(workspace + "/back/semantics.json", "back");
+    const InitialTransformFile initial = ReadInitialTransform(initial_path);
+    in.front_from_back = initial.front_from_back;
+    in.excluded = initial.rejected;
+    if (o.use_depth) {
+      in.front_depth = SideDepth(row, Side::kFront, in.front, front_model);
+      in.back_depth = SideDepth(row, Side::kBack, in.back, back_model);
+    }
+
+    const SemanticBundleAdjustmentResult r =
+        SemanticBundleAdjust(row.rig(), in, o);
+    std::cout << "semantic_ba: " << r.report.ToString() << std::endl;
+    const AlignmentSummary before = Summarize(r.alignment_initial);
+    const AlignmentSummary after = Summarize(r.alignment_final);
+    std::cout << std::fixed << std::setprecision(2)
+              << "semantic_ba: trunk misalignment at the measurement height: "
+                 "mean "
+              << before.mean_m * 1000 << " -> " << after.mean_m * 1000
+              << " mm, max " << before.max_m * 1000 << " -> "
+              << after.max_m * 1000 << " mm over " << after.num_trees
+              << " trees" << std::endl;
+
+    const Reconstruction merged = MergeReconstructions(r.front, r.back);
+    const std::string merged_path = workspace + "/merged";
+    WriteFolderAtomically(merged_path, [&](const std::string& tmp) {
+      WriteModel(tmp, merged,
+                 output_type == "BIN" ? ModelFormat::kBinary : ModelFormat::kText);
+      WriteSideSemantics(tmp + "/front_semantics.json", r.front_semantics);
+      WriteSideSemantics(tmp + "/back_semantics.json", r.back_semantics);
+    });
+    WriteStringAtomically(workspace + "/alignment.json", AlignmentToJson(r));
+    std::cout << "semantic_ba: wrote " << merged_path << " and " << workspace
+              << "/alignment.json" << std::endl;
+    return 0;
+  });
+}
+
+}  // namespace
+
+TREEMORPH_REGISTER_COMMAND("semantic_ba",
+                           "semantic bundle adjustment of both sides (Eq. (9)) "
+                           "-> WORKSPACE/merged, alignment.json",
+                           RunSemanticBa);
+
+}  // namespace treemorph::cli

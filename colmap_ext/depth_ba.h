@@ -1,0 +1,116 @@
+#pragma once
+
+// Depth-aware bundle adjustment of one side (Sec. "Single-Side
+// Reconstruction", Eq. (2)), and the metric-scale initialisation it needs:
+// stock SfM output has an arbitrary scale, the depth term is metric.
+//
+//  1. CollectDepthObservations: for every 2D point of a registered image that
+//     has a 3D point, the measured depth at the keypoint (nearest pixel),
+//     kept only when valid and not flying (its 3x3 neighbourhood spans less
+//     than flying_pixel_rel_threshold * depth).
+//  2. EstimateMetricScale: median of measured / model depth, then a robust
+//     (Huber-IRLS) similarity alignment of the model points onto the
+//     back-projected keypoints; applied with ApplySimilarity.
+//  3. DepthBundleAdjust: Ceres over all poses and points with E_o and E_i
+//     (depth_ba_cost_functions.h) under Huber losses; intrinsics fixed by
+//     default; the gauge fixed by holding the first image's pose constant
+//     (scale is fixed by the depth term).
+
+#include <functional>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "colmap_ext/reconstruction.h"
+#include "colmap_ext/rig.h"
+
+namespace treemorph {
+
+struct DepthObservationOptions {
+  double min_depth_m = 0.1;
+  double max_depth_m = 8.0;
+  // A depth pixel is "flying" when the depth range of its 3x3 neighbourhood
+  // exceeds this fraction of its depth (mixed pixels at depth edges).
+  double flying_pixel_rel_threshold = 0.03;
+  void Check() const;
+};
+
+// One keypoint with a valid measured depth.
+struct DepthObservation {
+  size_t image_index = 0;        // into Reconstruction::images
+  point2D_t point2D_idx = 0;
+  point3D_t point3D_id = 0;
+  Eigen::Vector2d uv_opencv;     // keypoint, OpenCV pixel convention
+  double depth_m = 0;            // measured z
+  Eigen::Vector3d x_color;       // back-projected point, colour camera frame
+};
+
+struct DepthObservationStats {
+  size_t num_keypoints_with_point3D = 0;
+  size_t num_images_without_depth = 0;
+  size_t num_invalid = 0;   // no measurement / out of range / outside image
+  size_t num_flying = 0;
+  size_t num_used = 0;
+};
+
+// Returns the depth map (CV_32F metres, registered to colour, size of the
+// colour image) of a model image, or an empty Mat when it has none.
+using DepthProvider = std::function<cv::Mat(const ModelImage& image)>;
+
+std::vector<DepthObservation> CollectDepthObservations(
+    const Reconstruction& rec, const Rig& rig, const DepthProvider& depth,
+    const DepthObservationOptions& options, DepthObservationStats* stats);
+
+struct MetricScaleReport {
+  size_t num_observations = 0;
+  double median_ratio = 0;  // measured / model depth
+  Sim3d world_metric_from_world_model;  // median scale refined by alignment
+  double alignment_rms_m = 0;           // after the robust alignment
+  size_t num_alignment_inliers = 0;
+};
+
+// Metric scale from depth (throws std::runtime_error when fewer than 10
+// observations have depth).
+MetricScaleReport EstimateMetricScale(
+    const Reconstruction& rec, const std::vector<DepthObservation>& obs);
+
+// Applies x' = s R x + t to every point and camera pose of `rec`.
+void ApplySimilarity(const Sim3d& new_from_old, Reconstruction* rec);
+
+struct DepthBundleAdjustmentOptions {
+  double huber_reprojection_px = 1.0;  // Huber threshold of E_o (colour px)
+  double huber_depth_px = 1.0;         // Huber threshold of E_i (IR px)
+  double depth_weight = 1.0;           // multiplies the E_i residual
+  bool use_depth = true;               // false: plain reprojection BA
+  bool refine_intrinsics = false;      // intrinsics fixed by default
+  int max_num_iterations = 100;  // 0: only evaluate the residuals
+  double function_tolerance = 1e-7;
+  int num_threads = 2;
+  bool print_progress = true;          // one line per iteration to stdout
+  void Check() const;
+};
+
+struct DepthBundleAdjustmentReport {
+  size_t num_images = 0;
+  size_t num_points = 0;
+  size_t num_reprojection_residuals = 0;
+  size_t num_depth_residuals = 0;
+  size_t num_depth_rejected = 0;  // invalid + flying
+  std::string depth_residual_kind;  // "ir_reprojection" or "point_3d"
+  double rms_reprojection_px_initial = 0, rms_reprojection_px = 0;
+  double rms_depth_px_initial = 0, rms_depth_px = 0;  // E_i residual
+  double rms_depth_m_initial = 0, rms_depth_m = 0;    // |z_est - z_measured|
+  int num_iterations = 0;
+  bool converged = false;
+  std::string termination;
+  double time_s = 0;
+  std::string ToString() const;
+};
+
+// Runs Eq. (2) in place on `rec` (already metric). `obs` from
+// CollectDepthObservations on the same reconstruction.
+DepthBundleAdjustmentReport DepthBundleAdjust(
+    const Rig& rig, const std::vector<DepthObservation>& obs,
+    const DepthBundleAdjustmentOptions& options, Reconstruction* rec);
+
+}  // namespace treemorph

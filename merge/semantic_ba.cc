@@ -1,0 +1,574 @@
+#include "merge/semantic_ba.h"
+
+#include <ceres/ceres.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <iostream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <unordered_map>
+
+#include "colmap_ext/depth_ba_cost_functions.h"
+#include "merge/semantic_ba_cost_functions.h"
+#include "merge/semantic_transform.h"
+
+namespace treemorph {
+
+namespace {
+
+struct ImageBlock {
+  double q[4];
+  double t[3];
+};
+
+struct SideParams {
+  std::vector<ImageBlock> images;
+  std::vector<std::array<double, 3>> points;
+  std::unordered_map<point3D_t, size_t> point_index;
+  std::unordered_map<std::string, size_t> image_by_name;
+};
+
+void LoadParams(const Reconstruction& rec, SideParams* p) {
+  p->images.resize(rec.images.size());
+  for (size_t i = 0; i < rec.images.size(); ++i) {
+    const Eigen::Quaterniond q = rec.images[i].cam_from_world.rotation.normalized();
+    QuaternionToColmap(q, p->images[i].q);
+    for (int k = 0; k < 3; ++k) {
+      p->images[i].t[k] = rec.images[i].cam_from_world.translation[k];
+    }
+    p->image_by_name[rec.images[i].name] = i;
+  }
+  p->points.resize(rec.points3D.size());
+  for (size_t i = 0; i < rec.points3D.size(); ++i) {
+    for (int k = 0; k < 3; ++k) p->points[i][k] = rec.points3D[i].xyz[k];
+    p->point_index[rec.points3D[i].point3D_id] = i;
+  }
+}
+
+void StoreParams(const SideParams& p, Reconstruction* rec) {
+  for (size_t i = 0; i < rec->images.size(); ++i) {
+    Eigen::Quaterniond q = QuaternionFromColmap(p.images[i].q).normalized();
+    rec->images[i].cam_from_world =
+        Rigid3d(q, Eigen::Vector3d(p.images[i].t[0], p.images[i].t[1],
+                                   p.images[i].t[2]));
+  }
+  for (size_t i = 0; i < rec->points3D.size(); ++i) {
+    rec->points3D[i].xyz =
+        Eigen::Vector3d(p.points[i][0], p.points[i][1], p.points[i][2]);
+  }
+}
+
+CameraIntrinsics IntrinsicsOf(const ModelCamera& camera) {
+  CameraIntrinsics c;
+  c.model = static_cast<CameraModelId>(camera.model_id);
+  c.width = static_cast<int>(camera.width);
+  c.height = static_cast<int>(camera.height);
+  c.params = camera.params;
+  return c;
+}
+
+// The E_i model of the rig (the same choice as the single-side BA).
+struct DepthModel {
+  bool ir = true;
+  CameraIntrinsics camera;
+  Rigid3d ir_from_color;
+  double focal_px = 0;
+};
+
+DepthModel MakeDepthModel(const Rig& rig) {
+  DepthModel m;
+  if (rig.has_ir) {
+    m.camera = rig.ir;
+    m.ir_from_color = rig.ir_from_color;
+  } else if (rig.stereo_baseline_m && *rig.stereo_baseline_m > 0) {
+    m.camera = rig.color;
+    m.ir_from_color.translation = Eigen::Vector3d(-*rig.stereo_baseline_m, 0, 0);
+  } else {
+    m.ir = false;
+    m.focal_px = rig.color.FocalX();
+  }
+  return m;
+}
+
+// A rotation whose first (cylinder) or third (plane) column is `axis`.
+Eigen::Matrix3d FrameWithAxis(const Eigen::Vector3d& axis, int column) {
+  const Eigen::Vector3d a = axis.normalized();
+  const Eigen::Vector3d b = a.unitOrthogonal();
+  const Eigen::Vector3d c = a.cross(b);
+  Eigen::Matrix3d r;
+  if (column == 0) {
+    r << a, b, c;
+  } else {
+    r << b, c, a;  // b x c = a: right-handed with a as z
+  }
+  return r;
+}
+
+struct ObjectBlock {
+  std::string tree_id, kind;
+  double aa[3];
+  double t[3];
+  double shape = 0;  // r_s or t_s
+  Rigid3d initial;
+  std::vector<ceres::ResidualBlockId> residuals;
+  size_t num_front = 0, num_back = 0;
+};
+
+void SetPose(const Rigid3d& object_from_world, ObjectBlock* o) {
+  const Eigen::Matrix3d r = object_from_world.RotationMatrix();
+  ceres::RotationMatrixToAngleAxis(r.data(), o->aa);
+  for (int k = 0; k < 3; ++k) o->t[k] = object_from_world.translation[k];
+  o->initial = object_from_world;
+}
+
+Rigid3d GetPose(const ObjectBlock& o) {
+  Eigen::Matrix3d r;
+  ceres::AngleAxisToRotationMatrix(o.aa, r.data());
+  return Rigid3d(r, Eigen::Vector3d(o.t[0], o.t[1], o.t[2]));
+}
+
+double Rms(ceres::Problem* problem,
+           const std::vector<ceres::ResidualBlockId>& ids, double scale) {
+  if (ids.empty()) return 0;
+  ceres::Problem::EvaluateOptions eo;
+  eo.residual_blocks = ids;
+  eo.apply_loss_function = false;
+  std::vector<double> r;
+  problem->Evaluate(eo, nullptr, &r, nullptr, nullptr);
+  if (r.empty()) return 0;
+  double sq = 0;
+  for (double v : r) sq += v * v;
+  return std::sqrt(sq / r.size()) * scale;
+}
+
+class Progress : public ceres::IterationCallback {
+ public:
+  explicit Progress(bool print) : print_(print) {}
+  ceres::CallbackReturnType operator()(
+      const ceres::IterationSummary& s) override {
+    if (print_) {
+      std::cout << "semantic_ba: iteration " << s.iteration << " cost "
+                << std::setprecision(10) << s.cost << " |step| "
+                << std::setprecision(3) << s.step_norm
+                << (s.step_is_successful ? "" : " (rejected)") << std::endl;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  bool print_;
+};
+
+void CheckPositive(double v, const char* name) {
+  if (!(v > 0) || !std::isfinite(v)) {
+    throw std::invalid_argument(std::string("SemanticBundleAdjustmentOptions.") +
+                                name + " must be positive");
+  }
+}
+
+}  // namespace
+
+void SemanticBundleAdjustmentOptions::Check() const {
+  CheckPositive(lambda_s, "lambda_s");
+  CheckPositive(huber_reprojection_px, "huber_reprojection_px");
+  CheckPositive(huber_depth_px, "huber_depth_px");
+  CheckPositive(huber_semantic_m, "huber_semantic_m");
+  CheckPositive(depth_weight, "depth_weight");
+  CheckPositive(function_tolerance, "function_tolerance");
+  CheckPositive(gradient_tolerance, "gradient_tolerance");
+  CheckPositive(parameter_tolerance, "parameter_tolerance");
+  CheckPositive(default_measurement_height_m, "default_measurement_height_m");
+  if (max_points_per_observation < 1) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.max_points_per_observation must be at "
+        "least 1");
+  }
+  if (max_num_iterations < 0) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.max_num_iterations must be >= 0");
+  }
+  if (num_threads < 1) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.num_threads must be at least 1");
+  }
+}
+
+SemanticBundleAdjustmentResult SemanticBundleAdjust(
+    const Rig& rig, const SemanticBundleAdjustmentInput& input,
+    const SemanticBundleAdjustmentOptions& options) {
+  options.Check();
+  const auto t_start = std::chrono::steady_clock::now();
+  SemanticBundleAdjustmentResult result;
+  SemanticBundleAdjustmentReport& report = result.report;
+
+  // The back side in the front frame.
+  Reconstruction back_initial = input.back;
+  TransformReconstruction(input.front_from_back, &back_initial);
+  back_initial.Reindex();
+  Reconstruction front_initial = input.front;
+  front_initial.Reindex();
+  result.front_semantics_initial = input.front_semantics;
+  result.back_semantics_initial = input.back_semantics;
+  TransformSideSemantics(input.front_from_back, &result.back_semantics_initial);
+  result.alignment_initial =
+      ComputeRowAlignment(result.front_semantics_initial,
+                          result.back_semantics_initial,
+                          options.default_measurement_height_m);
+
+  const Reconstruction* recs[2] = {&front_initial, &back_initial};
+  const std::vector<DepthObservation>* depth[2] = {&input.front_depth,
+                                                   &input.back_depth};
+  const SideSemantics* sems[2] = {&result.front_semantics_initial,
+                                  &result.back_semantics_initial};
+  SideParams params[2];
+  for (int s = 0; s < 2; ++s) LoadParams(*recs[s], &params[s]);
+
+  ceres::Problem::Options po;
+  po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
+  ceres::Problem problem(po);
+  std::vector<ceres::ResidualBlockId> reproj_ids, depth_ids, semantic_ids;
+  const DepthModel depth_model = MakeDepthModel(rig);
+  report.depth_residual_kind = depth_model.ir ? "ir_reprojection" : "point_3d";
+
+  // Eq. (2) for both sides.
+  for (int s = 0; s < 2; ++s) {
+    const Reconstruction& rec = *recs[s];
+    SideParams& p = params[s];
+    for (size_t i = 0; i < rec.images.size(); ++i) {
+      const ModelImage& im = rec.images[i];
+      const ModelCamera* cam = rec.FindCamera(im.camera_id);
+      if (!cam) continue;
+      const CameraIntrinsics intr = IntrinsicsOf(*cam);
+      for (const auto& p2 : im.points2D) {
+        if (p2.point3D_id == kInvalidPoint3DId) continue;
+        auto it = p.point_index.find(p2.point3D_id);
+        if (it == p.point_index.end()) continue;
+        reproj_ids.push_back(problem.AddResidualBlock(
+            ReprojectionCost::Create(intr, p2.xy),
+            new ceres::HuberLoss(options.huber_reprojection_px),
+            p.images[i].q, p.images[i].t, p.points[it->second].data()));
+      }
+    }
+    if (!options.use_depth) continue;
+    for (const auto& o : *depth[s]) {
+      if (o.image_index >= rec.images.size()) continue;
+      auto it = p.point_index.find(o.point3D_id);
+      if (it == p.point_index.end()) continue;
+      ceres::CostFunction* cost =
+          depth_model.ir ? DepthIrCost::Create(depth_model.camera,
+                                               depth_model.ir_from_color,
+                                               o.x_color)
+                         : DepthPointCost::Create(depth_model.focal_px, o.x_color);
+      ceres::LossFunction* loss = new ceres::HuberLoss(options.huber_depth_px);
+      if (options.depth_weight != 1.0) {
+        loss = new ceres::ScaledLoss(loss, options.depth_weight * options.depth_weight,
+                                     ceres::TAKE_OWNERSHIP);
+      }
+      depth_ids.push_back(problem.AddResidualBlock(
+          cost, loss, p.images[o.image_index].q, p.images[o.image_index].t,
+          p.points[it->second].data()));
+    }
+  }
+  report.num_reprojection_residuals = reproj_ids.size();
+  report.num_depth_residuals = depth_ids.size();
+
+  // Semantic objects shared by both sides.
+  const std::set<std::string> excluded(input.excluded.begin(),
+                                       input.excluded.end());
+  std::vector<std::unique_ptr<ObjectBlock>> objects;
+  size_t missing_images = 0;
+  const double sqrt_lambda = std::sqrt(options.lambda_s);
+  auto add_points = [&](ObjectBlock* obj,
+                        const std::vector<ObjectObservation>* side_obs[2]) {
+    for (int s = 0; s < 2; ++s) {
+      for (const auto& ob : *side_obs[s]) {
+        auto it = params[s].image_by_name.find(ob.image_name);
+        if (it == params[s].image_by_name.end()) {
+          ++missing_images;
+          continue;
+        }
+        ImageBlock& ib = params[s].images[it->second];
+        const size_t n = ob.points_in_camera.size();
+        const size_t m = std::min<size_t>(n, options.max_points_per_observation);
+        for (size_t k = 0; k < m; ++k) {
+          const Eigen::Vector3d& x = ob.points_in_camera[k * n / m];
+          ceres::CostFunction* cost =
+              obj->kind == "trunk"
+                  ? SemanticCylinderCost::Create(x, obj->shape, options.lambda_s)
+                  : SemanticPlaneCost::Create(x, obj->shape, options.lambda_s);
+          const ceres::ResidualBlockId id = problem.AddResidualBlock(
+              cost, new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m),
+              ib.q, ib.t, obj->aa, obj->t);
+          obj->residuals.push_back(id);
+          semantic_ids.push_back(id);
+          (s == 0 ? obj->num_front : obj->num_back)++;
+        }
+      }
+    }
+  };
+  if (options.use_semantics) {
+    for (const auto& tf : sems[0]->trunks) {
+      if (!options.use_trunks) break;
+      if (tf.status != "ok") continue;
+      const TrunkObject* tb = sems[1]->FindTrunk(tf.tree_id);
+      if (!tb || tb->status != "ok" || excluded.count("trunk:" + tf.tree_id)) {
+        continue;
+      }
+      auto obj = std::make_unique<ObjectBlock>();
+      obj->tree_id = tf.tree_id;
+      obj->kind = "trunk";
+      obj->shape = 0.5 * (tf.cylinder.radius + tb->cylinder.radius);
+      const Eigen::Vector3d af = tf.cylinder.axis.normalized();
+      Eigen::Vector3d ab = tb->cylinder.axis.normalized();
+      if (af.dot(ab) < 0) ab = -ab;
+      const Eigen::Vector3d a = (af + ab).normalized();
+      const Eigen::Vector3d pf = tf.cylinder.point;
+      const Eigen::Vector3d pb =
+          tb->cylinder.point + (pf - tb->cylinder.point).dot(ab) * ab;
+      const Eigen::Vector3d c = 0.5 * (pf + pb);
+      const Eigen::Matrix3d world_r_object = FrameWithAxis(a, 0);
+      SetPose(Rigid3d(world_r_object, c).Inverse(), obj.get());
+      const std::vector<ObjectObservation>* obs[2] = {&tf.observations,
+                                                      &tb->observations};
+      add_points(obj.get(), obs);
+      objects.push_back(std::move(obj));
+    }
+    for (const auto& gf : sems[0]->grounds) {
+      if (!options.use_grounds) break;
+      if (gf.status != "ok") continue;
+      const GroundObject* gb = sems[1]->FindGround(gf.tree_id);
+      if (!gb || gb->status != "ok" || excluded.count("ground:" + gf.tree_id)) {
+        continue;
+      }
+      auto obj = std::make_unique<ObjectBlock>();
+      obj->tree_id = gf.tree_id;
+      obj->kind = "ground";
+      obj->shape = 0.5 * (gf.t_s + gb->t_s);
+      const Eigen::Vector3d nf = gf.plane.normal.normalized();
+      Eigen::Vector3d nb = gb->plane.normal.normalized();
+      if (nf.dot(nb) < 0) nb = -nb;
+      const Eigen::Vector3d n = (nf + nb).normalized();
+      const Eigen::Vector3d pf = gf.plane.point;
+      const Eigen::Vector3d pb = pf + (gb->plane.point - pf).dot(nb) * nb;
+      const Eigen::Vector3d c = 0.5 * (pf + pb);
+      SetPose(Rigid3d(FrameWithAxis(n, 2), c).Inverse(), obj.get());
+      const std::vector<ObjectObservation>* obs[2] = {&gf.observations,
+                                                      &gb->observations};
+      add_points(obj.get(), obs);
+      objects.push_back(std::move(obj));
+    }
+  }
+  report.num_semantic_residuals = semantic_ids.size();
+  report.num_objects = objects.size();
+
+  // Manifolds and gauge.
+  for (int s = 0; s < 2; ++s) {
+    for (auto& ib : params[s].images) {
+      if (problem.HasParameterBlock(ib.q)) {
+        problem.SetManifold(ib.q, new ceres::QuaternionManifold());
+      }
+    }
+  }
+  bool gauge = false;
+  for (int s = 0; s < 2 && !gauge; ++s) {
+    std::vector<size_t> order(recs[s]->images.size());
+    std::iota(order.begin(), order.end(), 0);
+    std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+      return recs[s]->images[a].name < recs[s]->images[b].name;
+    });
+    for (size_t i : order) {
+      ImageBlock& ib = params[s].images[i];
+      if (problem.HasParameterBlock(ib.q) && problem.HasParameterBlock(ib.t)) {
+        problem.SetParameterBlockConstant(ib.q);
+        problem.SetParameterBlockConstant(ib.t);
+        gauge = true;
+        break;
+      }
+    }
+  }
+  report.num_images = front_initial.images.size() + back_initial.images.size();
+  report.num_points = front_initial.points3D.size() + back_initial.points3D.size();
+
+  report.rms_reprojection_px_initial = Rms(&problem, reproj_ids, 1.0);
+  report.rms_depth_px_initial = Rms(&problem, depth_ids, 1.0);
+  report.rms_semantic_m_initial = Rms(&problem, semantic_ids, 1.0 / sqrt_lambda);
+  std::vector<double> obj_rms_initial;
+  for (const auto& o : objects) {
+    obj_rms_initial.push_back(Rms(&problem, o->residuals, 1.0 / sqrt_lambda));
+  }
+
+  if (problem.NumResidualBlocks() > 0 && options.max_num_iterations > 0) {
+    ceres::Solver::Options so;
+    so.minimizer_type = ceres::TRUST_REGION;
+    so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+    if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) {
+      so.linear_solver_type = ceres::SPARSE_SCHUR;
+      so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+    } else if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(
+                   ceres::EIGEN_SPARSE)) {
+      so.linear_solver_type = ceres::SPARSE_SCHUR;
+      so.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+    } else {
+      so.linear_solver_type = ceres::DENSE_SCHUR;
+    }
+    so.max_num_iterations = options.max_num_iterations;
+    so.function_tolerance = options.function_tolerance;
+    so.gradient_tolerance = options.gradient_tolerance;
+    so.parameter_tolerance = options.parameter_tolerance;
+    so.num_threads = options.num_threads;
+    so.logging_type = ceres::SILENT;
+    so.minimizer_progress_to_stdout = false;
+    Progress progress(options.print_progress);
+    so.callbacks.push_back(&progress);
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, &problem, &summary);
+    for (const auto& it : summary.iterations) report.iteration_costs.push_back(it.cost);
+    report.num_iterations = static_cast<int>(summary.iterations.size()) - 1;
+    report.converged = summary.termination_type == ceres::CONVERGENCE;
+    report.termination = summary.message;
+  } else {
+    report.termination = "no iterations run";
+  }
+
+  report.rms_reprojection_px = Rms(&problem, reproj_ids, 1.0);
+  report.rms_depth_px = Rms(&problem, depth_ids, 1.0);
+  report.rms_semantic_m = Rms(&problem, semantic_ids, 1.0 / sqrt_lambda);
+
+  result.front = front_initial;
+  result.back = back_initial;
+  StoreParams(params[0], &result.front);
+  StoreParams(params[1], &result.back);
+  result.front.Reindex();
+  result.back.Reindex();
+  result.front_semantics = result.front_semantics_initial;
+  result.back_semantics = result.back_semantics_initial;
+  MoveSemanticsWithCameras(front_initial, result.front, &result.front_semantics);
+  MoveSemanticsWithCameras(back_initial, result.back, &result.back_semantics);
+  result.alignment_final =
+      ComputeRowAlignment(result.front_semantics, result.back_semantics,
+                          options.default_measurement_height_m);
+
+  for (size_t i = 0; i < objects.size(); ++i) {
+    const ObjectBlock& o = *objects[i];
+    SemanticObjectResult r;
+    r.tree_id = o.tree_id;
+    r.kind = o.kind;
+    r.object_from_world_initial = o.initial;
+    r.object_from_world = GetPose(o);
+    r.radius_or_t_s = o.shape;
+    r.num_front_points = o.num_front;
+    r.num_back_points = o.num_back;
+    r.rms_phi_initial_m = obj_rms_initial[i];
+    r.rms_phi_m = Rms(&problem, o.residuals, 1.0 / sqrt_lambda);
+    const Rigid3d world_from_object = r.object_from_world.Inverse();
+    const Eigen::Matrix3d rw = world_from_object.RotationMatrix();
+    r.cylinder.point = world_from_object.translation;
+    r.cylinder.axis = rw.col(0);
+    r.cylinder.radius = o.kind == "trunk" ? o.shape : 0.0;
+    r.plane.point = world_from_object.translation;
+    r.plane.normal = rw.col(2);
+    result.objects.push_back(r);
+  }
+  report.num_missing_observation_images = missing_images;
+  report.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() -
+                                                t_start)
+                      .count();
+  return result;
+}
+
+std::string SemanticBundleAdjustmentReport::ToString() const {
+  std::ostringstream s;
+  s << "images " << num_images << ", points " << num_points
+    << ", residuals: reprojection " << num_reprojection_residuals << ", depth "
+    << num_depth_residuals << " (" << depth_residual_kind << "), semantic "
+    << num_semantic_residuals << " on " << num_objects << " objects ("
+    << num_missing_observation_images
+    << " observations of images not in the models)\n"
+    << "rms reprojection " << rms_reprojection_px_initial << " -> "
+    << rms_reprojection_px << " px, depth " << rms_depth_px_initial << " -> "
+    << rms_depth_px << " px, semantic " << rms_semantic_m_initial * 1000
+    << " -> " << rms_semantic_m * 1000 << " mm\n"
+    << num_iterations << " iterations, " << termination << ", " << time_s
+    << " s";
+  return s.str();
+}
+
+std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
+  using nlohmann::ordered_json;
+  ordered_json j;
+  std::set<std::string> used;
+  for (const auto& o : r.objects) {
+    if (o.kind == "trunk") used.insert(o.tree_id);
+  }
+  ordered_json trees = ordered_json::array();
+  for (const auto& a : r.alignment_initial) {
+    ordered_json t = {{"tree_id", a.tree_id},
+                      {"measurement_height_m", a.measurement_height_m},
+                      {"initial_distance_m", a.distance_m},
+                      {"initial_axis_angle_deg", a.axis_angle_deg}};
+    for (const auto& f : r.alignment_final) {
+      if (f.tree_id != a.tree_id) continue;
+      t["semantic_ba_distance_m"] = f.distance_m;
+      t["semantic_ba_axis_angle_deg"] = f.axis_angle_deg;
+      if (f.ground_offset_m >= 0) t["semantic_ba_ground_offset_m"] = f.ground_offset_m;
+    }
+    if (a.ground_offset_m >= 0) t["initial_ground_offset_m"] = a.ground_offset_m;
+    t["in_semantic_ba"] = used.count(a.tree_id) > 0;
+    trees.push_back(t);
+  }
+  j["trees"] = trees;
+  auto summary = [](const std::vector<TrunkAlignment>& a) {
+    const AlignmentSummary s = Summarize(a);
+    return ordered_json{{"num_trees", s.num_trees},
+                        {"mean_m", s.mean_m},
+                        {"max_m", s.max_m},
+                        {"rms_m", s.rms_m}};
+  };
+  j["summary"] = {{"initial", summary(r.alignment_initial)},
+                  {"semantic_ba", summary(r.alignment_final)}};
+  j["iteration_costs"] = r.report.iteration_costs;
+  const auto& rep = r.report;
+  j["report"] = {{"num_images", rep.num_images},
+                 {"num_points", rep.num_points},
+                 {"num_reprojection_residuals", rep.num_reprojection_residuals},
+                 {"num_depth_residuals", rep.num_depth_residuals},
+                 {"depth_residual_kind", rep.depth_residual_kind},
+                 {"num_semantic_residuals", rep.num_semantic_residuals},
+                 {"num_objects", rep.num_objects},
+                 {"rms_reprojection_px_initial", rep.rms_reprojection_px_initial},
+                 {"rms_reprojection_px", rep.rms_reprojection_px},
+                 {"rms_depth_px_initial", rep.rms_depth_px_initial},
+                 {"rms_depth_px", rep.rms_depth_px},
+                 {"rms_semantic_m_initial", rep.rms_semantic_m_initial},
+                 {"rms_semantic_m", rep.rms_semantic_m},
+                 {"num_iterations", rep.num_iterations},
+                 {"converged", rep.converged},
+                 {"termination", rep.termination},
+                 {"time_s", rep.time_s}};
+  ordered_json objs = ordered_json::array();
+  for (const auto& o : r.objects) {
+    const Eigen::Vector3d p = o.kind == "trunk" ? o.cylinder.point : o.plane.point;
+    const Eigen::Vector3d a = o.kind == "trunk" ? o.cylinder.axis : o.plane.normal;
+    objs.push_back({{"tree_id", o.tree_id},
+                    {"kind", o.kind},
+                    {o.kind == "trunk" ? "radius_m" : "t_s_m", o.radius_or_t_s},
+                    {"point", {p.x(), p.y(), p.z()}},
+                    {o.kind == "trunk" ? "axis" : "normal", {a.x(), a.y(), a.z()}},
+                    {"num_front_points", o.num_front_points},
+                    {"num_back_points", o.num_back_points},
+                    {"rms_phi_initial_m", o.rms_phi_initial_m},
+                    {"rms_phi_m", o.rms_phi_m}});
+  }
+  j["objects"] = objs;
+  return j.dump(1) + "\n";
+}
+
+}  // namespace treemorph

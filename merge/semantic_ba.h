@@ -1,0 +1,133 @@
+#pragma once
+
+// Semantic bundle adjustment of the two sides, Eq. (9) of the paper (Sec.
+// "Semantic Bundle Adjustment"), in the front side's metric world frame.
+//
+// One Ceres problem holds
+//  * every camera pose (qvec w,x,y,z on QuaternionManifold + tvec,
+//    cam_from_world) and every 3D point of the front model and of the back
+//    model, the back first carried into the front frame by the initial
+//    transformation front_from_back;
+//  * the single-side terms J of Eq. (2) for both sides: E_o
+//    (ReprojectionCost, colour pixels, Huber huber_reprojection_px) for every
+//    2D point with a 3D point, and E_i (DepthIrCost, IR pixels, or the
+//    DepthPointCost fallback when the rig has neither an IR camera nor a
+//    stereo baseline; Huber huber_depth_px, weight depth_weight) for every
+//    depth observation;
+//  * one object per tree seen from both sides (trunk: cylinder, ground:
+//    plane slab) with ONE pose object_from_world = [R_s|t_s] (angle-axis +
+//    translation): the cylinder axis is the object x axis with the fixed
+//    radius r_s (mean of the two sides' fitted radii), the plane normal is
+//    the object z axis with the fixed half-thickness t_s (mean of the two
+//    sides' t_s). For every annotated depth point Xbar_p of every frame that
+//    sees the object (at most max_points_per_observation per frame, evenly
+//    subsampled) the residual sqrt(lambda_s) * phi_l(T_s T_c^-1 Xbar_p)
+//    (semantic_ba_cost_functions.h) under a Huber loss whose threshold is
+//    huber_semantic_m of phi. Initial pose: the mean of the front fit and
+//    the transformed back fit (axes sign-aligned, points averaged after
+//    projecting the back point onto the front axis / plane normal line).
+// Gauge: the pose of the first front image (name order) is held constant;
+// scale is fixed by the metric depth terms. Solved with Levenberg-Marquardt.
+//
+// Units: lambda_s is in 1/m^2 so that sqrt(lambda_s) * phi is comparable to
+// the pixel residuals of J; the default 1/(5 mm)^2 weighs 5 mm of semantic
+// misfit like 1 px of reprojection error.
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "colmap_ext/depth_ba.h"
+#include "colmap_ext/reconstruction.h"
+#include "colmap_ext/rig.h"
+#include "merge/alignment_metrics.h"
+#include "semantic/semantic_objects.h"
+
+namespace treemorph {
+
+struct SemanticBundleAdjustmentOptions {
+  double lambda_s = 1.0 / (0.005 * 0.005);  // 1/m^2, Eq. (9)
+  double huber_reprojection_px = 1.0;
+  double huber_depth_px = 1.0;
+  double huber_semantic_m = 0.01;  // Huber threshold on phi (metres)
+  double depth_weight = 1.0;
+  bool use_depth = true;       // E_i terms of Eq. (2)
+  bool use_semantics = true;   // false: Eq. (2) on both sides only
+  bool use_trunks = true;
+  bool use_grounds = true;
+  int max_points_per_observation = 50;
+  int max_num_iterations = 50;
+  double function_tolerance = 1e-8;
+  double gradient_tolerance = 1e-10;
+  double parameter_tolerance = 1e-9;
+  int num_threads = 2;
+  bool print_progress = true;      // one line per iteration to stdout
+  double default_measurement_height_m = 0.3;
+  void Check() const;  // std::invalid_argument naming the field
+};
+
+struct SemanticBundleAdjustmentInput {
+  Reconstruction front, back;  // each in its own metric world frame
+  SideSemantics front_semantics, back_semantics;  // each in its own frame
+  std::vector<DepthObservation> front_depth, back_depth;  // may be empty
+  Rigid3d front_from_back;     // the initial transformation
+  // Correspondences to leave out ("trunk:T-03", "ground:T-03"), e.g. the
+  // rejected ones of the initial transformation.
+  std::vector<std::string> excluded;
+};
+
+struct SemanticObjectResult {
+  std::string tree_id;
+  std::string kind;  // "trunk" / "ground"
+  Rigid3d object_from_world_initial, object_from_world;
+  double radius_or_t_s = 0;
+  size_t num_front_points = 0, num_back_points = 0;
+  double rms_phi_initial_m = 0, rms_phi_m = 0;  // over its points
+  // The object in the merged world frame (axis = object x / normal = z).
+  Cylinder cylinder;
+  Plane plane;
+};
+
+struct SemanticBundleAdjustmentReport {
+  size_t num_images = 0, num_points = 0;
+  size_t num_reprojection_residuals = 0, num_depth_residuals = 0;
+  size_t num_semantic_residuals = 0, num_objects = 0;
+  size_t num_missing_observation_images = 0;  // skipped observations
+  std::string depth_residual_kind;
+  double rms_reprojection_px_initial = 0, rms_reprojection_px = 0;
+  double rms_depth_px_initial = 0, rms_depth_px = 0;
+  double rms_semantic_m_initial = 0, rms_semantic_m = 0;  // phi
+  std::vector<double> iteration_costs;  // Ceres cost after each iteration
+  int num_iterations = 0;
+  bool converged = false;
+  std::string termination;
+  double time_s = 0;
+  std::string ToString() const;
+};
+
+struct SemanticBundleAdjustmentResult {
+  // Both sides in the front world frame after semantic BA.
+  Reconstruction front, back;
+  // Both sides' objects moved with their frames (MoveSemanticsWithCameras),
+  // in the front world frame, before (after the initial transformation
+  // only) and after semantic BA.
+  SideSemantics front_semantics_initial, back_semantics_initial;
+  SideSemantics front_semantics, back_semantics;
+  std::vector<SemanticObjectResult> objects;
+  std::vector<TrunkAlignment> alignment_initial, alignment_final;
+  SemanticBundleAdjustmentReport report;
+};
+
+// Throws std::invalid_argument for bad options. Observations whose image is
+// not in the side's model are skipped and counted
+// (report.num_missing_observation_images).
+SemanticBundleAdjustmentResult SemanticBundleAdjust(
+    const Rig& rig, const SemanticBundleAdjustmentInput& input,
+    const SemanticBundleAdjustmentOptions& options = {});
+
+// alignment.json: per tree the front/back trunk axis distance at the
+// measurement height after the initial transformation and after semantic
+// BA, summary, per-iteration cost and the report numbers.
+std::string AlignmentToJson(const SemanticBundleAdjustmentResult& result);
+
+}  // namespace treemorph

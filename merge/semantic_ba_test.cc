@@ -1,0 +1,209 @@
+#include "merge/semantic_ba.h"
+
+#include <gtest/gtest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "colmap_ext/model_io.h"
+#include "merge/drift.h"
+#include "merge/initial_transform.h"
+#include "merge/merge_reconstructions.h"
+#include "merge/synthetic_two_sided.h"
+#include "tests/test_support.h"
+
+namespace treemorph {
+namespace {
+
+SyntheticTwoSidedOptions SceneOptions() {
+  SyntheticTwoSidedOptions o;
+  o.num_trees = 6;
+  o.feature_points_per_tree = 45;
+  o.semantic_points_per_frame = 30;
+  o.seed = 21;
+  return o;
+}
+
+SemanticBundleAdjustmentInput MakeInput(const SyntheticTwoSidedScene& s,
+                                        InitialTransformResult* initial) {
+  *initial = EstimateInitialTransform(s.front_semantics, s.back_semantics);
+  SemanticBundleAdjustmentInput in;
+  in.front = s.front;
+  in.back = s.back;
+  in.front_semantics = s.front_semantics;
+  in.back_semantics = s.back_semantics;
+  in.front_depth = s.front_depth;
+  in.back_depth = s.back_depth;
+  in.front_from_back = initial->front_from_back;
+  in.excluded = initial->rejected;
+  return in;
+}
+
+SemanticBundleAdjustmentOptions Quiet() {
+  SemanticBundleAdjustmentOptions o;
+  o.print_progress = false;
+  return o;
+}
+
+TEST(SemanticBa, RemovesInjectedDriftMisalignment) {
+  SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(SceneOptions());
+  DriftOptions d;
+  d.yaw_deg_per_10m = 3.0;
+  d.walk_sigma_m_per_sqrt_m = 0.004;
+  d.seed = 5;
+  const DriftReport drift = InjectDrift(d, &s.back, &s.back_semantics);
+  InitialTransformResult initial;
+  const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+  ASSERT_TRUE(initial.ok()) << initial.message;
+
+  const SemanticBundleAdjustmentResult r = SemanticBundleAdjust(s.rig, in, Quiet());
+  const AlignmentSummary before = Summarize(r.alignment_initial);
+  const AlignmentSummary after = Summarize(r.alignment_final);
+  std::cout << "drift: max camera displacement "
+            << drift.max_camera_displacement_m * 1000 << " mm; trunk "
+            << "misalignment mean " << before.mean_m * 1000 << " -> "
+            << after.mean_m * 1000 << " mm, max " << before.max_m * 1000
+            << " -> " << after.max_m * 1000 << " mm\n"
+            << r.report.ToString() << std::endl;
+  ASSERT_EQ(after.num_trees, 6u);
+  // The scene really is misaligned at the cm level after the rigid
+  // alignment, and semantic BA brings it below 5 mm and at least 5x down.
+  EXPECT_GT(before.mean_m, 0.005);
+  EXPECT_LT(after.mean_m, 0.005);
+  EXPECT_LT(after.mean_m, before.mean_m / 5);
+  EXPECT_LT(after.max_m, 0.01);
+  // Per-iteration costs, decreasing overall.
+  ASSERT_GE(r.report.iteration_costs.size(), 2u);
+  EXPECT_LT(r.report.iteration_costs.back(), r.report.iteration_costs.front());
+  EXPECT_EQ(r.report.num_objects, 12u);  // 6 trunks + 6 grounds
+  // The semantic residuals end near the injected noise (1 mm + pose noise).
+  EXPECT_LT(r.report.rms_semantic_m, 0.004);
+  // The reprojection error stays at the pixel noise level.
+  EXPECT_LT(r.report.rms_reprojection_px, 1.0);
+
+  // Without the semantic terms, Eq. (2) alone does not fix the alignment.
+  SemanticBundleAdjustmentOptions plain = Quiet();
+  plain.use_semantics = false;
+  const auto p = SemanticBundleAdjust(s.rig, in, plain);
+  EXPECT_GT(Summarize(p.alignment_final).mean_m, 2 * after.mean_m);
+}
+
+TEST(SemanticBa, DoesNotMakeADriftFreeSceneWorse) {
+  const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(SceneOptions());
+  InitialTransformResult initial;
+  const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+  ASSERT_TRUE(initial.ok()) << initial.message;
+  const auto r = SemanticBundleAdjust(s.rig, in, Quiet());
+  const AlignmentSummary before = Summarize(r.alignment_initial);
+  const AlignmentSummary after = Summarize(r.alignment_final);
+  // The fits are exact, so the initial alignment is (nearly) perfect; the
+  // adjustment moves it by at most the observation noise (1 mm).
+  EXPECT_LT(before.mean_m, 1e-4);
+  EXPECT_LT(after.mean_m, before.mean_m + 0.001);
+  EXPECT_LT(after.max_m, 0.002);
+  // The gauge camera (first front image) has not moved.
+  const ModelImage* g0 = s.front.FindImageByName("000000.png");
+  const ModelImage* g1 = r.front.FindImageByName("000000.png");
+  ASSERT_TRUE(g0 && g1);
+  EXPECT_LT((g0->cam_from_world.translation - g1->cam_from_world.translation).norm(),
+            1e-12);
+  // All cameras stay at the truth within the noise level (mm).
+  for (const auto& im : r.back.images) {
+    const ModelImage* truth = s.back.FindImageByName(im.name);
+    const Eigen::Vector3d c_true =
+        s.front_from_back_true() * s.back.ProjectionCenter(truth->image_id);
+    EXPECT_LT((r.back.ProjectionCenter(im.image_id) - c_true).norm(), 0.005);
+  }
+}
+
+TEST(SemanticBa, ExcludedCorrespondencesGetNoObject) {
+  SyntheticTwoSidedOptions o = SceneOptions();
+  o.num_trees = 3;
+  const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(o);
+  InitialTransformResult initial;
+  SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+  in.excluded = {"trunk:T-02", "ground:T-03"};
+  SemanticBundleAdjustmentOptions q = Quiet();
+  q.max_num_iterations = 2;
+  const auto r = SemanticBundleAdjust(s.rig, in, q);
+  EXPECT_EQ(r.report.num_objects, 4u);
+  for (const auto& obj : r.objects) {
+    EXPECT_FALSE(obj.kind == "trunk" && obj.tree_id == "T-02");
+    EXPECT_FALSE(obj.kind == "ground" && obj.tree_id == "T-03");
+    EXPECT_GT(obj.num_front_points, 0u);
+    EXPECT_GT(obj.num_back_points, 0u);
+  }
+  const auto j = nlohmann::json::parse(AlignmentToJson(r));
+  ASSERT_EQ(j["trees"].size(), 3u);
+  EXPECT_FALSE(j["trees"][1]["in_semantic_ba"].get<bool>());
+  EXPECT_TRUE(j["trees"][0].contains("initial_distance_m"));
+  EXPECT_TRUE(j["trees"][0].contains("semantic_ba_distance_m"));
+  EXPECT_EQ(j["iteration_costs"].size(), r.report.iteration_costs.size());
+}
+
+TEST(SemanticBa, OptionsCheckNamesTheField) {
+  SemanticBundleAdjustmentOptions o;
+  o.lambda_s = 0;
+  try {
+    o.Check();
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("lambda_s"), std::string::npos);
+  }
+  SemanticBundleAdjustmentOptions p;
+  p.max_points_per_observation = 0;
+  EXPECT_THROW(p.Check(), std::invalid_argument);
+  SemanticBundleAdjustmentOptions t;
+  t.num_threads = 0;
+  EXPECT_THROW(t.Check(), std::invalid_argument);
+  SemanticBundleAdjustmentOptions h;
+  h.huber_semantic_m = -1;
+  EXPECT_THROW(h.Check(), std::invalid_argument);
+}
+
+TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {
+  SyntheticTwoSidedOptions o = SceneOptions();
+  o.num_trees = 3;
+  const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(o);
+  const Reconstruction m = MergeReconstructions(s.front, s.back);
+  ASSERT_EQ(m.images.size(), s.front.images.size() + s.back.images.size());
+  ASSERT_EQ(m.points3D.size(), s.front.points3D.size() + s.back.points3D.size());
+  ASSERT_EQ(m.cameras.size(), 2u);
+  EXPECT_EQ(m.images.front().name, "front/000000.png");
+  EXPECT_EQ(m.images[s.front.images.size()].name, "back/000000.png");
+  std::set<image_t> ids;
+  for (const auto& im : m.images) ids.insert(im.image_id);
+  EXPECT_EQ(ids.size(), m.images.size());
+  // Every track element points back at a 2D point that references it.
+  for (const auto& p : m.points3D) {
+    for (const auto& el : p.track) {
+      const ModelImage* im = m.FindImage(el.image_id);
+      ASSERT_TRUE(im);
+      ASSERT_LT(el.point2D_idx, im->points2D.size());
+      EXPECT_EQ(im->points2D[el.point2D_idx].point3D_id, p.point3D_id);
+    }
+  }
+  const ModelStats stats = ComputeModelStats(m);
+  EXPECT_EQ(stats.num_unprojectable_observations, 0u);
+
+  test::TempDir dir;
+  const std::string path = dir / "merged";
+  WriteBinaryModel(path, m);
+  const Reconstruction back_in = ReadModel(path);
+  EXPECT_EQ(back_in.images.size(), m.images.size());
+  const std::string colmap = test::ColmapExecutable();
+  if (colmap.empty()) GTEST_SKIP() << "no colmap binary";
+  const auto res = test::RunCommand(test::ShellQuote(colmap) +
+                                    " model_analyzer --path " +
+                                    test::ShellQuote(path));
+  ASSERT_EQ(res.exit_code, 0) << res.output;
+  EXPECT_NE(res.output.find("Registered images: " +
+                            std::to_string(m.images.size())),
+            std::string::npos)
+      << res.output;
+  EXPECT_NE(res.output.find("Points: " + std::to_string(m.points3D.size())),
+            std::string::npos)
+      << res.output;
+}
+
+}  // namespace
+}  // namespace treemorph

@@ -1,0 +1,218 @@
+#include "morphology/canopy_volume.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <stdexcept>
+
+namespace treemorph {
+namespace {
+
+void Require(bool ok, const std::string& field, const std::string& what) {
+  if (!ok) throw std::invalid_argument(field + " " + what);
+}
+
+// Value at percentile q (0..100) of sorted values (linear interpolation).
+double Percentile(const std::vector<double>& sorted, double q) {
+  if (sorted.empty()) return 0.0;
+  const double pos = q / 100.0 * (sorted.size() - 1);
+  const size_t i = static_cast<size_t>(std::floor(pos));
+  if (i + 1 >= sorted.size()) return sorted.back();
+  const double f = pos - i;
+  return sorted[i] * (1 - f) + sorted[i + 1] * f;
+}
+
+double Extent(std::vector<double> values, double lower_percentile) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  return Percentile(values, 100.0 - lower_percentile) -
+         Percentile(values, lower_percentile);
+}
+
+// Unit horizontal direction across the row: up x along, normalised.
+Eigen::Vector3d Across(const Eigen::Vector3d& up, const Eigen::Vector3d& along) {
+  return up.normalized().cross(along).normalized();
+}
+
+}  // namespace
+
+void AlphaCurveOptions::Check() const {
+  Require(min_radius_m > 0, "AlphaCurveOptions.min_radius_m", "must be > 0");
+  Require(max_radius_m > min_radius_m, "AlphaCurveOptions.max_radius_m",
+          "must be > min_radius_m");
+  Require(num_steps >= 2, "AlphaCurveOptions.num_steps", "must be >= 2");
+}
+
+std::vector<double> AlphaCurveOptions::Radii() const {
+  std::vector<double> radii(num_steps);
+  for (int i = 0; i < num_steps; ++i) {
+    const double f = static_cast<double>(i) / (num_steps - 1);
+    radii[i] = log_spacing
+                   ? min_radius_m * std::pow(max_radius_m / min_radius_m, f)
+                   : min_radius_m + f * (max_radius_m - min_radius_m);
+  }
+  return radii;
+}
+
+std::vector<AlphaCurvePoint> VolumeCurve(const AlphaShape& shape,
+                                         const AlphaCurveOptions& options) {
+  options.Check();
+  std::vector<AlphaCurvePoint> curve;
+  for (double r : options.Radii()) {
+    const AlphaShapeTopology t = shape.Topology(r);
+    curve.push_back({r, t.volume_m3, t.num_components, t.num_voids,
+                     t.void_volume_m3});
+  }
+  return curve;
+}
+
+void AlphaSelectionOptions::Check() const {
+  Require(fixed_radius_m >= 0, "AlphaSelectionOptions.fixed_radius_m",
+          "must be >= 0 (0 = automatic)");
+  curve.Check();
+  Require(min_main_component_fraction > 0 && min_main_component_fraction <= 1,
+          "AlphaSelectionOptions.min_main_component_fraction",
+          "must be in (0, 1]");
+  Require(max_void_fraction >= 0 && max_void_fraction < 1,
+          "AlphaSelectionOptions.max_void_fraction", "must be in [0, 1)");
+  Require(min_point_coverage >= 0 && min_point_coverage <= 1,
+          "AlphaSelectionOptions.min_point_coverage", "must be in [0, 1]");
+  Require(refine_iterations >= 0 && refine_iterations <= 60,
+          "AlphaSelectionOptions.refine_iterations", "must be in [0, 60]");
+}
+
+bool IsHoleFreeSolid(const AlphaShapeTopology& t,
+                     const AlphaSelectionOptions& options) {
+  if (t.volume_m3 <= 0) return false;
+  if (t.largest_component_volume_m3 <
+      options.min_main_component_fraction * t.volume_m3) {
+    return false;
+  }
+  if (t.void_volume_m3 >
+      options.max_void_fraction * (t.volume_m3 + t.void_volume_m3)) {
+    return false;
+  }
+  return t.point_coverage >= options.min_point_coverage;
+}
+
+AlphaSelection SelectAlphaRadius(const AlphaShape& shape,
+                                 const AlphaSelectionOptions& options) {
+  options.Check();
+  AlphaSelection selection;
+  if (options.fixed_radius_m > 0) {
+    selection.radius_m = options.fixed_radius_m;
+    selection.status = "fixed";
+    selection.topology = shape.Topology(options.fixed_radius_m);
+    return selection;
+  }
+  const std::vector<double> radii = options.curve.Radii();
+  double previous = 0.0;
+  for (double r : radii) {
+    AlphaShapeTopology t = shape.Topology(r);
+    if (!IsHoleFreeSolid(t, options)) {
+      previous = r;
+      selection.topology = t;
+      continue;
+    }
+    double lo = previous, hi = r;
+    for (int i = 0; i < options.refine_iterations && lo > 0; ++i) {
+      const double mid = 0.5 * (lo + hi);
+      AlphaShapeTopology tm = shape.Topology(mid);
+      if (IsHoleFreeSolid(tm, options)) {
+        hi = mid;
+        t = tm;
+      } else {
+        lo = mid;
+      }
+    }
+    selection.radius_m = hi;
+    selection.topology = t;
+    selection.status = "ok";
+    return selection;
+  }
+  selection.status = "no_hole_free_radius";
+  return selection;
+}
+
+void CanopyWidthOptions::Check() const {
+  Require(lower_percentile >= 0 && lower_percentile < 50,
+          "CanopyWidthOptions.lower_percentile", "must be in [0, 50)");
+}
+
+CanopyWidth MeasureCanopyWidth(const std::vector<Eigen::Vector3d>& canopy,
+                               const Eigen::Vector3d& up,
+                               const Eigen::Vector3d& along_in,
+                               const CanopyWidthOptions& options) {
+  options.Check();
+  const Eigen::Vector3d u = up.normalized();
+  const Eigen::Vector3d along = (along_in - along_in.dot(u) * u).normalized();
+  const Eigen::Vector3d across = Across(u, along);
+  std::vector<double> a, c;
+  a.reserve(canopy.size());
+  c.reserve(canopy.size());
+  for (const Eigen::Vector3d& p : canopy) {
+    a.push_back(p.dot(along));
+    c.push_back(p.dot(across));
+  }
+  CanopyWidth w;
+  w.along_m = Extent(a, options.lower_percentile);
+  w.across_m = Extent(c, options.lower_percentile);
+  return w;
+}
+
+CylinderModel MeasureCylinderModel(const std::vector<Eigen::Vector3d>& canopy,
+                                   const Eigen::Vector3d& up,
+                                   const Eigen::Vector3d& along,
+                                   const CanopyWidthOptions& options) {
+  const CanopyWidth w = MeasureCanopyWidth(canopy, up, along, options);
+  std::vector<double> h;
+  h.reserve(canopy.size());
+  const Eigen::Vector3d u = up.normalized();
+  for (const Eigen::Vector3d& p : canopy) h.push_back(p.dot(u));
+  CylinderModel m;
+  m.diameter_m = 0.5 * (w.along_m + w.across_m);
+  m.height_m = Extent(h, options.lower_percentile);
+  m.volume_m3 = M_PI / 4.0 * m.diameter_m * m.diameter_m * m.height_m;
+  return m;
+}
+
+void CanopyBaseOptions::Check() const {
+  Require(min_radius_m > 0, "CanopyBaseOptions.min_radius_m", "must be > 0");
+  Require(bin_m > 0, "CanopyBaseOptions.bin_m", "must be > 0");
+  Require(max_gap_m >= bin_m, "CanopyBaseOptions.max_gap_m",
+          "must be >= bin_m");
+}
+
+std::optional<double> DetectCanopyBase(const std::vector<Eigen::Vector3d>& points,
+                                       const Plane& ground,
+                                       const Eigen::Vector3d& trunk_point,
+                                       const Eigen::Vector3d& trunk_axis,
+                                       const CanopyBaseOptions& options) {
+  options.Check();
+  const Eigen::Vector3d up = ground.normal.normalized();
+  const Eigen::Vector3d axis = trunk_axis.normalized();
+  std::map<long, int> bins;  // slice index -> count of off-trunk points
+  for (const Eigen::Vector3d& p : points) {
+    // Horizontal distance from the trunk axis at the point's height.
+    const Eigen::Vector3d d = p - trunk_point;
+    const double along_axis = d.dot(axis);
+    const Eigen::Vector3d axis_point = trunk_point + along_axis * axis;
+    Eigen::Vector3d off = p - axis_point;
+    off -= off.dot(up) * up;
+    if (off.norm() <= options.min_radius_m) continue;
+    const double height = ground.SignedDistance(p);
+    bins[static_cast<long>(std::floor(height / options.bin_m))]++;
+  }
+  if (bins.empty()) return std::nullopt;
+  const long max_gap_bins =
+      static_cast<long>(std::ceil(options.max_gap_m / options.bin_m - 1e-9));
+  auto it = bins.rbegin();
+  long lowest = it->first;
+  for (++it; it != bins.rend(); ++it) {
+    if (lowest - it->first - 1 >= max_gap_bins) break;
+    lowest = it->first;
+  }
+  return lowest * options.bin_m;
+}
+
+}  // namespace treemorph

@@ -1,0 +1,191 @@
+#include "morphology/canopy_volume.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+namespace treemorph {
+namespace {
+
+std::vector<Eigen::Vector3d> FibonacciSphere(int n, double radius,
+                                             const Eigen::Vector3d& center) {
+  std::vector<Eigen::Vector3d> points;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (int i = 0; i < n; ++i) {
+    const double z = 1.0 - (i + 0.5) * 2.0 / n;
+    const double r = std::sqrt(1.0 - z * z);
+    points.push_back(center + radius * Eigen::Vector3d(r * std::cos(golden * i),
+                                                       r * std::sin(golden * i), z));
+  }
+  return points;
+}
+
+// A "hollow-ish canopy": a dense foliage shell (surface of a ball) plus a
+// sparse interior (branches). Small radii leave the inside hollow (one big
+// void); the automatic radius is the smallest without voids.
+TEST(CanopyVolumeTest, AutomaticAlphaHasNoInteriorVoids) {
+  std::mt19937_64 rng(21);
+  const double radius = 0.6;
+  std::vector<Eigen::Vector3d> points = FibonacciSphere(5000, radius, {0, 0, 1.5});
+  std::uniform_real_distribution<double> u(-radius, radius);
+  while (points.size() < 5600) {
+    const Eigen::Vector3d p(u(rng), u(rng), u(rng));
+    if (p.norm() < radius - 0.05) points.push_back(p + Eigen::Vector3d(0, 0, 1.5));
+  }
+  const AlphaShape shape(points);
+  AlphaSelectionOptions options;
+  options.max_void_fraction = 0.0;  // strictly no holes
+  const AlphaSelection s = SelectAlphaRadius(shape, options);
+  ASSERT_TRUE(s.radius_m.has_value()) << s.status;
+  EXPECT_EQ(s.status, "ok");
+  EXPECT_EQ(s.topology.num_voids, 0);
+  EXPECT_EQ(s.topology.num_components, 1);
+  EXPECT_TRUE(IsHoleFreeSolid(shape.Topology(*s.radius_m), options));
+  const double ball = 4.0 / 3.0 * M_PI * std::pow(radius, 3);
+  EXPECT_NEAR(s.topology.volume_m3, ball, 0.03 * ball);
+  // Minimality: 10% below the chosen radius the shape has holes (or is not
+  // one covering solid).
+  const AlphaShapeTopology below = shape.Topology(0.9 * *s.radius_m);
+  EXPECT_FALSE(IsHoleFreeSolid(below, options));
+  // A small radius leaves the inside hollow.
+  const AlphaShapeTopology small = shape.Topology(0.06);
+  EXPECT_GT(small.num_voids, 0);
+  EXPECT_GT(small.void_volume_m3, 0.1 * ball);
+}
+
+TEST(CanopyVolumeTest, FixedAlphaIsTakenAsIs) {
+  const AlphaShape shape(FibonacciSphere(500, 0.5, {0, 0, 0}));
+  AlphaSelectionOptions options;
+  options.fixed_radius_m = 0.8;
+  const AlphaSelection s = SelectAlphaRadius(shape, options);
+  ASSERT_TRUE(s.radius_m);
+  EXPECT_EQ(*s.radius_m, 0.8);
+  EXPECT_EQ(s.status, "fixed");
+  EXPECT_DOUBLE_EQ(s.topology.volume_m3, shape.Volume(0.8));
+}
+
+TEST(CanopyVolumeTest, CurveIsMonotoneAndEndsAtTheHull) {
+  std::mt19937_64 rng(4);
+  std::normal_distribution<double> g(0, 0.4);
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 4000; ++i) points.emplace_back(g(rng), 0.5 * g(rng), g(rng));
+  const AlphaShape shape(points);
+  AlphaCurveOptions options;
+  options.min_radius_m = 0.02;
+  options.max_radius_m = 50.0;
+  options.num_steps = 30;
+  const auto curve = VolumeCurve(shape, options);
+  ASSERT_EQ(curve.size(), 30u);
+  EXPECT_NEAR(curve.front().radius_m, 0.02, 1e-12);
+  EXPECT_NEAR(curve.back().radius_m, 50.0, 1e-9);
+  for (size_t i = 1; i < curve.size(); ++i) {
+    EXPECT_GT(curve[i].radius_m, curve[i - 1].radius_m);
+    EXPECT_GE(curve[i].volume_m3, curve[i - 1].volume_m3);
+  }
+  EXPECT_DOUBLE_EQ(curve.back().volume_m3, shape.ConvexHullVolume());
+  EXPECT_LT(curve.front().volume_m3, 0.5 * shape.ConvexHullVolume());
+  options.log_spacing = false;
+  options.num_steps = 3;
+  const auto radii = options.Radii();
+  EXPECT_NEAR(radii[1], 25.01, 1e-12);
+}
+
+// Cylinder model on a sampled solid cylinder of diameter D and height H
+// standing on a tilted ground: it returns D, H and pi/4 D^2 H.
+TEST(CanopyVolumeTest, CylinderModelOfAKnownCylinder) {
+  const double d = 1.2, h = 1.5;
+  const Eigen::Vector3d up = Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitY()) *
+                             Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d along = (Eigen::Vector3d::UnitX() -
+                                 Eigen::Vector3d::UnitX().dot(up) * up).normalized();
+  const Eigen::Vector3d across = up.cross(along);
+  std::vector<Eigen::Vector3d> points;
+  const Eigen::Vector3d origin(3, 4, 5);
+  for (int k = 0; k <= 30; ++k) {
+    for (int i = 0; i < 360; ++i) {
+      const double a = 2 * M_PI * i / 360;
+      points.push_back(origin + k * h / 30 * up +
+                       d / 2 * (std::cos(a) * along + std::sin(a) * across));
+    }
+  }
+  const CylinderModel m = MeasureCylinderModel(points, up, along);
+  EXPECT_NEAR(m.diameter_m, d, 1e-9);
+  EXPECT_NEAR(m.height_m, h, 1e-9);
+  EXPECT_NEAR(m.volume_m3, M_PI / 4 * d * d * h, 1e-9);
+  // Widths along / across of an elliptic section.
+  std::vector<Eigen::Vector3d> ellipse;
+  for (int i = 0; i < 360; ++i) {
+    const double a = 2 * M_PI * i / 360;
+    ellipse.push_back(origin + 0.8 * std::cos(a) * along + 0.3 * std::sin(a) * across);
+  }
+  const CanopyWidth w = MeasureCanopyWidth(ellipse, up, along);
+  EXPECT_NEAR(w.along_m, 1.6, 1e-9);
+  EXPECT_NEAR(w.across_m, 0.6, 1e-4);
+  // A ball of diameter D: the cylinder model is 1.5 x its volume.
+  const auto ball = FibonacciSphere(20000, 0.5, {0, 0, 0});
+  const CylinderModel mb = MeasureCylinderModel(ball, Eigen::Vector3d::UnitZ(),
+                                                Eigen::Vector3d::UnitX());
+  EXPECT_NEAR(mb.volume_m3 / (4.0 / 3.0 * M_PI * 0.125), 1.5, 0.01);
+}
+
+TEST(CanopyVolumeTest, RobustWidthIgnoresAStrayPoint) {
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i <= 1000; ++i) points.emplace_back(i / 1000.0, 0.0, 0.0);
+  points.emplace_back(5.0, 0.0, 0.0);
+  CanopyWidthOptions robust;
+  robust.lower_percentile = 1.0;
+  EXPECT_NEAR(MeasureCanopyWidth(points, {0, 0, 1}, {1, 0, 0}).along_m, 5.0, 1e-12);
+  EXPECT_NEAR(MeasureCanopyWidth(points, {0, 0, 1}, {1, 0, 0}, robust).along_m,
+              0.98, 0.01);
+}
+
+// Canopy base: a thin trunk (radius 3 cm) up to 0.8 m, a crown above, and
+// weeds near the ground far from the trunk: the base is at the crown.
+TEST(CanopyVolumeTest, CanopyBaseAboveTrunkAndWeeds) {
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(0, 1);
+  Plane ground;
+  ground.point = {0, 0, 0.2};
+  ground.normal = {0, 0, 1};
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 2000; ++i) {
+    const double a = 2 * M_PI * u(rng);
+    points.emplace_back(0.03 * std::cos(a), 0.03 * std::sin(a), 0.2 + 0.8 * u(rng));
+  }
+  for (int i = 0; i < 3000; ++i) {
+    Eigen::Vector3d p(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
+    if (p.norm() < 0.5) points.push_back(p + Eigen::Vector3d(0, 0, 0.2 + 1.3));
+  }
+  for (int i = 0; i < 300; ++i) {
+    points.emplace_back(0.4 + 0.3 * u(rng), 0.3 * u(rng), 0.2 + 0.25 * u(rng));
+  }
+  const auto base = DetectCanopyBase(points, ground, {0, 0, 0.5}, {0, 0, 1});
+  ASSERT_TRUE(base);
+  // The crown's lowest off-trunk points are at 1.3 - 0.5 + a few cm.
+  EXPECT_GT(*base, 0.7);
+  EXPECT_LT(*base, 0.95);
+}
+
+TEST(CanopyVolumeTest, OptionsAreChecked) {
+  AlphaCurveOptions c;
+  c.min_radius_m = 0;
+  EXPECT_THROW(c.Check(), std::invalid_argument);
+  AlphaSelectionOptions s;
+  s.max_void_fraction = 1.5;
+  try {
+    s.Check();
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("max_void_fraction"), std::string::npos);
+  }
+  CanopyWidthOptions w;
+  w.lower_percentile = 60;
+  EXPECT_THROW(w.Check(), std::invalid_argument);
+  CanopyBaseOptions b;
+  b.max_gap_m = 0.01;
+  EXPECT_THROW(b.Check(), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace treemorph

@@ -1,0 +1,175 @@
+#include "morphology/measure_trees.h"
+
+#include <chrono>
+#include <cmath>
+#include <stdexcept>
+#include <unordered_set>
+
+namespace treemorph {
+
+void MeasureOptions::Check() const {
+  segmentation.Check();
+  canopy_base.Check();
+  alpha.Check();
+  height.Check();
+  width.Check();
+  visibility.Check();
+  if (voxel_subsample_m < 0) {
+    throw std::invalid_argument("MeasureOptions.voxel_subsample_m must be >= 0");
+  }
+  if (min_canopy_points < 4) {
+    throw std::invalid_argument("MeasureOptions.min_canopy_points must be >= 4");
+  }
+}
+
+std::vector<Eigen::Vector3d> VoxelSubsample(
+    const std::vector<Eigen::Vector3d>& points, double voxel_m) {
+  if (voxel_m <= 0) return points;
+  struct Hash {
+    size_t operator()(const Eigen::Vector3i& k) const {
+      return static_cast<size_t>(k.x() * 73856093LL ^ k.y() * 19349663LL ^
+                                 k.z() * 83492791LL);
+    }
+  };
+  std::unordered_set<Eigen::Vector3i, Hash> seen;
+  std::vector<Eigen::Vector3d> out;
+  for (const Eigen::Vector3d& p : points) {
+    const Eigen::Vector3i k = (p / voxel_m).array().floor().cast<int>();
+    if (seen.insert(k).second) out.push_back(p);
+  }
+  return out;
+}
+
+TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
+                            const TreeInput& tree, const Plane& ground_in,
+                            const Eigen::Vector3d& along,
+                            const MeasureOptions& options,
+                            const VisibilityPredicate* visible) {
+  options.Check();
+  const auto start = std::chrono::steady_clock::now();
+  TreeMeasurement m;
+  m.tree_id = tree.seed.id;
+  m.seed = tree.seed;
+  m.along = along;
+  m.trunk_diameter_m = tree.trunk_diameter_m;
+  m.trunk_diameter_front_m = tree.trunk_diameter_front_m;
+  m.trunk_diameter_back_m = tree.trunk_diameter_back_m;
+  m.num_points = tree_points.size();
+  Plane ground = ground_in;
+  ground.normal.normalize();
+  const Eigen::Vector3d up = ground.normal;
+  m.base = TrunkBase(tree.seed, ground);
+  auto finish = [&](const std::string& status) {
+    if (m.status == "ok") m.status = status;
+    m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() -
+                                              start)
+                    .count();
+    return m;
+  };
+  if (tree_points.size() < options.min_canopy_points) {
+    return finish("too_few_points");
+  }
+
+  // Canopy: the points above the canopy base.
+  std::optional<double> base_height = tree.canopy_base_height_m;
+  if (!base_height) {
+    base_height = DetectCanopyBase(tree_points, ground, tree.seed.trunk_point,
+                                   tree.seed.trunk_axis, options.canopy_base);
+  }
+  if (!base_height) return finish("no_canopy");
+  m.canopy_base_height_m = *base_height;
+  std::vector<Eigen::Vector3d> canopy;
+  for (const Eigen::Vector3d& p : tree_points) {
+    if (ground.SignedDistance(p) >= *base_height) canopy.push_back(p);
+  }
+  m.num_canopy_points = canopy.size();
+  if (canopy.size() < options.min_canopy_points) {
+    return finish("too_few_canopy_points");
+  }
+
+  const CanopyWidth width = MeasureCanopyWidth(canopy, up, along, options.width);
+  m.canopy_width_along_m = width.along_m;
+  m.canopy_width_across_m = width.across_m;
+  m.cylinder = MeasureCylinderModel(canopy, up, along, options.width);
+  m.canopy_volume_cylinder_m3 = m.cylinder->volume_m3;
+
+  const std::vector<Eigen::Vector3d> alpha_input =
+      VoxelSubsample(canopy, options.voxel_subsample_m);
+  m.num_alpha_input_points = alpha_input.size();
+  const AlphaShape shape(alpha_input);
+  if (!shape.is_solid()) return finish("flat_canopy");
+  m.canopy_volume_convex_hull_m3 = shape.ConvexHullVolume();
+  if (options.keep_meshes) m.hull_mesh = shape.ConvexHullMesh();
+  if (options.compute_curve) m.curve = VolumeCurve(shape, options.alpha.curve);
+
+  const AlphaSelection selection = SelectAlphaRadius(shape, options.alpha);
+  m.alpha_selection = selection.status == "ok" ? "automatic" : selection.status;
+  m.topology = selection.topology;
+  if (!selection.radius_m) return finish("no_hole_free_alpha");
+  const double radius = *selection.radius_m;
+  m.alpha_m = radius;
+  m.canopy_volume_alpha_m3 = selection.topology.volume_m3;
+  if (options.keep_meshes) m.alpha_mesh = shape.BoundaryMesh(radius);
+
+  // Height: the alpha shape's points over the local ground.
+  std::vector<Eigen::Vector3d> shape_points;
+  for (size_t i : shape.ShapePointIndices(radius)) {
+    shape_points.push_back(alpha_input[i]);
+  }
+  const std::optional<TreeHeight> height =
+      MeasureTreeHeight(shape_points, ground, options.height);
+  if (visible) {
+    m.observed_canopy_share =
+        ObservedSurfaceShare(shape.ConvexHullMesh(), *visible, options.visibility);
+  }
+  if (!height) return finish("no_alpha_shape");
+  if (visible) {
+    m.top_observed =
+        TopObserved(height->top_point, up, *visible, options.visibility);
+    if (!*m.top_observed) return finish("top_not_observed");
+  }
+  m.tree_height_m = height->height_m;
+  return finish("ok");
+}
+
+RowMeasurement MeasureTrees(const PointCloud& cloud,
+                            const std::vector<TreeInput>& trees,
+                            const MeasureOptions& options,
+                            const VisibilityPredicate* visible) {
+  options.Check();
+  RowMeasurement row;
+  std::vector<TreeSeed> seeds;
+  for (const TreeInput& t : trees) seeds.push_back(t.seed);
+  row.segmentation = SegmentTrees(cloud, seeds, options.segmentation);
+  for (size_t i = 0; i < trees.size(); ++i) {
+    const TreeSegment& segment = row.segmentation.trees[i];
+    TreeMeasurement m;
+    if (!trees[i].seed.ground) {
+      m.tree_id = trees[i].seed.id;
+      m.seed = trees[i].seed;
+      m.base = segment.base;
+      m.along = segment.along;
+      m.trunk_diameter_m = trees[i].trunk_diameter_m;
+      m.trunk_diameter_front_m = trees[i].trunk_diameter_front_m;
+      m.trunk_diameter_back_m = trees[i].trunk_diameter_back_m;
+      m.num_points = segment.point_indices.size();
+      m.status = "no_ground";
+    } else {
+      std::vector<Eigen::Vector3d> points;
+      points.reserve(segment.point_indices.size());
+      for (size_t p : segment.point_indices) {
+        points.push_back(cloud.positions[p]);
+      }
+      m = MeasureTree(points, trees[i], *trees[i].seed.ground, segment.along,
+                      options, visible);
+    }
+    m.pole = segment.pole;
+    m.pole_detected = segment.pole_detected;
+    m.num_pole_points = segment.num_pole_points;
+    m.num_small_component_points = segment.num_small_component_points;
+    row.trees.push_back(std::move(m));
+  }
+  return row;
+}
+
+}  // namespace treemorph

@@ -1,0 +1,121 @@
+#pragma once
+
+// The per-tree morphology of a merged row (Sec. "Measuring Tree Morphology"):
+// segmentation (segmentation.h), then for each tree its canopy (the points
+// above the canopy base), the alpha shape of the canopy and its volume at the
+// fixed or automatic radius, the convex hull, the cylinder model, the
+// volume-vs-alpha-radius curve, the canopy widths, the tree height from the
+// alpha shape (tree_height.h) and, with cameras, the observed canopy share
+// and whether the top was seen. The trunk diameter of Eq. (8) is not computed
+// here: it comes with the tree (TreeInput), measured by the trunk fitting.
+//
+// Failures are per tree: a tree without a ground, with too few points or a
+// flat canopy gets a status reason and empty values; the others are measured.
+//
+// Volumes are of the CANOPY (points above the canopy base): the trunk below
+// the crown is not canopy (the synthetic ground truth's canopy volume is the
+// crown's solid, its hull that of the foliage). Height uses the same alpha
+// shape (its top is in the crown).
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "morphology/alpha_shape.h"
+#include "morphology/canopy_volume.h"
+#include "morphology/segmentation.h"
+#include "morphology/tree_height.h"
+
+namespace treemorph {
+
+struct TreeInput {
+  TreeSeed seed;
+  // Canopy base above the local ground; nullopt = DetectCanopyBase.
+  std::optional<double> canopy_base_height_m;
+  // Eq. (8) results carried into the outputs (both sides, and each alone).
+  std::optional<double> trunk_diameter_m;
+  std::optional<double> trunk_diameter_front_m;
+  std::optional<double> trunk_diameter_back_m;
+};
+
+struct MeasureOptions {
+  SegmentationOptions segmentation;
+  CanopyBaseOptions canopy_base;
+  AlphaSelectionOptions alpha;  // fixed_radius_m > 0: fixed (paper: 0.8 m)
+  TreeHeightOptions height;
+  CanopyWidthOptions width;
+  VisibilityOptions visibility;
+  // > 0: one point per voxel of this edge (the first in input order) before
+  // the alpha shape. The subsample lies inside the full cloud's hull, so
+  // volumes can only drop, by at most about (hull area x voxel edge); at
+  // 1 cm on a 1 m^3 crown (area ~5 m^2) that is < 5% and in practice much
+  // less (the extreme points of each boundary voxel stay). 0 = all points.
+  double voxel_subsample_m = 0.0;
+  size_t min_canopy_points = 50;
+  bool compute_curve = true;
+  bool keep_meshes = true;  // alpha/hull meshes in the result (for PLY)
+  void Check() const;       // std::invalid_argument naming the field
+};
+
+struct TreeMeasurement {
+  std::string tree_id;
+  std::string status = "ok";  // "ok" or a short reason
+  // The contract columns (empty when not measured).
+  std::optional<double> trunk_diameter_m;
+  std::optional<double> tree_height_m;
+  std::optional<double> canopy_volume_alpha_m3;
+  std::optional<double> canopy_volume_convex_hull_m3;
+  std::optional<double> canopy_volume_cylinder_m3;
+  std::optional<double> alpha_m;  // alpha RADIUS (CGAL alpha = alpha_m^2)
+  // Extra columns.
+  std::optional<double> canopy_width_along_m;
+  std::optional<double> canopy_width_across_m;
+  std::optional<double> canopy_base_height_m;
+  std::optional<double> observed_canopy_share;
+  std::optional<bool> top_observed;
+  std::optional<double> trunk_diameter_front_m;
+  std::optional<double> trunk_diameter_back_m;
+  std::string alpha_selection;  // "fixed", "automatic", or the failure
+  // Details (JSON).
+  TreeSeed seed;
+  Eigen::Vector3d base = Eigen::Vector3d::Zero();
+  Eigen::Vector3d along = Eigen::Vector3d::UnitX();
+  std::optional<CylinderModel> cylinder;
+  std::optional<AlphaShapeTopology> topology;
+  std::vector<AlphaCurvePoint> curve;
+  std::optional<Pole> pole;
+  bool pole_detected = false;
+  size_t num_points = 0;          // segmented tree
+  size_t num_canopy_points = 0;   // above the canopy base (before subsample)
+  size_t num_alpha_input_points = 0;  // after the subsample
+  size_t num_pole_points = 0;
+  size_t num_small_component_points = 0;
+  double seconds = 0;
+  TriangleMesh alpha_mesh, hull_mesh;
+};
+
+struct RowMeasurement {
+  Segmentation segmentation;
+  std::vector<TreeMeasurement> trees;  // in the input order
+};
+
+// `visible` (optional): a visibility predicate for the observed share and the
+// top check (e.g. FrustumVisibility of the row's cameras); without it both
+// stay empty and no tree is flagged.
+RowMeasurement MeasureTrees(const PointCloud& cloud,
+                            const std::vector<TreeInput>& trees,
+                            const MeasureOptions& options = {},
+                            const VisibilityPredicate* visible = nullptr);
+
+// The per-tree part alone, on the points of one segmented tree.
+TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
+                            const TreeInput& tree, const Plane& ground,
+                            const Eigen::Vector3d& along,
+                            const MeasureOptions& options,
+                            const VisibilityPredicate* visible = nullptr);
+
+// One point per voxel (first in order), as MeasureOptions::voxel_subsample_m.
+std::vector<Eigen::Vector3d> VoxelSubsample(
+    const std::vector<Eigen::Vector3d>& points, double voxel_m);
+
+}  // namespace treemorph

@@ -1,0 +1,507 @@
+#include "morphology/segmentation.h"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <stdexcept>
+#include <unordered_map>
+
+namespace treemorph {
+namespace {
+
+void Require(bool ok, const std::string& field, const std::string& what) {
+  if (!ok) throw std::invalid_argument("SegmentationOptions." + field + " " + what);
+}
+
+// Orthonormal horizontal basis (e1, e2) for `up`.
+void HorizontalBasis(const Eigen::Vector3d& up, Eigen::Vector3d* e1,
+                     Eigen::Vector3d* e2) {
+  Eigen::Vector3d a = std::abs(up.x()) < 0.9 ? Eigen::Vector3d::UnitX()
+                                             : Eigen::Vector3d::UnitY();
+  *e1 = (a - a.dot(up) * up).normalized();
+  *e2 = up.cross(*e1);
+}
+
+Eigen::Vector3d Horizontal(const Eigen::Vector3d& v, const Eigen::Vector3d& up) {
+  return v - v.dot(up) * up;
+}
+
+// Horizontal offset of p from the line (point, axis), taken at p's height.
+Eigen::Vector3d OffsetFromAxis(const Eigen::Vector3d& p,
+                               const Eigen::Vector3d& point,
+                               const Eigen::Vector3d& axis,
+                               const Eigen::Vector3d& up) {
+  const double a_up = axis.dot(up);
+  const double t = std::abs(a_up) > 1e-6 ? (p - point).dot(up) / a_up : 0.0;
+  return Horizontal(p - (point + t * axis), up);
+}
+
+struct Circle2 {
+  Eigen::Vector2d center;
+  double radius;
+};
+
+bool CircleThrough(const Eigen::Vector2d& a, const Eigen::Vector2d& b,
+                   const Eigen::Vector2d& c, Circle2* out) {
+  const Eigen::Vector2d ab = b - a, ac = c - a;
+  const double d = 2.0 * (ab.x() * ac.y() - ab.y() * ac.x());
+  if (std::abs(d) < 1e-12) return false;
+  const double ab2 = ab.squaredNorm(), ac2 = ac.squaredNorm();
+  const Eigen::Vector2d u((ac.y() * ab2 - ab.y() * ac2) / d,
+                          (ab.x() * ac2 - ac.x() * ab2) / d);
+  out->center = a + u;
+  out->radius = u.norm();
+  return true;
+}
+
+// Algebraic (Kasa) least-squares circle.
+bool FitCircle(const std::vector<Eigen::Vector2d>& pts, Circle2* out) {
+  if (pts.size() < 3) return false;
+  Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d atb = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector2d& p : pts) {
+    const Eigen::Vector3d row(p.x(), p.y(), 1.0);
+    ata += row * row.transpose();
+    atb += row * p.squaredNorm();
+  }
+  const Eigen::Vector3d s = ata.ldlt().solve(atb);
+  if (!s.allFinite()) return false;
+  out->center = 0.5 * s.head<2>();
+  const double r2 = s[2] + out->center.squaredNorm();
+  if (r2 <= 0) return false;
+  out->radius = std::sqrt(r2);
+  return true;
+}
+
+struct VoxelKey {
+  int64_t x, y, z;
+  bool operator==(const VoxelKey& o) const {
+    return x == o.x && y == o.y && z == o.z;
+  }
+};
+struct VoxelHash {
+  size_t operator()(const VoxelKey& k) const {
+    return static_cast<size_t>(k.x * 73856093LL ^ k.y * 19349663LL ^
+                               k.z * 83492791LL);
+  }
+};
+
+}  // namespace
+
+void SegmentationOptions::Check() const {
+  Require(ground_band_m >= 0, "ground_band_m", "must be >= 0");
+  Require(end_half_length_m >= 0, "end_half_length_m", "must be >= 0");
+  Require(single_tree_half_length_m > 0, "single_tree_half_length_m",
+          "must be > 0");
+  Require(max_across_half_width_m > 0, "max_across_half_width_m",
+          "must be > 0");
+  Require(pole_search_max_height_m > pole_search_min_height_m,
+          "pole_search_max_height_m", "must be > pole_search_min_height_m");
+  Require(pole_min_distance_m >= 0, "pole_min_distance_m", "must be >= 0");
+  Require(pole_max_distance_m > pole_min_distance_m, "pole_max_distance_m",
+          "must be > pole_min_distance_m");
+  Require(pole_min_radius_m > 0, "pole_min_radius_m", "must be > 0");
+  Require(pole_max_radius_m > pole_min_radius_m, "pole_max_radius_m",
+          "must be > pole_min_radius_m");
+  Require(pole_inlier_m > 0, "pole_inlier_m", "must be > 0");
+  Require(pole_min_inliers >= 3, "pole_min_inliers", "must be >= 3");
+  Require(pole_min_height_coverage >= 0 && pole_min_height_coverage <= 1,
+          "pole_min_height_coverage", "must be in [0, 1]");
+  Require(pole_margin_m >= 0, "pole_margin_m", "must be >= 0");
+  Require(pole_ransac_iterations > 0, "pole_ransac_iterations", "must be > 0");
+  Require(component_voxel_m > 0, "component_voxel_m", "must be > 0");
+  Require(min_component_fraction >= 0 && min_component_fraction <= 1,
+          "min_component_fraction", "must be in [0, 1]");
+}
+
+Eigen::Vector3d TrunkBase(const TreeSeed& tree, const Plane& ground) {
+  const Eigen::Vector3d n = ground.normal.normalized();
+  const double denom = tree.trunk_axis.dot(n);
+  if (std::abs(denom) < 1e-9) return tree.trunk_point;
+  const double t = (ground.point - tree.trunk_point).dot(n) / denom;
+  return tree.trunk_point + t * tree.trunk_axis;
+}
+
+std::optional<Pole> DetectVerticalPole(const std::vector<Eigen::Vector3d>& points,
+                                       const Eigen::Vector3d& up_in,
+                                       const SegmentationOptions& options) {
+  options.Check();
+  if (static_cast<int>(points.size()) < options.pole_min_inliers) {
+    return std::nullopt;
+  }
+  const Eigen::Vector3d up = up_in.normalized();
+  Eigen::Vector3d e1, e2;
+  HorizontalBasis(up, &e1, &e2);
+  std::vector<Eigen::Vector2d> xy(points.size());
+  std::vector<double> h(points.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    xy[i] = Eigen::Vector2d(points[i].dot(e1), points[i].dot(e2));
+    h[i] = points[i].dot(up);
+  }
+  const auto [hmin_it, hmax_it] = std::minmax_element(h.begin(), h.end());
+  const double hmin = *hmin_it, hmax = *hmax_it;
+
+  auto inliers_of = [&](const Circle2& c, std::vector<size_t>* idx) {
+    idx->clear();
+    for (size_t i = 0; i < xy.size(); ++i) {
+      if (std::abs((xy[i] - c.center).norm() - c.radius) < options.pole_inlier_m)
+        idx->push_back(i);
+    }
+  };
+  auto coverage_of = [&](const std::vector<size_t>& idx) {
+    const double bin = 0.05;
+    const int nbins = std::max(1, static_cast<int>(std::ceil((hmax - hmin) / bin)));
+    std::vector<char> occupied(nbins, 0);
+    for (size_t i : idx) {
+      occupied[std::min(nbins - 1, static_cast<int>((h[i] - hmin) / bin))] = 1;
+    }
+    return std::count(occupied.begin(), occupied.end(), 1) /
+           static_cast<double>(nbins);
+  };
+
+  std::mt19937_64 rng(options.seed);
+  std::uniform_int_distribution<size_t> pick(0, points.size() - 1);
+  Circle2 best{};
+  size_t best_count = 0;
+  std::vector<size_t> idx;
+  for (int it = 0; it < options.pole_ransac_iterations; ++it) {
+    const size_t a = pick(rng), b = pick(rng), c = pick(rng);
+    if (a == b || b == c || a == c) continue;
+    Circle2 circle;
+    if (!CircleThrough(xy[a], xy[b], xy[c], &circle)) continue;
+    if (circle.radius < options.pole_min_radius_m ||
+        circle.radius > options.pole_max_radius_m) {
+      continue;
+    }
+    inliers_of(circle, &idx);
+    if (idx.size() > best_count) {
+      best_count = idx.size();
+      best = circle;
+    }
+  }
+  if (static_cast<int>(best_count) < options.pole_min_inliers) return std::nullopt;
+  // Refine: least-squares circle on the inliers, twice.
+  for (int round = 0; round < 2; ++round) {
+    inliers_of(best, &idx);
+    std::vector<Eigen::Vector2d> in;
+    for (size_t i : idx) in.push_back(xy[i]);
+    Circle2 refined;
+    if (!FitCircle(in, &refined)) break;
+    best = refined;
+  }
+  inliers_of(best, &idx);
+  if (static_cast<int>(idx.size()) < options.pole_min_inliers ||
+      best.radius < options.pole_min_radius_m ||
+      best.radius > options.pole_max_radius_m ||
+      coverage_of(idx) < options.pole_min_height_coverage) {
+    return std::nullopt;
+  }
+  double mean_h = 0;
+  for (size_t i : idx) mean_h += h[i];
+  mean_h /= idx.size();
+  Pole pole;
+  pole.point = best.center.x() * e1 + best.center.y() * e2 + mean_h * up;
+  pole.axis = up;
+  pole.radius_m = best.radius;
+  return pole;
+}
+
+std::vector<int> VoxelComponents(const std::vector<Eigen::Vector3d>& points,
+                                 double voxel_m, std::vector<size_t>* sizes) {
+  std::unordered_map<VoxelKey, int, VoxelHash> voxel_index;
+  std::vector<VoxelKey> keys;
+  std::vector<int> point_voxel(points.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    const VoxelKey k{static_cast<int64_t>(std::floor(points[i].x() / voxel_m)),
+                     static_cast<int64_t>(std::floor(points[i].y() / voxel_m)),
+                     static_cast<int64_t>(std::floor(points[i].z() / voxel_m))};
+    auto [it, inserted] = voxel_index.emplace(k, static_cast<int>(keys.size()));
+    if (inserted) keys.push_back(k);
+    point_voxel[i] = it->second;
+  }
+  std::vector<int> voxel_component(keys.size(), -1);
+  int num_components = 0;
+  std::vector<int> stack;
+  for (size_t v = 0; v < keys.size(); ++v) {
+    if (voxel_component[v] >= 0) continue;
+    voxel_component[v] = num_components;
+    stack.push_back(static_cast<int>(v));
+    while (!stack.empty()) {
+      const VoxelKey k = keys[stack.back()];
+      stack.pop_back();
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dz = -1; dz <= 1; ++dz) {
+            auto it = voxel_index.find({k.x + dx, k.y + dy, k.z + dz});
+            if (it == voxel_index.end() || voxel_component[it->second] >= 0)
+              continue;
+            voxel_component[it->second] = num_components;
+            stack.push_back(it->second);
+          }
+    }
+    ++num_components;
+  }
+  std::vector<int> component(points.size());
+  if (sizes) sizes->assign(num_components, 0);
+  for (size_t i = 0; i < points.size(); ++i) {
+    component[i] = voxel_component[point_voxel[i]];
+    if (sizes) (*sizes)[component[i]]++;
+  }
+  return component;
+}
+
+Segmentation SegmentTrees(const PointCloud& cloud,
+                          const std::vector<TreeSeed>& trees,
+                          const SegmentationOptions& options) {
+  options.Check();
+  const size_t n = trees.size();
+  Segmentation seg;
+  seg.labels.assign(cloud.size(), kLabelUnassigned);
+  seg.trees.resize(n);
+  if (n == 0) return seg;
+
+  // Row up: mean ground normal.
+  Eigen::Vector3d up_sum = Eigen::Vector3d::Zero();
+  for (const TreeSeed& t : trees) {
+    if (t.ground) up_sum += t.ground->normal.normalized();
+  }
+  if (up_sum.norm() < 1e-9) {
+    throw std::invalid_argument(
+        "SegmentTrees: no tree has a local ground plane");
+  }
+  const Eigen::Vector3d up = up_sum.normalized();
+  seg.up = up;
+
+  // Ground of each tree (a tree without one borrows the nearest grounded
+  // tree's plane, for ground removal and its base only).
+  std::vector<Plane> ground(n);
+  for (size_t i = 0; i < n; ++i) {
+    seg.trees[i].id = trees[i].id;
+    if (trees[i].ground) {
+      ground[i] = *trees[i].ground;
+      ground[i].normal.normalize();
+      continue;
+    }
+    seg.trees[i].status = "no_ground";
+    double best = std::numeric_limits<double>::infinity();
+    for (size_t j = 0; j < n; ++j) {
+      if (!trees[j].ground) continue;
+      const double d =
+          Horizontal(trees[j].trunk_point - trees[i].trunk_point, up).norm();
+      if (d < best) {
+        best = d;
+        ground[i] = *trees[j].ground;
+        ground[i].normal.normalize();
+      }
+    }
+  }
+  std::vector<Eigen::Vector3d> base(n);
+  for (size_t i = 0; i < n; ++i) {
+    base[i] = TrunkBase(trees[i], ground[i]);
+    seg.trees[i].base = base[i];
+  }
+
+  // Track: order along the principal horizontal direction of the bases.
+  Eigen::Vector3d e1, e2;
+  HorizontalBasis(up, &e1, &e2);
+  Eigen::Vector3d row_dir = e1;
+  if (n >= 2) {
+    Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+    for (const auto& b : base) mean += Eigen::Vector2d(b.dot(e1), b.dot(e2));
+    mean /= n;
+    Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+    for (const auto& b : base) {
+      const Eigen::Vector2d d = Eigen::Vector2d(b.dot(e1), b.dot(e2)) - mean;
+      cov += d * d.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
+    const Eigen::Vector2d v = eig.eigenvectors().col(1);
+    row_dir = (v.x() * e1 + v.y() * e2).normalized();
+    // Deterministic sense: along the world direction e1 when possible.
+    if (row_dir.dot(e1) < -1e-12 ||
+        (std::abs(row_dir.dot(e1)) <= 1e-12 && row_dir.dot(e2) < 0)) {
+      row_dir = -row_dir;
+    }
+  }
+  std::vector<size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return base[a].dot(row_dir) < base[b].dot(row_dir);
+  });
+  seg.track_order = order;
+
+  // Cutting planes (point, normal along the track) before/after each tree.
+  struct Region {
+    Eigen::Vector3d before_point, before_normal, after_point, after_normal;
+    Eigen::Vector3d along, across;
+    double d_before = 0, d_after = 0;
+  };
+  std::vector<Region> region(n);
+  std::vector<Eigen::Vector3d> seg_dir(n > 1 ? n - 1 : 0);
+  for (size_t k = 0; k + 1 < n; ++k) {
+    Eigen::Vector3d d = Horizontal(base[order[k + 1]] - base[order[k]], up);
+    seg_dir[k] = d.norm() > 1e-9 ? d.normalized() : row_dir;
+  }
+  for (size_t k = 0; k < n; ++k) {
+    Region& r = region[order[k]];
+    const Eigen::Vector3d& b = base[order[k]];
+    if (n == 1) {
+      r.along = row_dir;
+      r.d_before = r.d_after = options.end_half_length_m > 0
+                                   ? options.end_half_length_m
+                                   : options.single_tree_half_length_m;
+      r.before_normal = r.after_normal = row_dir;
+      r.before_point = b - r.d_before * row_dir;
+      r.after_point = b + r.d_after * row_dir;
+    } else {
+      if (k + 1 < n) {
+        r.after_normal = seg_dir[k];
+        r.after_point = 0.5 * (b + base[order[k + 1]]);
+        r.d_after = Horizontal(r.after_point - b, up).dot(r.after_normal);
+      }
+      if (k > 0) {
+        r.before_normal = seg_dir[k - 1];
+        r.before_point = 0.5 * (b + base[order[k - 1]]);
+        r.d_before = Horizontal(b - r.before_point, up).dot(r.before_normal);
+      }
+      if (k == 0) {
+        r.d_before = options.end_half_length_m > 0 ? options.end_half_length_m
+                                                   : r.d_after;
+        r.before_normal = r.after_normal;
+        r.before_point = b - r.d_before * r.before_normal;
+      }
+      if (k + 1 == n) {
+        r.d_after = options.end_half_length_m > 0 ? options.end_half_length_m
+                                                  : r.d_before;
+        r.after_normal = r.before_normal;
+        r.after_point = b + r.d_after * r.after_normal;
+      }
+      r.along = (r.before_normal + r.after_normal).normalized();
+    }
+    r.across = up.cross(r.along).normalized();
+    TreeSegment& ts = seg.trees[order[k]];
+    ts.along = r.along;
+    ts.half_length_before_m = r.d_before;
+    ts.half_length_after_m = r.d_after;
+  }
+
+  // Assign every point.
+  const double kSqrt2 = std::sqrt(2.0);
+  for (size_t p = 0; p < cloud.size(); ++p) {
+    const Eigen::Vector3d& x = cloud.positions[p];
+    size_t nearest = 0;
+    double nearest_d = std::numeric_limits<double>::infinity();
+    for (size_t i = 0; i < n; ++i) {
+      const double d = Horizontal(x - base[i], up).squaredNorm();
+      if (d < nearest_d) {
+        nearest_d = d;
+        nearest = i;
+      }
+    }
+    if (ground[nearest].SignedDistance(x) < options.ground_band_m) {
+      seg.labels[p] = kLabelGround;
+      ++seg.num_ground_points;
+      continue;
+    }
+    int owner = -1;
+    for (size_t i = 0; i < n && owner < 0; ++i) {
+      const Region& r = region[i];
+      if ((x - r.before_point).dot(r.before_normal) < 0) continue;
+      if ((x - r.after_point).dot(r.after_normal) >= 0) continue;
+      if (std::abs((x - base[i]).dot(r.across)) > options.max_across_half_width_m)
+        continue;
+      owner = static_cast<int>(i);
+    }
+    if (owner < 0 && options.use_half_cylinders) {
+      double best = std::numeric_limits<double>::infinity();
+      for (size_t i = 0; i < n; ++i) {
+        const Region& r = region[i];
+        const Eigen::Vector3d off = Horizontal(x - base[i], up);
+        const double d_s = off.dot(r.along) < 0 ? r.d_before : r.d_after;
+        const double dist = off.norm();
+        if (dist <= kSqrt2 * d_s && dist < best) {
+          best = dist;
+          owner = static_cast<int>(i);
+        }
+      }
+    }
+    seg.labels[p] = owner >= 0 ? owner : kLabelUnassigned;
+  }
+
+  // Per tree: pole, then small components.
+  std::vector<std::vector<size_t>> members(n);
+  for (size_t p = 0; p < cloud.size(); ++p) {
+    if (seg.labels[p] >= 0) members[seg.labels[p]].push_back(p);
+  }
+  for (size_t i = 0; i < n; ++i) {
+    TreeSegment& ts = seg.trees[i];
+    std::vector<size_t>& idx = members[i];
+    if (options.remove_pole) {
+      std::optional<Pole> pole = trees[i].pole;
+      if (!pole && options.detect_pole) {
+        const double r_in =
+            std::max(options.pole_min_distance_m,
+                     trees[i].trunk_radius_m ? *trees[i].trunk_radius_m + 0.03 : 0.0);
+        std::vector<Eigen::Vector3d> band;
+        for (size_t p : idx) {
+          const Eigen::Vector3d& x = cloud.positions[p];
+          const double h = ground[i].SignedDistance(x);
+          if (h < options.pole_search_min_height_m ||
+              h > options.pole_search_max_height_m)
+            continue;
+          const double r = OffsetFromAxis(x, trees[i].trunk_point,
+                                          trees[i].trunk_axis, up)
+                               .norm();
+          if (r >= r_in && r <= options.pole_max_distance_m) band.push_back(x);
+        }
+        pole = DetectVerticalPole(band, up, options);
+        ts.pole_detected = pole.has_value();
+      }
+      if (pole) {
+        const Eigen::Vector3d axis = pole->axis.normalized();
+        const double limit = pole->radius_m + options.pole_margin_m;
+        std::vector<size_t> kept;
+        for (size_t p : idx) {
+          const Eigen::Vector3d d = cloud.positions[p] - pole->point;
+          if ((d - d.dot(axis) * axis).norm() <= limit) {
+            seg.labels[p] = kLabelPole;
+            ++ts.num_pole_points;
+          } else {
+            kept.push_back(p);
+          }
+        }
+        idx.swap(kept);
+        ts.pole = pole;
+      }
+    }
+    if (options.remove_small_components && !idx.empty()) {
+      std::vector<Eigen::Vector3d> pts;
+      pts.reserve(idx.size());
+      for (size_t p : idx) pts.push_back(cloud.positions[p]);
+      std::vector<size_t> sizes;
+      const std::vector<int> comp =
+          VoxelComponents(pts, options.component_voxel_m, &sizes);
+      const size_t largest = *std::max_element(sizes.begin(), sizes.end());
+      const double min_size = options.min_component_fraction * largest;
+      std::vector<size_t> kept;
+      for (size_t j = 0; j < idx.size(); ++j) {
+        if (sizes[comp[j]] >= min_size) {
+          kept.push_back(idx[j]);
+        } else {
+          seg.labels[idx[j]] = kLabelSmallComponent;
+          ++ts.num_small_component_points;
+        }
+      }
+      for (size_t s : sizes) ts.num_components_removed += s < min_size;
+      idx.swap(kept);
+    }
+    ts.point_indices = idx;
+    if (ts.status == "ok" && idx.empty()) ts.status = "no_points";
+  }
+  return seg;
+}
+
+}  // namespace treemorph

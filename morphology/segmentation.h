@@ -1,0 +1,168 @@
+#pragma once
+
+// Per-tree segmentation of the merged two-sided model (Sec. "Canopy Volume"
+// and "Tree Height"): local grounds removed, the row track from the trunks,
+// cutting planes perpendicular to the track, each tree = union of its cuboid
+// and two half-cylinders of radius R_s = sqrt(2) d_s, the trellis pole near
+// the trunk segmented out, small isolated components removed.
+//
+// Frame: everything in the merged world frame, metres. "Up" is each tree's
+// local ground normal; the track and the top view use the mean of the trees'
+// ground normals ("row up"); horizontal = perpendicular to row up.
+//
+// Geometry of one tree s (top view, trunk base b_s = trunk axis meets the
+// local ground plane):
+//  * Track: the polyline through the trunk bases, ordered along the row's
+//    principal horizontal direction. The cutting plane between neighbours
+//    s and s+1 is vertical, perpendicular to the segment b_s -> b_{s+1}, and
+//    passes through its midpoint. End trees get a mirrored plane at the same
+//    distance beyond their trunk (or at `end_half_length_m` when > 0; a row
+//    of one tree uses `single_tree_half_length_m`).
+//  * Cuboid: between the tree's two cutting planes, within
+//    `max_across_half_width_m` of the track line through b_s (horizontal
+//    distance across the row), from the ground band up.
+//  * Half-cylinders: on each side of the trunk (towards each cutting plane)
+//    the half-disc centred at b_s of radius R_s = sqrt(2) d_s, where d_s is
+//    the horizontal distance from b_s to that side's cutting plane; it
+//    passes through the cuboid's corners (+-d_s, +-d_s) and reaches past the
+//    cutting plane by (sqrt(2) - 1) d_s near the track.
+//  * Overlaps, decided deterministically: a point inside a tree's cuboid
+//    belongs to that tree (cuboids are disjoint); a point in no cuboid but in
+//    one or more half-cylinders belongs to the tree with the nearest trunk
+//    (horizontal distance; ties to the lower index). So the half-cylinders
+//    keep the crown that overhangs across the row beyond the cuboid's width
+//    and beyond the row's ends.
+//  * Ground: a point whose signed distance to the local ground plane of the
+//    nearest trunk is below `ground_band_m` is ground (removed).
+//  * Pole: either given (a vertical line near the trunk) or detected by
+//    RANSAC of a vertical circle (3-point circle in the horizontal plane)
+//    on the points of the tree at heights [pole_search_min_height_m,
+//    pole_search_max_height_m] in the annulus [pole_min_distance_m,
+//    pole_max_distance_m] around the trunk axis, refined by an algebraic
+//    least-squares circle fit; accepted when the inliers cover
+//    `pole_min_height_coverage` of the height band. All the tree's points
+//    within (radius + pole_margin_m) of the pole axis are removed, at every
+//    height (the pole goes up through the crown).
+//  * Small isolated components: the tree's remaining points are voxelised
+//    (`component_voxel_m`); voxels are 26-connected; components with fewer
+//    than `min_component_fraction` of the largest component's points are
+//    removed.
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "colmap_ext/geometry.h"
+
+namespace treemorph {
+
+// A merged point cloud: positions, optional colours and per-point side
+// (0 = front, 1 = back, -1 = unknown); colours/sides empty when unknown.
+struct PointCloud {
+  std::vector<Eigen::Vector3d> positions;
+  std::vector<std::array<uint8_t, 3>> colors;
+  std::vector<int8_t> sides;
+  size_t size() const { return positions.size(); }
+};
+
+// A vertical pole (trellis post) near a trunk: axis through `point` along
+// `axis` (unit), radius in metres.
+struct Pole {
+  Eigen::Vector3d point = Eigen::Vector3d::Zero();
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+  double radius_m = 0.0;
+};
+
+// What the merge stage knows about one tree.
+struct TreeSeed {
+  std::string id;
+  Eigen::Vector3d trunk_point = Eigen::Vector3d::Zero();  // on the axis
+  Eigen::Vector3d trunk_axis = Eigen::Vector3d::UnitZ();  // unit, up
+  std::optional<double> trunk_radius_m;
+  std::optional<Plane> ground;  // local ground; nullopt = unknown
+  std::optional<Pole> pole;     // given pole; nullopt = detect
+};
+
+// Trunk base: the trunk axis meets `ground` (or the axis point itself when
+// the axis is parallel to the plane).
+Eigen::Vector3d TrunkBase(const TreeSeed& tree, const Plane& ground);
+
+struct SegmentationOptions {
+  double ground_band_m = 0.05;
+  double end_half_length_m = 0.0;  // 0 = mirrored half-spacing
+  double single_tree_half_length_m = 1.5;
+  double max_across_half_width_m = 2.5;
+  bool use_half_cylinders = true;
+  // Pole.
+  bool remove_pole = true;
+  bool detect_pole = true;  // when the seed gives no pole
+  double pole_search_min_height_m = 0.1;
+  double pole_search_max_height_m = 0.6;
+  double pole_min_distance_m = 0.08;  // from the trunk axis (> trunk radius)
+  double pole_max_distance_m = 0.6;
+  double pole_min_radius_m = 0.01;
+  double pole_max_radius_m = 0.10;
+  double pole_inlier_m = 0.01;
+  int pole_min_inliers = 30;
+  double pole_min_height_coverage = 0.6;
+  double pole_margin_m = 0.03;
+  int pole_ransac_iterations = 500;
+  uint64_t seed = 1;
+  // Components.
+  bool remove_small_components = true;
+  double component_voxel_m = 0.05;
+  double min_component_fraction = 0.05;
+  void Check() const;  // std::invalid_argument naming the field
+};
+
+// Per-point labels of the segmentation.
+inline constexpr int kLabelUnassigned = -1;  // outside every tree region
+inline constexpr int kLabelGround = -2;
+inline constexpr int kLabelPole = -3;
+inline constexpr int kLabelSmallComponent = -4;
+
+struct TreeSegment {
+  std::string id;
+  std::vector<size_t> point_indices;  // into the cloud, ascending
+  std::string status = "ok";          // "ok", "no_ground", "no_points"
+  Eigen::Vector3d base = Eigen::Vector3d::Zero();  // trunk base
+  Eigen::Vector3d along = Eigen::Vector3d::UnitX();  // track direction
+  double half_length_before_m = 0;  // d_s towards the previous tree
+  double half_length_after_m = 0;   // d_s towards the next tree
+  std::optional<Pole> pole;         // removed pole (given or detected)
+  bool pole_detected = false;
+  size_t num_pole_points = 0;
+  size_t num_small_component_points = 0;
+  int num_components_removed = 0;
+};
+
+struct Segmentation {
+  std::vector<TreeSegment> trees;  // in the input order
+  std::vector<int> labels;         // per point: tree index or kLabel*
+  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();  // row up
+  std::vector<size_t> track_order;  // tree indices along the track
+  size_t num_ground_points = 0;
+};
+
+// Requires at least one tree with a ground plane (std::invalid_argument
+// otherwise, as for bad options). Trees without a ground get status
+// "no_ground" and no points; their trunks still shape the track.
+Segmentation SegmentTrees(const PointCloud& cloud,
+                          const std::vector<TreeSeed>& trees,
+                          const SegmentationOptions& options = {});
+
+// Pole detection alone (exposed for tests): RANSAC of a vertical circle on
+// `points` (already restricted to the search band and annulus).
+std::optional<Pole> DetectVerticalPole(const std::vector<Eigen::Vector3d>& points,
+                                       const Eigen::Vector3d& up,
+                                       const SegmentationOptions& options);
+
+// Voxel connectivity (exposed for tests): component id per point, and the
+// number of points per component.
+std::vector<int> VoxelComponents(const std::vector<Eigen::Vector3d>& points,
+                                 double voxel_m, std::vector<size_t>* sizes);
+
+}  // namespace treemorph

@@ -1,0 +1,255 @@
+#include "morphology/segmentation.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+namespace treemorph {
+namespace {
+
+constexpr int kPoleTruth = 100;
+constexpr int kGroundTruth = 101;
+constexpr int kClutterTruth = 102;
+
+// A row of four trees 1 m apart on a sloped ground (z = 0.06 x + 0.03 y),
+// each with a trunk (radius 3 cm, to 0.7 m) and a crown of three random
+// ellipsoidal blobs that overlap the neighbours' crowns across the midway
+// planes; a trellis pole (radius 4 cm) 0.25 m beside tree 1's trunk; a small
+// floating cluster of clutter. Truth label per point.
+struct Scene {
+  PointCloud cloud;
+  std::vector<int> truth;
+  std::vector<TreeSeed> trees;
+  Eigen::Vector3d pole_point;
+  double pole_radius = 0.04;
+};
+
+double GroundZ(double x, double y) { return 0.06 * x + 0.03 * y; }
+
+Scene MakeScene(uint64_t seed) {
+  Scene s;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.005);
+  const Eigen::Vector3d normal = Eigen::Vector3d(-0.06, -0.03, 1).normalized();
+  auto add = [&](const Eigen::Vector3d& p, int label) {
+    s.cloud.positions.push_back(p);
+    s.cloud.colors.push_back({static_cast<uint8_t>(label * 40), 100, 50});
+    s.truth.push_back(label);
+  };
+  for (int t = 0; t < 4; ++t) {
+    const double x0 = t * 1.0, y0 = 0.05 * (t % 2);
+    const Eigen::Vector3d base(x0, y0, GroundZ(x0, y0));
+    TreeSeed seed;
+    seed.id = "T-0" + std::to_string(t + 1);
+    seed.trunk_axis = Eigen::Vector3d(0.02, 0.0, 1).normalized();
+    seed.trunk_point = base + 0.3 * seed.trunk_axis;
+    seed.trunk_radius_m = 0.03;
+    Plane g;
+    g.point = base;
+    g.normal = normal;
+    seed.ground = g;
+    s.trees.push_back(seed);
+    // Trunk surface.
+    for (int i = 0; i < 800; ++i) {
+      const double a = 2 * M_PI * u(rng), h = 0.7 * u(rng);
+      const Eigen::Vector3d axis_point = base + h * seed.trunk_axis;
+      add(axis_point + 0.03 * Eigen::Vector3d(std::cos(a), std::sin(a), 0), t);
+    }
+    // Crown blobs: solid samples.
+    for (int b = 0; b < 3; ++b) {
+      const Eigen::Vector3d c = base + Eigen::Vector3d(0.3 * (u(rng) - 0.5),
+                                                       0.3 * (u(rng) - 0.5),
+                                                       1.1 + 0.4 * u(rng));
+      const Eigen::Vector3d axes(0.35 + 0.12 * u(rng), 0.35 + 0.2 * u(rng),
+                                 0.3 + 0.15 * u(rng));
+      int made = 0;
+      while (made < 2000) {
+        const Eigen::Vector3d q(2 * u(rng) - 1, 2 * u(rng) - 1, 2 * u(rng) - 1);
+        if (q.norm() > 1) continue;
+        add(c + q.cwiseProduct(axes), t);
+        ++made;
+      }
+    }
+  }
+  // Pole beside tree 1 (index 1), from the ground up to 2.2 m.
+  const Eigen::Vector3d pole_foot(1.25, 0.15, GroundZ(1.25, 0.15));
+  s.pole_point = pole_foot;
+  for (int i = 0; i < 1500; ++i) {
+    const double a = 2 * M_PI * u(rng), h = 2.2 * u(rng);
+    add(pole_foot + Eigen::Vector3d(s.pole_radius * std::cos(a),
+                                    s.pole_radius * std::sin(a), h),
+        kPoleTruth);
+  }
+  // Ground (1 cm noise below a 5 cm removal band).
+  for (int i = 0; i < 8000; ++i) {
+    const double x = -0.8 + 4.6 * u(rng), y = -1.0 + 2.0 * u(rng);
+    add(Eigen::Vector3d(x, y, GroundZ(x, y) + 0.01 * (2 * u(rng) - 1)),
+        kGroundTruth);
+  }
+  // Floating clutter, 0.5 m off tree 2's crown (a small isolated component).
+  for (int i = 0; i < 40; ++i) {
+    add(Eigen::Vector3d(2.0, 1.2, 1.0) +
+            Eigen::Vector3d(noise(rng), noise(rng), noise(rng)),
+        kClutterTruth);
+  }
+  return s;
+}
+
+TEST(SegmentationTest, OverlappingCrownsPoleAndClutter) {
+  const Scene s = MakeScene(42);
+  const Segmentation seg = SegmentTrees(s.cloud, s.trees);
+  ASSERT_EQ(seg.trees.size(), 4u);
+  ASSERT_EQ(seg.labels.size(), s.cloud.size());
+  size_t tree_points = 0, right = 0, pole_points = 0, pole_removed = 0,
+         ground_points = 0, ground_removed = 0, clutter_kept = 0;
+  size_t trunk_as_pole = 0;
+  for (size_t i = 0; i < s.cloud.size(); ++i) {
+    const int t = s.truth[i], l = seg.labels[i];
+    if (t >= 0 && t < 4) {
+      ++tree_points;
+      right += l == t;
+      trunk_as_pole += l == kLabelPole && s.cloud.positions[i].z() < 0.7;
+    } else if (t == kPoleTruth) {
+      // Pole points above the ground band.
+      if (s.cloud.positions[i].z() - GroundZ(s.cloud.positions[i].x(),
+                                              s.cloud.positions[i].y()) > 0.06) {
+        ++pole_points;
+        pole_removed += l == kLabelPole;
+      }
+    } else if (t == kGroundTruth) {
+      ++ground_points;
+      ground_removed += l == kLabelGround;
+    } else if (t == kClutterTruth) {
+      clutter_kept += l >= 0;
+    }
+  }
+  const double right_share = static_cast<double>(right) / tree_points;
+  std::printf("right tree: %.4f, pole removed %zu / %zu\n", right_share,
+              pole_removed, pole_points);
+  EXPECT_GT(right_share, 0.95);
+  EXPECT_EQ(ground_removed, ground_points);
+  EXPECT_GT(pole_removed, 0.98 * pole_points);
+  EXPECT_EQ(trunk_as_pole, 0u);
+  EXPECT_EQ(clutter_kept, 0u);
+  // The pole was detected near the truth, at tree 1 only.
+  ASSERT_TRUE(seg.trees[1].pole.has_value());
+  EXPECT_TRUE(seg.trees[1].pole_detected);
+  const Eigen::Vector3d d = seg.trees[1].pole->point - s.pole_point;
+  EXPECT_LT(std::hypot(d.x(), d.y()), 0.01);
+  EXPECT_NEAR(seg.trees[1].pole->radius_m, s.pole_radius, 0.005);
+  EXPECT_FALSE(seg.trees[0].pole.has_value());
+  EXPECT_FALSE(seg.trees[2].pole.has_value());
+  EXPECT_FALSE(seg.trees[3].pole.has_value());
+  // Track order and half-spacings.
+  EXPECT_EQ(seg.track_order, (std::vector<size_t>{0, 1, 2, 3}));
+  EXPECT_NEAR(seg.trees[1].half_length_before_m, 0.5, 0.01);
+  EXPECT_NEAR(seg.trees[0].half_length_before_m,
+              seg.trees[0].half_length_after_m, 1e-12);
+  for (const TreeSegment& t : seg.trees) EXPECT_EQ(t.status, "ok");
+}
+
+TEST(SegmentationTest, GivenPoleIsRemovedWithoutDetection) {
+  const Scene s = MakeScene(43);
+  std::vector<TreeSeed> trees = s.trees;
+  Pole pole;
+  pole.point = s.pole_point;
+  pole.radius_m = s.pole_radius;
+  trees[1].pole = pole;
+  SegmentationOptions options;
+  options.detect_pole = false;
+  const Segmentation seg = SegmentTrees(s.cloud, trees, options);
+  EXPECT_FALSE(seg.trees[1].pole_detected);
+  size_t left = 0;
+  for (size_t i = 0; i < s.cloud.size(); ++i) {
+    left += s.truth[i] == kPoleTruth && seg.labels[i] >= 0;
+  }
+  EXPECT_EQ(left, 0u);
+}
+
+// Top view geometry: cuboid of limited width and the two half-cylinders of
+// radius sqrt(2) d_s around each trunk; the end trees' mirrored planes.
+TEST(SegmentationTest, CuboidAndHalfCylinders) {
+  std::vector<TreeSeed> trees(2);
+  for (int t = 0; t < 2; ++t) {
+    trees[t].id = "T-" + std::to_string(t);
+    trees[t].trunk_point = Eigen::Vector3d(2.0 * t, 0, 0.3);
+    trees[t].ground = Plane{};
+  }
+  // d_s = 1 for both trees (spacing 2, mirrored ends).
+  PointCloud cloud;
+  const std::vector<Eigen::Vector3d> probes = {
+      {0.9, 0.0, 1.0},    // cuboid of tree 0
+      {1.1, 0.0, 1.0},    // cuboid of tree 1
+      {0.0, 1.3, 1.0},    // outside the 0.5 m cuboid width, in the cylinder
+      {0.0, 1.5, 1.0},    // outside R_s = 1.414
+      {-1.2, 0.0, 1.0},   // beyond the mirrored end plane, in the cylinder
+      {-1.5, 0.0, 1.0},   // beyond the cylinder
+      {0.98, 0.95, 1.0},  // outside the cuboid width; cylinders of both
+                          // trees: the nearer trunk (tree 0) wins
+      {0.0, 0.0, 0.02},   // ground band
+  };
+  cloud.positions = probes;
+  SegmentationOptions options;
+  options.max_across_half_width_m = 0.5;
+  options.remove_pole = false;
+  options.remove_small_components = false;
+  const Segmentation seg = SegmentTrees(cloud, trees, options);
+  EXPECT_EQ(seg.labels, (std::vector<int>{0, 1, 0, kLabelUnassigned, 0,
+                                          kLabelUnassigned, 0, kLabelGround}));
+  options.use_half_cylinders = false;
+  const Segmentation no_cyl = SegmentTrees(cloud, trees, options);
+  EXPECT_EQ(no_cyl.labels[2], kLabelUnassigned);
+  EXPECT_EQ(no_cyl.labels[4], kLabelUnassigned);
+  // An explicit end half-length replaces the mirrored one.
+  options.use_half_cylinders = true;
+  options.end_half_length_m = 1.6;
+  const Segmentation ends = SegmentTrees(cloud, trees, options);
+  EXPECT_EQ(ends.labels[5], 0);
+}
+
+TEST(SegmentationTest, TreeWithoutGroundIsReportedOthersSegmented) {
+  Scene s = MakeScene(44);
+  s.trees[2].ground.reset();
+  const Segmentation seg = SegmentTrees(s.cloud, s.trees);
+  EXPECT_EQ(seg.trees[2].status, "no_ground");
+  EXPECT_EQ(seg.trees[0].status, "ok");
+  EXPECT_GT(seg.trees[3].point_indices.size(), 5000u);
+  for (auto& t : s.trees) t.ground.reset();
+  EXPECT_THROW(SegmentTrees(s.cloud, s.trees), std::invalid_argument);
+}
+
+TEST(SegmentationTest, VoxelComponentsAndPoleDetectionAlone) {
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 10; ++i) points.emplace_back(0.04 * i, 0, 0);
+  for (int i = 0; i < 5; ++i) points.emplace_back(5 + 0.04 * i, 0, 0);
+  std::vector<size_t> sizes;
+  const std::vector<int> comp = VoxelComponents(points, 0.05, &sizes);
+  ASSERT_EQ(sizes.size(), 2u);
+  EXPECT_EQ(sizes[comp[0]], 10u);
+  EXPECT_EQ(sizes[comp[12]], 5u);
+  // A blob without a vertical circle: no pole.
+  std::mt19937_64 rng(1);
+  std::normal_distribution<double> g(0, 0.1);
+  std::vector<Eigen::Vector3d> blob;
+  for (int i = 0; i < 400; ++i) blob.emplace_back(g(rng), g(rng), 0.3 + g(rng));
+  EXPECT_FALSE(DetectVerticalPole(blob, {0, 0, 1}, SegmentationOptions{}));
+}
+
+TEST(SegmentationTest, OptionsAreChecked) {
+  SegmentationOptions o;
+  o.pole_max_radius_m = 0.001;
+  try {
+    o.Check();
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("pole_max_radius_m"), std::string::npos);
+  }
+  o = SegmentationOptions{};
+  o.component_voxel_m = 0;
+  EXPECT_THROW(o.Check(), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace treemorph

@@ -1,0 +1,167 @@
+#include "morphology/tree_height.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "morphology/measure_trees.h"
+
+namespace treemorph {
+namespace {
+
+// Ground tilted 5 degrees about the row direction.
+Plane TiltedGround(const Eigen::Vector3d& point) {
+  Plane g;
+  g.point = point;
+  g.normal = Eigen::AngleAxisd(5.0 * M_PI / 180.0, Eigen::Vector3d::UnitX()) *
+             Eigen::Vector3d::UnitZ();
+  return g;
+}
+
+TEST(TreeHeightTest, MaximumOverATiltedGround) {
+  const Plane ground = TiltedGround({1, 2, 0.3});
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const Eigen::Vector3d n = ground.normal;
+  const Eigen::Vector3d e1 = Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d e2 = n.cross(e1);
+  std::vector<Eigen::Vector3d> points;
+  // Points at heights in [0.5, 2.0) above the plane, and one at exactly 2.3.
+  for (int i = 0; i < 5000; ++i) {
+    const double h = 0.5 + 0.75 * (u(rng) + 1);
+    points.push_back(ground.point + u(rng) * e1 + u(rng) * e2 + std::min(h, 1.9999) * n);
+  }
+  const Eigen::Vector3d top = ground.point + 0.3 * e1 - 0.2 * e2 + 2.3 * n;
+  points.push_back(top);
+  const auto h = MeasureTreeHeight(points, ground);
+  ASSERT_TRUE(h);
+  EXPECT_NEAR(h->height_m, 2.3, 1e-12);
+  EXPECT_NEAR((h->top_point - top).norm(), 0.0, 1e-12);
+  // Measured along world z instead, the height would differ by the tilt.
+  EXPECT_GT(std::abs((top - ground.point).z() - 2.3), 0.01);
+  // The robust percentile ignores the single stray top point.
+  TreeHeightOptions robust;
+  robust.top_percentile = 99.9;
+  const auto hr = MeasureTreeHeight(points, ground, robust);
+  EXPECT_LT(hr->height_m, 2.0);
+  EXPECT_GT(hr->height_m, 1.99);
+  EXPECT_FALSE(MeasureTreeHeight({}, ground));
+  robust.top_percentile = 0;
+  EXPECT_THROW(robust.Check(), std::invalid_argument);
+}
+
+// A whole tree through MeasureTree: a crown sampled as a Fibonacci sphere
+// (radius 0.5, centre 1.6 m above a 5-degree ground along its normal) with a
+// solid inside, a trunk below: the height is the crown top, exact to the
+// sampling (the lattice's top point is at R (1 - 1/N) from the centre).
+TEST(TreeHeightTest, TreeOnATiltedGroundThroughTheAlphaShape) {
+  const Plane ground = TiltedGround({0, 0, 0});
+  const Eigen::Vector3d n = ground.normal;
+  const Eigen::Vector3d e1 = Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d e2 = n.cross(e1);
+  const Eigen::Vector3d center = 1.6 * n;
+  const double radius = 0.5;
+  const int num = 4000;
+  std::vector<Eigen::Vector3d> points;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  double top_height = 0;
+  for (int i = 0; i < num; ++i) {
+    const double z = 1.0 - (i + 0.5) * 2.0 / num;
+    const double r = std::sqrt(1.0 - z * z);
+    const Eigen::Vector3d p =
+        center + radius * (r * std::cos(golden * i) * e1 +
+                           r * std::sin(golden * i) * e2 + z * n);
+    top_height = std::max(top_height, ground.SignedDistance(p));
+    points.push_back(p);
+  }
+  std::mt19937_64 rng(2);
+  std::uniform_real_distribution<double> u(-1, 1);
+  while (points.size() < num + 1500) {
+    const Eigen::Vector3d q(u(rng), u(rng), u(rng));
+    if (q.norm() < 0.9) points.push_back(center + radius * q);
+  }
+  for (int i = 0; i < 400; ++i) {  // trunk, radius 3 cm, to 1.0 m
+    const double a = M_PI * (u(rng) + 1);
+    points.push_back(0.03 * (std::cos(a) * e1 + std::sin(a) * e2) +
+                     0.5 * (u(rng) + 1) * 1.0 * n);
+  }
+  TreeInput tree;
+  tree.seed.id = "T-01";
+  tree.seed.trunk_point = 0.3 * n;
+  tree.seed.trunk_axis = n;
+  tree.seed.ground = ground;
+  MeasureOptions options;
+  options.alpha.fixed_radius_m = 0.15;
+  const TreeMeasurement m = MeasureTree(points, tree, ground, e1, options);
+  ASSERT_EQ(m.status, "ok");
+  ASSERT_TRUE(m.tree_height_m);
+  EXPECT_NEAR(*m.tree_height_m, top_height, 1e-9);
+  EXPECT_NEAR(*m.tree_height_m, 1.6 + radius, radius / num + 1e-9);
+  // Canopy base found above the trunk: the crown starts 1.1 m up.
+  ASSERT_TRUE(m.canopy_base_height_m);
+  EXPECT_GT(*m.canopy_base_height_m, 1.0);
+  EXPECT_LT(*m.canopy_base_height_m, 1.2);
+  // The crown volume: the ball (minus the hull deficit and the cap below the
+  // canopy base cut, 1 - 2 %).
+  const double ball = 4.0 / 3.0 * M_PI * std::pow(radius, 3);
+  EXPECT_NEAR(*m.canopy_volume_alpha_m3, ball, 0.03 * ball);
+  EXPECT_NEAR(*m.canopy_volume_convex_hull_m3, ball, 0.03 * ball);
+  EXPECT_GT(*m.canopy_volume_cylinder_m3, 1.4 * ball);
+}
+
+// A camera 4 m away looking horizontally at a ball of radius 0.5 (wide
+// field of view): it faces the cap with cos(theta) > R / D, a share
+// (1 - R / D) / 2 of the sphere's area.
+TEST(TreeHeightTest, ObservedShareAndTopVisibility) {
+  std::vector<Eigen::Vector3d> sphere;
+  const int num = 6000;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  const Eigen::Vector3d center(0, 0, 1.5);
+  for (int i = 0; i < num; ++i) {
+    const double z = 1.0 - (i + 0.5) * 2.0 / num;
+    const double r = std::sqrt(1.0 - z * z);
+    sphere.push_back(center + 0.5 * Eigen::Vector3d(r * std::cos(golden * i),
+                                                    r * std::sin(golden * i), z));
+  }
+  const AlphaShape shape(sphere);
+  const TriangleMesh hull = shape.ConvexHullMesh();
+  // Camera at y = -4 looking along +y: x right, y down (= -z world), z fwd.
+  ViewCamera cam;
+  Eigen::Matrix3d world_from_cam;
+  world_from_cam.col(0) = Eigen::Vector3d::UnitX();
+  world_from_cam.col(1) = -Eigen::Vector3d::UnitZ();
+  world_from_cam.col(2) = Eigen::Vector3d::UnitY();
+  const Eigen::Vector3d cam_center(0, -4, 1.5);
+  cam.cam_from_world = Rigid3d(world_from_cam.transpose(),
+                               Eigen::Vector3d(-world_from_cam.transpose() * cam_center));
+  cam.fx = cam.fy = 300;
+  cam.cx = 319.5;
+  cam.cy = 239.5;
+  cam.width = 640;
+  cam.height = 480;
+  VisibilityOptions options;
+  options.sample_spacing_m = 0.02;
+  const VisibilityPredicate visible = FrustumVisibility({cam}, options);
+  const double share = ObservedSurfaceShare(hull, visible, options);
+  EXPECT_NEAR(share, (1 - 0.5 / 4.0) / 2, 0.01);
+  const Eigen::Vector3d top = center + Eigen::Vector3d(0, 0, 0.5);
+  EXPECT_TRUE(TopObserved(top, Eigen::Vector3d::UnitZ(), visible, options));
+  // A camera close under the crown whose image ends below the top.
+  ViewCamera low = cam;
+  const Eigen::Vector3d low_center(0, -1.0, 0.8);
+  low.cam_from_world = Rigid3d(world_from_cam.transpose(),
+                               Eigen::Vector3d(-world_from_cam.transpose() * low_center));
+  low.fy = low.fx = 600;
+  const VisibilityPredicate low_visible = FrustumVisibility({low}, options);
+  EXPECT_FALSE(TopObserved(top, Eigen::Vector3d::UnitZ(), low_visible, options));
+  // Flags rule.
+  EXPECT_TRUE(TopObservedFromBorderFlags({1.0, 2.0, 2.01}, {true, false, false}));
+  EXPECT_FALSE(TopObservedFromBorderFlags({1.0, 2.0, 2.01}, {false, true, false}));
+  VisibilityOptions bad;
+  bad.max_depth_m = 0.01;
+  EXPECT_THROW(bad.Check(), std::invalid_argument);
+}
+
+}  // namespace
+}  // namespace treemorph

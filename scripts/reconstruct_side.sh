@@ -1,0 +1,139 @@
+#!/usr/bin/env bash
+# Single-side metric reconstruction (paper Sec. "Single-Side Reconstruction"):
+# stock COLMAP 3.8 SfM with vocabulary-tree loop closure, then treemorph's
+# depth-aware bundle adjustment (Eq. (2)).
+#
+#   scripts/reconstruct_side.sh ROW SIDE WORKSPACE
+#
+# Leaves WORKSPACE/SIDE/database.db, WORKSPACE/SIDE/sparse/0 (stock SfM, the
+# largest model when the mapper splits) and WORKSPACE/SIDE/metric/ (metres,
+# after depth-aware BA), plus a log per stage in WORKSPACE/SIDE/logs/.
+# Environment: TREEMORPH (binary, default build/treemorph), COLMAP (binary),
+# NUM_THREADS, SIFT_MAX_FEATURES, SEQ_OVERLAP, VOCAB_WORDS, DEPTH_BA_ARGS.
+set -euo pipefail
+
+if [ $# -ne 3 ]; then
+  echo "usage: $0 ROW SIDE WORKSPACE" >&2
+  exit 2
+fi
+ROW=$(realpath "$1")
+SIDE=$2
+WS=$(realpath -m "$3")
+HERE=$(cd "$(dirname "$0")/.." && pwd)
+TREEMORPH=${TREEMORPH:-$HERE/build/treemorph}
+COLMAP=${COLMAP:-colmap}
+NUM_THREADS=${NUM_THREADS:-$(nproc)}
+SIFT_MAX_FEATURES=${SIFT_MAX_FEATURES:-4096}
+SEQ_OVERLAP=${SEQ_OVERLAP:-10}
+VOCAB_WORDS=${VOCAB_WORDS:-1024}
+export GLOG_logtostderr=1
+
+case "$SIDE" in front|back) ;; *) echo "error: SIDE must be front or back, got '$SIDE'" >&2; exit 2;; esac
+[ -x "$TREEMORPH" ] || { echo "error: $TREEMORPH: treemorph binary not found (build first, or set TREEMORPH)" >&2; exit 1; }
+command -v "$COLMAP" >/dev/null || { echo "error: colmap not found (scripts/install_deps.sh)" >&2; exit 1; }
+IMAGES=$ROW/$SIDE/color
+[ -d "$IMAGES" ] || { echo "error: $IMAGES: no such folder" >&2; exit 1; }
+"$TREEMORPH" validate_row --row_path "$ROW" >/dev/null
+
+OUT=$WS/$SIDE
+LOGS=$OUT/logs
+mkdir -p "$LOGS"
+DB=$OUT/database.db
+
+stage() {  # stage NAME command...
+  local name=$1; shift
+  local log=$LOGS/$name.log
+  local t0; t0=$(date +%s%3N)
+  echo "[$SIDE] $name: $*" > "$log"
+  echo "[$SIDE] $name ..."
+  if ! "$@" >> "$log" 2>&1; then
+    echo "error: stage $name failed; COLMAP said:" >&2
+    grep -E "ERROR|Error|error|Check failed|what\(\)" "$log" | tail -n 5 >&2 || tail -n 5 "$log" >&2
+    echo "(full log: $log)" >&2
+    exit 1
+  fi
+  local ms=$(( $(date +%s%3N) - t0 ))
+  printf "[%s] %s done in %d.%03d s\n" "$SIDE" "$name" $((ms / 1000)) $((ms % 1000))
+  printf "%s %d.%03d\n" "$name" $((ms / 1000)) $((ms % 1000)) >> "$OUT/timings.txt"
+}
+
+rm -f "$OUT/timings.txt"
+MODEL=$("$TREEMORPH" rig_info --rig_path "$ROW/rig.json" --print colmap_model)
+PARAMS=$("$TREEMORPH" rig_info --rig_path "$ROW/rig.json" --print colmap_params)
+rm -f "$DB" "$DB-wal" "$DB-shm"
+
+stage feature_extractor "$COLMAP" feature_extractor --database_path "$DB" \
+  --image_path "$IMAGES" --ImageReader.camera_model "$MODEL" \
+  --ImageReader.single_camera 1 --ImageReader.camera_params "$PARAMS" \
+  --SiftExtraction.use_gpu 0 --SiftExtraction.num_threads "$NUM_THREADS" \
+  --SiftExtraction.max_num_features "$SIFT_MAX_FEATURES"
+
+# Vocabulary tree from this side's own descriptors (none can be downloaded):
+# num_visual_words may not exceed the number of descriptors.
+NUM_DESC=$(sqlite3 "$DB" "SELECT COALESCE(SUM(rows),0) FROM descriptors;")
+WORDS=$VOCAB_WORDS
+if [ "$NUM_DESC" -lt "$WORDS" ]; then WORDS=$NUM_DESC; fi
+BRANCH=32
+if [ "$WORDS" -lt "$BRANCH" ]; then BRANCH=$WORDS; fi
+LOOP_ARGS=(--SequentialMatching.loop_detection 0)
+if [ "$WORDS" -ge 64 ]; then
+  stage vocab_tree_builder "$COLMAP" vocab_tree_builder --database_path "$DB" \
+    --vocab_tree_path "$OUT/vocab_tree.bin" --num_visual_words "$WORDS" \
+    --branching "$BRANCH" --num_iterations 5
+  LOOP_ARGS=(--SequentialMatching.loop_detection 1
+             --SequentialMatching.vocab_tree_path "$OUT/vocab_tree.bin")
+else
+  echo "[$SIDE] only $NUM_DESC descriptors: loop detection off"
+fi
+
+stage sequential_matcher "$COLMAP" sequential_matcher --database_path "$DB" \
+  --SiftMatching.use_gpu 0 --SiftMatching.num_threads "$NUM_THREADS" \
+  --SequentialMatching.overlap "$SEQ_OVERLAP" "${LOOP_ARGS[@]}"
+
+rm -rf "$OUT/sparse_all" && mkdir -p "$OUT/sparse_all"
+stage mapper "$COLMAP" mapper --database_path "$DB" --image_path "$IMAGES" \
+  --output_path "$OUT/sparse_all" --Mapper.num_threads "$NUM_THREADS" \
+  --Mapper.ba_refine_focal_length 0 --Mapper.ba_refine_principal_point 0 \
+  --Mapper.ba_refine_extra_params 0
+
+# The largest model (the mapper numbers models in the order they finish).
+BEST=""; BEST_N=-1
+for m in "$OUT"/sparse_all/*/; do
+  [ -f "$m/images.bin" ] || continue
+  n=$("$TREEMORPH" model_info --input_path "$m" | awk -F': ' '/^Registered images/ {print $2}')
+  if [ "${n:-0}" -gt "$BEST_N" ]; then BEST_N=$n; BEST=$m; fi
+done
+if [ -z "$BEST" ]; then
+  echo "error: stage mapper: COLMAP registered no images of $IMAGES (see $LOGS/mapper.log)" >&2
+  exit 1
+fi
+NUM_MODELS=$(find "$OUT/sparse_all" -mindepth 1 -maxdepth 1 -type d | wc -l)
+TOTAL=$(find "$IMAGES" -maxdepth 1 -type f \( -name '*.png' -o -name '*.jpg' -o -name '*.jpeg' \) | wc -l)
+rm -rf "$OUT/sparse" && mkdir -p "$OUT/sparse" && cp -r "$BEST" "$OUT/sparse/0"
+
+if [ "$BEST_N" -lt "$TOTAL" ]; then
+  echo "[$SIDE] $((TOTAL - BEST_N)) of $TOTAL frames unregistered in the largest of $NUM_MODELS models: trying image_registrator"
+  mkdir -p "$OUT/sparse_reg"
+  stage image_registrator "$COLMAP" image_registrator --database_path "$DB" \
+    --input_path "$OUT/sparse/0" --output_path "$OUT/sparse_reg" \
+    --Mapper.ba_refine_focal_length 0 --Mapper.ba_refine_principal_point 0 \
+    --Mapper.ba_refine_extra_params 0
+  n=$("$TREEMORPH" model_info --input_path "$OUT/sparse_reg" | awk -F': ' '/^Registered images/ {print $2}')
+  if [ "${n:-0}" -gt "$BEST_N" ]; then
+    rm -rf "$OUT/sparse/0" && mv "$OUT/sparse_reg" "$OUT/sparse/0"; BEST_N=$n
+  else
+    rm -rf "$OUT/sparse_reg"
+  fi
+fi
+echo "[$SIDE] registered $BEST_N of $TOTAL frames ($NUM_MODELS model(s) from the mapper)"
+if [ "$BEST_N" -lt 3 ]; then
+  echo "error: stage mapper: only $BEST_N frames of $IMAGES registered; at least 3 are needed" >&2
+  exit 1
+fi
+
+# shellcheck disable=SC2086
+stage depth_ba "$TREEMORPH" depth_ba --row_path "$ROW" --side "$SIDE" \
+  --input_path "$OUT/sparse/0" --output_path "$OUT/metric" \
+  --report_path "$OUT/depth_ba_report.json" --num_threads "$NUM_THREADS" ${DEPTH_BA_ARGS:-}
+tail -n 12 "$LOGS/depth_ba.log"
+echo "[$SIDE] wrote $OUT/sparse/0 (stock SfM) and $OUT/metric (metric)"

@@ -1,0 +1,322 @@
+#include "semantic/depth_refinement.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <numeric>
+#include <stdexcept>
+#include <string>
+
+#include "semantic/parallel.h"
+
+namespace treemorph {
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() -
+                                       start)
+      .count();
+}
+
+void Require(bool ok, const char* field, const std::string& what) {
+  if (!ok) {
+    throw std::invalid_argument(std::string("DepthRefinementOptions.") +
+                                field + " must be " + what);
+  }
+}
+
+}  // namespace
+
+double DepthNoiseModel::SigmaZ(double z_m) const {
+  if (stereo_baseline_m && *stereo_baseline_m > 0 && focal_px > 0) {
+    return z_m * z_m * sigma_disparity_px / (focal_px * *stereo_baseline_m);
+  }
+  return relative_sigma * z_m;
+}
+
+DepthNoiseModel DepthNoiseModel::FromRig(const Rig& rig,
+                                         double sigma_disparity_px,
+                                         double relative_sigma) {
+  DepthNoiseModel model;
+  model.stereo_baseline_m = rig.stereo_baseline_m;
+  const CameraIntrinsics& stereo = rig.has_ir ? rig.ir : rig.color;
+  model.focal_px = 0.5 * (stereo.FocalX() + stereo.FocalY());
+  model.sigma_disparity_px = sigma_disparity_px;
+  model.relative_sigma = relative_sigma;
+  return model;
+}
+
+void DepthRefinementOptions::Check() const {
+  tsdf.Check();
+  Require(num_fused_frames >= 1, "num_fused_frames", ">= 1");
+  Require(std::isfinite(angle_weight_m_per_rad) && angle_weight_m_per_rad >= 0,
+          "angle_weight_m_per_rad", ">= 0");
+  Require(std::isfinite(consistency_sigmas) && consistency_sigmas > 0,
+          "consistency_sigmas", "positive");
+  Require(std::isfinite(min_consistency_threshold_m) &&
+              min_consistency_threshold_m >= 0,
+          "min_consistency_threshold_m", ">= 0");
+  Require(std::isfinite(floating_radius_m) && floating_radius_m > 0,
+          "floating_radius_m", "positive");
+  Require(floating_min_neighbors >= 0, "floating_min_neighbors", ">= 0");
+}
+
+DepthRefinementReport& DepthRefinementReport::operator+=(
+    const DepthRefinementReport& o) {
+  num_valid_input += o.num_valid_input;
+  num_unchecked_range += o.num_unchecked_range;
+  num_removed_inconsistent += o.num_removed_inconsistent;
+  num_removed_no_surface += o.num_removed_no_surface;
+  num_removed_floating += o.num_removed_floating;
+  num_valid_output += o.num_valid_output;
+  num_fused_frames += o.num_fused_frames;
+  fusion_seconds += o.fusion_seconds;
+  filter_seconds += o.filter_seconds;
+  return *this;
+}
+
+std::vector<size_t> SelectFusionFrames(
+    const std::vector<Rigid3d>& world_from_cameras, size_t target, int k,
+    double angle_weight_m_per_rad) {
+  if (target >= world_from_cameras.size()) {
+    throw std::invalid_argument("SelectFusionFrames: target out of range");
+  }
+  if (k < 1) throw std::invalid_argument("SelectFusionFrames: k must be >= 1");
+  const Rigid3d& t = world_from_cameras[target];
+  const Eigen::Vector3d z_t = t.RotationMatrix().col(2);
+  std::vector<std::pair<double, size_t>> dist;
+  dist.reserve(world_from_cameras.size());
+  for (size_t i = 0; i < world_from_cameras.size(); ++i) {
+    const Rigid3d& p = world_from_cameras[i];
+    const Eigen::Vector3d z_i = p.RotationMatrix().col(2);
+    const double angle = std::atan2(z_t.cross(z_i).norm(), z_t.dot(z_i));
+    const double d = i == target ? -1.0
+                                 : (p.translation - t.translation).norm() +
+                                       angle_weight_m_per_rad * angle;
+    dist.emplace_back(d, i);
+  }
+  const size_t n = std::min<size_t>(k, dist.size());
+  std::partial_sort(dist.begin(), dist.begin() + n, dist.end());
+  std::vector<size_t> out;
+  for (size_t i = 0; i < n; ++i) out.push_back(dist[i].second);
+  return out;
+}
+
+double ConsistencyThreshold(double z_m, const DepthNoiseModel& noise,
+                            const DepthRefinementOptions& options) {
+  return std::max(options.min_consistency_threshold_m,
+                  options.consistency_sigmas * noise.SigmaZ(z_m));
+}
+
+cv::Mat RemoveInconsistentPixels(const cv::Mat& raw, const cv::Mat& fused,
+                                 const DepthNoiseModel& noise,
+                                 const DepthRefinementOptions& options,
+                                 DepthRefinementReport* report) {
+  if (raw.type() != CV_32F || fused.type() != CV_32F ||
+      raw.size() != fused.size()) {
+    throw std::invalid_argument(
+        "RemoveInconsistentPixels: raw and fused must be CV_32F of one size");
+  }
+  cv::Mat out = raw.clone();
+  DepthRefinementReport local;
+  for (int v = 0; v < raw.rows; ++v) {
+    const float* r = raw.ptr<float>(v);
+    const float* f = fused.ptr<float>(v);
+    float* o = out.ptr<float>(v);
+    for (int u = 0; u < raw.cols; ++u) {
+      const float z = r[u];
+      if (!(z > 0) || !std::isfinite(z)) {
+        o[u] = 0;
+        continue;
+      }
+      ++local.num_valid_input;
+      if (z < options.tsdf.min_depth_m || z > options.tsdf.max_depth_m) {
+        ++local.num_unchecked_range;
+        continue;
+      }
+      if (!(f[u] > 0)) {
+        if (options.drop_pixels_without_fused_surface) {
+          ++local.num_removed_no_surface;
+          o[u] = 0;
+        }
+        continue;
+      }
+      if (std::abs(z - f[u]) > ConsistencyThreshold(z, noise, options)) {
+        ++local.num_removed_inconsistent;
+        o[u] = 0;
+      }
+    }
+  }
+  if (report != nullptr) {
+    report->num_valid_input = local.num_valid_input;
+    report->num_unchecked_range = local.num_unchecked_range;
+    report->num_removed_inconsistent = local.num_removed_inconsistent;
+    report->num_removed_no_surface = local.num_removed_no_surface;
+  }
+  return out;
+}
+
+size_t RemoveFloatingPixels(const CameraRays& rays, double radius_m,
+                            int min_neighbors, cv::Mat* depth_m,
+                            int num_threads) {
+  if (depth_m == nullptr || depth_m->type() != CV_32F ||
+      depth_m->cols != rays.width() || depth_m->rows != rays.height()) {
+    throw std::invalid_argument(
+        "RemoveFloatingPixels: depth must be CV_32F of the camera's size");
+  }
+  if (!(radius_m > 0)) {
+    throw std::invalid_argument("RemoveFloatingPixels: radius_m must be > 0");
+  }
+  if (min_neighbors <= 0) return 0;
+  struct Point {
+    Eigen::Vector3f x;
+    int64_t cell;
+    int pixel;
+  };
+  const float inv_r = static_cast<float>(1.0 / radius_m);
+  const float r2 = static_cast<float>(radius_m * radius_m);
+  auto cell_key = [](int64_t cx, int64_t cy, int64_t cz) {
+    constexpr int64_t kOff = int64_t{1} << 20;
+    constexpr int64_t kMask = (int64_t{1} << 21) - 1;
+    return ((cx + kOff) & kMask) << 42 | ((cy + kOff) & kMask) << 21 |
+           ((cz + kOff) & kMask);
+  };
+  std::vector<Point> points;
+  points.reserve(static_cast<size_t>(depth_m->total()));
+  for (int v = 0; v < depth_m->rows; ++v) {
+    const float* row = depth_m->ptr<float>(v);
+    for (int u = 0; u < depth_m->cols; ++u) {
+      const float z = row[u];
+      if (!(z > 0) || !std::isfinite(z)) continue;
+      const Eigen::Vector2f& r = rays.ray(u, v);
+      Point p;
+      p.x = Eigen::Vector3f(r.x() * z, r.y() * z, z);
+      p.cell = cell_key(static_cast<int64_t>(std::floor(p.x.x() * inv_r)),
+                        static_cast<int64_t>(std::floor(p.x.y() * inv_r)),
+                        static_cast<int64_t>(std::floor(p.x.z() * inv_r)));
+      p.pixel = v * depth_m->cols + u;
+      points.push_back(p);
+    }
+  }
+  std::sort(points.begin(), points.end(),
+            [](const Point& a, const Point& b) { return a.cell < b.cell; });
+  // cell -> [begin, end) in the sorted points.
+  std::unordered_map<int64_t, std::pair<int, int>> cells;
+  cells.reserve(points.size() / 4 + 1);
+  for (int i = 0; i < static_cast<int>(points.size());) {
+    int j = i;
+    while (j < static_cast<int>(points.size()) &&
+           points[j].cell == points[i].cell) {
+      ++j;
+    }
+    cells.emplace(points[i].cell, std::make_pair(i, j));
+    i = j;
+  }
+  std::vector<char> floating(points.size(), 0);
+  ParallelFor(static_cast<int>(points.size()), num_threads,
+              [&](int, int begin, int end) {
+    for (int i = begin; i < end; ++i) {
+      const Eigen::Vector3f& x = points[i].x;
+      const int64_t cx = static_cast<int64_t>(std::floor(x.x() * inv_r));
+      const int64_t cy = static_cast<int64_t>(std::floor(x.y() * inv_r));
+      const int64_t cz = static_cast<int64_t>(std::floor(x.z() * inv_r));
+      int count = 0;
+      for (int dz = -1; dz <= 1 && count < min_neighbors; ++dz) {
+        for (int dy = -1; dy <= 1 && count < min_neighbors; ++dy) {
+          for (int dx = -1; dx <= 1 && count < min_neighbors; ++dx) {
+            const auto it = cells.find(cell_key(cx + dx, cy + dy, cz + dz));
+            if (it == cells.end()) continue;
+            for (int j = it->second.first;
+                 j < it->second.second && count < min_neighbors; ++j) {
+              if (j != i && (points[j].x - x).squaredNorm() <= r2) ++count;
+            }
+          }
+        }
+      }
+      floating[i] = count < min_neighbors;
+    }
+  });
+  size_t removed = 0;
+  float* data = depth_m->ptr<float>();
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (floating[i]) {
+      data[points[i].pixel] = 0;
+      ++removed;
+    }
+  }
+  return removed;
+}
+
+DepthSequenceRefiner::DepthSequenceRefiner(
+    const CameraIntrinsics& color, const DepthNoiseModel& noise,
+    const DepthRefinementOptions& options,
+    std::vector<Rigid3d> world_from_cameras, DepthLoader load_depth)
+    : rays_(color),
+      noise_(noise),
+      options_(options),
+      world_from_cameras_(std::move(world_from_cameras)),
+      load_depth_(std::move(load_depth)) {
+  options_.Check();
+}
+
+const cv::Mat& DepthSequenceRefiner::Depth(size_t index) {
+  auto it = cache_.find(index);
+  if (it != cache_.end()) return it->second;
+  cv::Mat depth = load_depth_(index);
+  if (depth.type() != CV_32F || depth.cols != rays_.width() ||
+      depth.rows != rays_.height()) {
+    throw std::invalid_argument(
+        "DepthSequenceRefiner: depth of frame " + std::to_string(index) +
+        " is not CV_32F of the colour camera's size");
+  }
+  return cache_.emplace(index, std::move(depth)).first->second;
+}
+
+cv::Mat DepthSequenceRefiner::FusedDepth(size_t index, int* num_fused) {
+  const std::vector<size_t> selected =
+      SelectFusionFrames(world_from_cameras_, index, options_.num_fused_frames,
+                         options_.angle_weight_m_per_rad);
+  // Keep the cache to the frames in use (plus this window's frames).
+  const size_t max_cache = 2 * static_cast<size_t>(options_.num_fused_frames);
+  if (cache_.size() > max_cache) {
+    for (auto it = cache_.begin(); it != cache_.end();) {
+      if (std::find(selected.begin(), selected.end(), it->first) ==
+          selected.end()) {
+        it = cache_.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  }
+  std::vector<TsdfFrame> frames;
+  for (const size_t i : selected) {
+    frames.push_back({&Depth(i), world_from_cameras_[i]});
+  }
+  TsdfVolume volume(options_.tsdf);
+  volume.IntegrateFrames(frames, rays_);
+  if (num_fused != nullptr) *num_fused = static_cast<int>(frames.size());
+  return volume.RayCast(rays_, world_from_cameras_[index]);
+}
+
+cv::Mat DepthSequenceRefiner::RefineFrame(size_t index,
+                                          DepthRefinementReport* report) {
+  if (index >= world_from_cameras_.size()) {
+    throw std::invalid_argument("DepthSequenceRefiner: frame out of range");
+  }
+  DepthRefinementReport local;
+  auto start = std::chrono::steady_clock::now();
+  const cv::Mat fused = FusedDepth(index, &local.num_fused_frames);
+  local.fusion_seconds = Seconds(start);
+  start = std::chrono::steady_clock::now();
+  cv::Mat refined =
+      RemoveInconsistentPixels(Depth(index), fused, noise_, options_, &local);
+  local.num_removed_floating = RemoveFloatingPixels(
+      rays_, options_.floating_radius_m, options_.floating_min_neighbors,
+      &refined, options_.tsdf.num_threads);
+  local.num_valid_output = static_cast<size_t>(cv::countNonZero(refined > 0));
+  local.filter_seconds = Seconds(start);
+  if (report != nullptr) *report = local;
+  return refined;
+}
+
+}  // namespace treemorph

@@ -1,0 +1,230 @@
+#include "semantic/semantic_objects.h"
+
+#include <nlohmann/json.hpp>
+
+#include "colmap_ext/atomic_file.h"
+#include "colmap_ext/error.h"
+
+namespace treemorph {
+
+namespace {
+
+using nlohmann::json;
+
+json Vec(const Eigen::Vector3d& v) { return json::array({v.x(), v.y(), v.z()}); }
+
+Eigen::Vector3d ToVec(const json& j, const std::string& path,
+                      const std::string& what) {
+  if (!j.is_array() || j.size() != 3 || !j[0].is_number() ||
+      !j[1].is_number() || !j[2].is_number()) {
+    throw InputError(path, what + " must be an array of 3 numbers");
+  }
+  return Eigen::Vector3d(j[0].get<double>(), j[1].get<double>(),
+                         j[2].get<double>());
+}
+
+Eigen::Vector3d ToUnit(const json& j, const std::string& path,
+                       const std::string& what) {
+  const Eigen::Vector3d v = ToVec(j, path, what);
+  const double n = v.norm();
+  if (!(std::abs(n - 1.0) < 1e-3)) {
+    throw InputError(path, what + " must be a unit vector (norm " +
+                               std::to_string(n) + ")");
+  }
+  return v / n;
+}
+
+const json& Field(const json& j, const char* key, const std::string& path,
+                  const std::string& what) {
+  if (!j.is_object() || !j.contains(key)) {
+    throw InputError(path, what + " has no \"" + key + "\"");
+  }
+  return j.at(key);
+}
+
+double Number(const json& j, const char* key, const std::string& path,
+              const std::string& what) {
+  const json& v = Field(j, key, path, what);
+  if (!v.is_number()) {
+    throw InputError(path, what + " \"" + key + "\" must be a number");
+  }
+  return v.get<double>();
+}
+
+std::string String(const json& j, const char* key, const std::string& path,
+                   const std::string& what) {
+  const json& v = Field(j, key, path, what);
+  if (!v.is_string()) {
+    throw InputError(path, what + " \"" + key + "\" must be a string");
+  }
+  return v.get<std::string>();
+}
+
+json ObservationsToJson(const std::vector<ObjectObservation>& obs) {
+  json arr = json::array();
+  for (const auto& o : obs) {
+    json pts = json::array();
+    for (const auto& p : o.points_in_camera) pts.push_back(Vec(p));
+    arr.push_back({{"image_name", o.image_name}, {"points_in_camera", pts}});
+  }
+  return arr;
+}
+
+std::vector<ObjectObservation> ObservationsFromJson(const json& j,
+                                                    const std::string& path,
+                                                    const std::string& what) {
+  std::vector<ObjectObservation> out;
+  if (!j.is_array()) throw InputError(path, what + " observations must be an array");
+  for (const auto& o : j) {
+    ObjectObservation obs;
+    obs.image_name = String(o, "image_name", path, what + " observation");
+    const json& pts = Field(o, "points_in_camera", path, what + " observation");
+    if (!pts.is_array()) {
+      throw InputError(path, what + " points_in_camera must be an array");
+    }
+    for (const auto& p : pts) {
+      obs.points_in_camera.push_back(ToVec(p, path, what + " point"));
+    }
+    out.push_back(std::move(obs));
+  }
+  return out;
+}
+
+json CylinderToJson(const Cylinder& c) {
+  return {{"point", Vec(c.point)}, {"axis", Vec(c.axis)}, {"radius", c.radius}};
+}
+
+Cylinder CylinderFromJson(const json& j, const std::string& path,
+                          const std::string& what) {
+  Cylinder c;
+  c.point = ToVec(Field(j, "point", path, what), path, what + " point");
+  c.axis = ToUnit(Field(j, "axis", path, what), path, what + " axis");
+  c.radius = Number(j, "radius", path, what);
+  if (!(c.radius > 0)) throw InputError(path, what + " radius must be positive");
+  return c;
+}
+
+}  // namespace
+
+const TrunkObject* SideSemantics::FindTrunk(const std::string& tree_id) const {
+  for (const auto& t : trunks) {
+    if (t.tree_id == tree_id) return &t;
+  }
+  return nullptr;
+}
+
+const GroundObject* SideSemantics::FindGround(const std::string& tree_id) const {
+  for (const auto& g : grounds) {
+    if (g.tree_id == tree_id) return &g;
+  }
+  return nullptr;
+}
+
+std::string SideSemanticsToJson(const SideSemantics& s) {
+  json j;
+  j["side"] = s.side;
+  j["trunks"] = json::array();
+  for (const auto& t : s.trunks) {
+    json jt = {{"tree_id", t.tree_id},
+               {"cylinder", CylinderToJson(t.cylinder)},
+               {"status", t.status}};
+    if (t.measurement_height_m) jt["measurement_height_m"] = *t.measurement_height_m;
+    jt["frame_fits"] = json::array();
+    for (const auto& f : t.frame_fits) {
+      jt["frame_fits"].push_back({{"image_name", f.image_name},
+                                  {"cylinder", CylinderToJson(f.cylinder)},
+                                  {"height_min", f.height_min},
+                                  {"height_max", f.height_max},
+                                  {"num_inliers", f.num_inliers},
+                                  {"rms_point_m", f.rms_point_m},
+                                  {"status", f.status}});
+    }
+    jt["observations"] = ObservationsToJson(t.observations);
+    j["trunks"].push_back(jt);
+  }
+  j["grounds"] = json::array();
+  for (const auto& g : s.grounds) {
+    j["grounds"].push_back({{"tree_id", g.tree_id},
+                            {"point", Vec(g.plane.point)},
+                            {"normal", Vec(g.plane.normal)},
+                            {"t_s", g.t_s},
+                            {"status", g.status},
+                            {"observations", ObservationsToJson(g.observations)}});
+  }
+  return j.dump(1) + "\n";
+}
+
+SideSemantics ParseSideSemantics(const std::string& text,
+                                 const std::string& path) {
+  json j;
+  try {
+    j = json::parse(text);
+  } catch (const json::parse_error& e) {
+    throw InputError(path, std::string("malformed JSON: ") + e.what());
+  }
+  SideSemantics s;
+  s.side = String(j, "side", path, "file");
+  if (s.side != "front" && s.side != "back") {
+    throw InputError(path, "side must be \"front\" or \"back\"");
+  }
+  const json& trunks = Field(j, "trunks", path, "file");
+  const json& grounds = Field(j, "grounds", path, "file");
+  if (!trunks.is_array() || !grounds.is_array()) {
+    throw InputError(path, "trunks and grounds must be arrays");
+  }
+  for (const auto& jt : trunks) {
+    TrunkObject t;
+    t.tree_id = String(jt, "tree_id", path, "trunk");
+    const std::string what = "trunk " + t.tree_id;
+    if (s.FindTrunk(t.tree_id)) throw InputError(path, what + " appears twice");
+    t.cylinder = CylinderFromJson(Field(jt, "cylinder", path, what), path, what);
+    t.status = String(jt, "status", path, what);
+    if (jt.contains("measurement_height_m")) {
+      t.measurement_height_m = Number(jt, "measurement_height_m", path, what);
+    }
+    if (jt.contains("frame_fits")) {
+      for (const auto& jf : jt.at("frame_fits")) {
+        TrunkFrameFit f;
+        f.image_name = String(jf, "image_name", path, what + " frame fit");
+        f.cylinder = CylinderFromJson(Field(jf, "cylinder", path, what), path,
+                                      what + " frame fit " + f.image_name);
+        f.height_min = Number(jf, "height_min", path, what);
+        f.height_max = Number(jf, "height_max", path, what);
+        f.num_inliers = static_cast<size_t>(Number(jf, "num_inliers", path, what));
+        f.rms_point_m = Number(jf, "rms_point_m", path, what);
+        f.status = String(jf, "status", path, what);
+        t.frame_fits.push_back(f);
+      }
+    }
+    if (jt.contains("observations")) {
+      t.observations = ObservationsFromJson(jt.at("observations"), path, what);
+    }
+    s.trunks.push_back(std::move(t));
+  }
+  for (const auto& jg : grounds) {
+    GroundObject g;
+    g.tree_id = String(jg, "tree_id", path, "ground");
+    const std::string what = "ground " + g.tree_id;
+    if (s.FindGround(g.tree_id)) throw InputError(path, what + " appears twice");
+    g.plane.point = ToVec(Field(jg, "point", path, what), path, what + " point");
+    g.plane.normal = ToUnit(Field(jg, "normal", path, what), path, what + " normal");
+    g.t_s = Number(jg, "t_s", path, what);
+    if (!(g.t_s >= 0)) throw InputError(path, what + " t_s must be non-negative");
+    g.status = String(jg, "status", path, what);
+    if (jg.contains("observations")) {
+      g.observations = ObservationsFromJson(jg.at("observations"), path, what);
+    }
+    s.grounds.push_back(std::move(g));
+  }
+  return s;
+}
+
+SideSemantics ReadSideSemantics(const std::string& path) {
+  return ParseSideSemantics(ReadFileToString(path), path);
+}
+
+void WriteSideSemantics(const std::string& path, const SideSemantics& s) {
+  WriteStringAtomically(path, SideSemanticsToJson(s));
+}
+
+}  // namespace treemorph

@@ -1,0 +1,72 @@
+#pragma once
+
+// The semantic objects of one side (Sec. "Trunk Fitting and Local Ground
+// Estimation"), as handed from the semantic stage to the merge stage
+// (initial transformation, Eqs. (5)-(7); semantic BA, Eq. (9)) and to the
+// morphology stage (Eq. (8)). Everything is in the side's own metric world
+// frame (the frame of WORKSPACE/SIDE/metric), metres.
+//
+// File: WORKSPACE/SIDE/semantics.json, written atomically by
+// WriteSideSemantics, read by ReadSideSemantics (InputError on a malformed
+// file, naming it and the object).
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "colmap_ext/geometry.h"
+
+namespace treemorph {
+
+// Annotated depth points of one object seen in one frame, in that frame's
+// colour camera coordinates (the ^c Xbar_p of Eq. (9)), subsampled.
+struct ObjectObservation {
+  std::string image_name;  // as in the COLMAP model, e.g. "000123.png"
+  std::vector<Eigen::Vector3d> points_in_camera;
+};
+
+// One annotated frame's trunk fit (Eq. (4)), in the side's world frame.
+struct TrunkFrameFit {
+  std::string image_name;
+  Cylinder cylinder;
+  double height_min = 0, height_max = 0;  // inlier extent along the axis
+  size_t num_inliers = 0;
+  double rms_point_m = 0;
+  std::string status = "ok";
+};
+
+struct TrunkObject {
+  std::string tree_id;
+  // The side's trunk: one cylinder from the frames of this side (axis unit,
+  // pointing up, `point` on the axis at the measurement height when known).
+  Cylinder cylinder;
+  std::optional<double> measurement_height_m;  // above the local ground
+  std::vector<TrunkFrameFit> frame_fits;
+  std::vector<ObjectObservation> observations;
+  std::string status = "ok";
+};
+
+struct GroundObject {
+  std::string tree_id;
+  Plane plane;       // normal up
+  double t_s = 0.0;  // slab half-thickness of Eq. (9), phi_0
+  std::vector<ObjectObservation> observations;
+  std::string status = "ok";
+};
+
+struct SideSemantics {
+  std::string side;  // "front" / "back"
+  std::vector<TrunkObject> trunks;
+  std::vector<GroundObject> grounds;
+
+  const TrunkObject* FindTrunk(const std::string& tree_id) const;
+  const GroundObject* FindGround(const std::string& tree_id) const;
+};
+
+SideSemantics ReadSideSemantics(const std::string& path);
+void WriteSideSemantics(const std::string& path, const SideSemantics& s);
+SideSemantics ParseSideSemantics(const std::string& json_text,
+                                 const std::string& path);
+std::string SideSemanticsToJson(const SideSemantics& s);
+
+}  // namespace treemorph

@@ -1,0 +1,178 @@
+#include "semantic/trunk_cost_functions.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "colmap_ext/camera_models.h"
+#include "semantic/cylinder.h"
+#include "semantic/trunk_fit.h"
+
+namespace treemorph {
+namespace {
+
+Cylinder TestCylinder() {
+  Cylinder c;
+  c.point = Eigen::Vector3d(0.03, 0.01, 0.7);
+  c.axis = Eigen::Vector3d(0.08, -1.0, 0.15).normalized();
+  c.radius = 0.032;
+  return c;
+}
+
+struct Params {
+  double axis[3], offset[2], radius;
+  Eigen::Vector3d origin0, e1, e2;
+};
+
+Params ParamsAt(const Cylinder& c) {
+  Params p;
+  for (int i = 0; i < 3; ++i) p.axis[i] = c.axis(i);
+  p.offset[0] = p.offset[1] = 0.0;
+  p.radius = c.radius;
+  p.origin0 = c.point;
+  OrthonormalBasis(c.axis, &p.e1, &p.e2);
+  return p;
+}
+
+TEST(TrunkCostFunctionsTest, PointCostZeroAtTruthAndSignedDistance) {
+  const Cylinder c = TestCylinder();
+  Params p = ParamsAt(c);
+  Eigen::Vector3d e1, e2;
+  OrthonormalBasis(c.axis, &e1, &e2);
+  for (double a = 0; a < 6.28; a += 0.5) {
+    const Eigen::Vector3d n = std::cos(a) * e1 + std::sin(a) * e2;
+    for (double delta : {0.0, 0.004, -0.003}) {
+      const Eigen::Vector3d x = c.point + 0.05 * c.axis + (c.radius + delta) * n;
+      CylinderPointDistanceCost cost(x, p.origin0, p.e1, p.e2, 2.0);
+      double r;
+      ASSERT_TRUE(cost(p.axis, p.offset, &p.radius, &r));
+      EXPECT_NEAR(r, 2.0 * delta, 1e-12);
+    }
+  }
+}
+
+TEST(TrunkCostFunctionsTest, LineCostZeroAtTruth) {
+  const Cylinder c = TestCylinder();
+  Params p = ParamsAt(c);
+  Eigen::Vector3d np, nm;
+  ASSERT_TRUE(ProjectedCylinderBoundaries(c, &np, &nm));
+  for (const Eigen::Vector3d& n : {np, nm}) {
+    CylinderBoundaryLineCost cost(n, p.origin0, p.e1, p.e2, 600.0);
+    double r[3];
+    ASSERT_TRUE(cost(p.axis, p.offset, &p.radius, r));
+    for (double v : r) EXPECT_NEAR(v, 0.0, 1e-10);
+  }
+  // The tangent planes contain the camera centre and touch the cylinder:
+  // their distance to the axis equals the radius.
+  for (const Eigen::Vector3d& n : {np, nm}) {
+    EXPECT_NEAR(std::abs(n.dot(c.point)), c.radius, 1e-12);
+    EXPECT_NEAR(std::abs(n.dot(c.axis)), 0.0, 1e-12);
+    EXPECT_GT(n.dot(c.point), 0.0);  // axis on the positive side
+  }
+  // Camera inside the cylinder: no boundary.
+  Cylinder inside = c;
+  inside.radius = 1.0;
+  EXPECT_FALSE(ProjectedCylinderBoundaries(inside, &np, &nm));
+}
+
+// Autodiff Jacobians against central differences at perturbed parameters.
+template <typename Functor, int kResiduals>
+void CompareJacobians(const Functor& functor, const Params& at) {
+  ceres::AutoDiffCostFunction<Functor, kResiduals, 3, 2, 1> autodiff(
+      new Functor(functor));
+  ceres::NumericDiffCostFunction<Functor, ceres::CENTRAL, kResiduals, 3, 2, 1>
+      numeric(new Functor(functor));
+  Params p = at;
+  const double* params[3] = {p.axis, p.offset, &p.radius};
+  double ra[kResiduals], rn[kResiduals];
+  double ja0[kResiduals * 3], ja1[kResiduals * 2], ja2[kResiduals];
+  double jn0[kResiduals * 3], jn1[kResiduals * 2], jn2[kResiduals];
+  double* ja[3] = {ja0, ja1, ja2};
+  double* jn[3] = {jn0, jn1, jn2};
+  ASSERT_TRUE(autodiff.Evaluate(params, ra, ja));
+  ASSERT_TRUE(numeric.Evaluate(params, rn, jn));
+  for (int i = 0; i < kResiduals; ++i) EXPECT_NEAR(ra[i], rn[i], 1e-12);
+  auto scale = [](const double* j, int n) {
+    double m = 1e-6;
+    for (int i = 0; i < n; ++i) m = std::max(m, std::abs(j[i]));
+    return m;
+  };
+  for (int i = 0; i < kResiduals * 3; ++i) {
+    EXPECT_NEAR(ja0[i], jn0[i], 1e-6 * scale(ja0, kResiduals * 3));
+  }
+  for (int i = 0; i < kResiduals * 2; ++i) {
+    EXPECT_NEAR(ja1[i], jn1[i], 1e-6 * scale(ja1, kResiduals * 2));
+  }
+  for (int i = 0; i < kResiduals; ++i) {
+    EXPECT_NEAR(ja2[i], jn2[i], 1e-6 * scale(ja2, kResiduals));
+  }
+}
+
+TEST(TrunkCostFunctionsTest, AutodiffMatchesNumericJacobians) {
+  std::mt19937 rng(4);
+  std::normal_distribution<double> g(0.0, 1.0);
+  const Cylinder c = TestCylinder();
+  Eigen::Vector3d np, nm;
+  ASSERT_TRUE(ProjectedCylinderBoundaries(c, &np, &nm));
+  for (int trial = 0; trial < 10; ++trial) {
+    Params p = ParamsAt(c);
+    for (double& a : p.axis) a += 0.05 * g(rng);
+    p.offset[0] = 0.005 * g(rng);
+    p.offset[1] = 0.005 * g(rng);
+    p.radius += 0.003 * g(rng);
+    const Eigen::Vector3d x =
+        c.point + Eigen::Vector3d(0.02 * g(rng), 0.05 * g(rng), -0.03);
+    CompareJacobians<CylinderPointDistanceCost, 1>(
+        CylinderPointDistanceCost(x, p.origin0, p.e1, p.e2, 3.0), p);
+    CompareJacobians<CylinderBoundaryLineCost, 3>(
+        CylinderBoundaryLineCost(trial % 2 ? np : nm, p.origin0, p.e1, p.e2,
+                                 600.0),
+        p);
+  }
+}
+
+// The projected boundaries of a cylinder seen by a pinhole camera bound the
+// rendered silhouette (ray casting, one ray per pixel centre): on every row
+// the boundary line lies between the last pixel outside and the first
+// pixel inside.
+TEST(TrunkCostFunctionsTest, ProjectedBoundariesMatchRenderedSilhouette) {
+  CameraIntrinsics cam;
+  cam.model = CameraModelId::kPinhole;
+  cam.width = 640;
+  cam.height = 480;
+  cam.params = {600.0, 600.0, 319.5, 239.5};
+  const Cylinder c = TestCylinder();
+  Eigen::Vector3d np, nm;
+  ASSERT_TRUE(ProjectedCylinderBoundaries(c, &np, &nm));
+  const Eigen::Matrix3d kinv_t = cam.K().transpose().inverse();
+  const Eigen::Vector3d lp = kinv_t * np, lm = kinv_t * nm;
+  int rows_checked = 0;
+  for (int v = 0; v < cam.height; v += 7) {
+    int first = -1, last = -1;
+    for (int u = 0; u < cam.width; ++u) {
+      const Eigen::Vector2d x = cam.CameraFromImage(Eigen::Vector2d(u, v));
+      const Eigen::Vector3d ray = Eigen::Vector3d(x.x(), x.y(), 1).normalized();
+      // Distance between the ray (through the origin) and the axis line.
+      const Eigen::Vector3d w = ray.cross(c.axis);
+      const double dist = std::abs(c.point.dot(w)) / w.norm();
+      if (dist <= c.radius) {
+        if (first < 0) first = u;
+        last = u;
+      }
+    }
+    if (first <= 0 || last >= cam.width - 1) continue;
+    auto x_at = [&](const Eigen::Vector3d& l) { return -(l(1) * v + l(2)) / l(0); };
+    const double xa = std::min(x_at(lp), x_at(lm));
+    const double xb = std::max(x_at(lp), x_at(lm));
+    EXPECT_GE(xa, first - 1.0) << "row " << v;
+    EXPECT_LE(xa, first) << "row " << v;
+    EXPECT_GE(xb, last) << "row " << v;
+    EXPECT_LE(xb, last + 1.0) << "row " << v;
+    ++rows_checked;
+  }
+  EXPECT_GT(rows_checked, 50);
+}
+
+}  // namespace
+}  // namespace treemorph

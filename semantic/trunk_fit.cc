@@ -1,0 +1,430 @@
+#include "semantic/trunk_fit.h"
+
+#include <ceres/ceres.h>
+#include <ceres/sphere_manifold.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "colmap_ext/labelme.h"
+#include "colmap_ext/row_dataset.h"
+#include "semantic/cylinder.h"
+#include "semantic/trunk_cost_functions.h"
+
+namespace treemorph {
+namespace {
+
+void Require(bool ok, const std::string& field, const std::string& what) {
+  if (!ok) throw std::invalid_argument("TrunkFitOptions." + field + " " + what);
+}
+
+// Even-odd point-in-polygon test.
+bool InsidePolygon(const std::vector<Eigen::Vector2d>& poly,
+                   const Eigen::Vector2d& p) {
+  bool inside = false;
+  for (size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    const Eigen::Vector2d& a = poly[i];
+    const Eigen::Vector2d& b = poly[j];
+    if ((a.y() > p.y()) != (b.y() > p.y())) {
+      const double x = a.x() + (p.y() - a.y()) * (b.x() - a.x()) / (b.y() - a.y());
+      if (p.x() < x) inside = !inside;
+    }
+  }
+  return inside;
+}
+
+void CheckPolygon(const std::vector<Eigen::Vector2d>& polygon, int width,
+                  int height, const std::string& what) {
+  if (polygon.size() < 3) {
+    throw std::invalid_argument(what + " has fewer than 3 points");
+  }
+  for (const auto& p : polygon) {
+    if (!p.allFinite() || !IsInsideImage(p, width, height)) {
+      throw std::invalid_argument(what + " has a point outside the image");
+    }
+  }
+}
+
+// Pixel line (a, b, c), a^2 + b^2 = 1, of an interpretation-plane normal
+// (pinhole part of the camera).
+Eigen::Vector3d PixelLineFromPlane(const CameraIntrinsics& camera,
+                                   const Eigen::Vector3d& n) {
+  Eigen::Vector3d l = camera.K().transpose().inverse() * n;
+  const double s = std::hypot(l(0), l(1));
+  return s > 0.0 ? Eigen::Vector3d(l / s) : l;
+}
+
+double SegmentToLinePx(const Eigen::Vector3d& l, const TrunkBoundaryLine& seg) {
+  auto d = [&](const Eigen::Vector2d& p) {
+    return std::abs(l(0) * p.x() + l(1) * p.y() + l(2));
+  };
+  return 0.5 * (d(seg.top) + d(seg.bottom));
+}
+
+// Smallest |n - observed| over the two cylinder boundaries: index 0 / 1.
+int ClosestBoundary(const Eigen::Vector3d& np, const Eigen::Vector3d& nm,
+                    const Eigen::Vector3d& observed, double* dist) {
+  const double dp = (np - observed).norm(), dm = (nm - observed).norm();
+  *dist = std::min(dp, dm);
+  return dp <= dm ? 0 : 1;
+}
+
+struct Eq4Problem {
+  const std::vector<Eigen::Vector3d>* points;
+  double point_weight;  // 1 / (sigma_d sqrt(A))
+  double huber_m;       // Huber transition in metres
+  double gate_m;        // points further from the start are left out
+  bool use_lines;
+  Eigen::Vector3d n_a, n_b;
+  double sqrt_lambda;  // 1 / sigma_l
+  double min_radius, max_radius;
+  int max_iterations;
+};
+
+bool SolveEq4(const Eq4Problem& p, Cylinder* cylinder, double* final_cost) {
+  Eigen::Vector3d e1, e2;
+  OrthonormalBasis(cylinder->axis, &e1, &e2);
+  const Eigen::Vector3d origin0 = cylinder->point;
+  double axis[3] = {cylinder->axis.x(), cylinder->axis.y(), cylinder->axis.z()};
+  double offset[2] = {0.0, 0.0};
+  double radius = std::clamp(cylinder->radius, p.min_radius, p.max_radius);
+  ceres::Problem problem;
+  int used = 0;
+  for (const auto& x : *p.points) {
+    if (std::abs(cylinder->SignedDistance(x)) > p.gate_m) continue;
+    problem.AddResidualBlock(
+        CylinderPointDistanceCost::Create(x, origin0, e1, e2, p.point_weight),
+        new ceres::HuberLoss(p.huber_m * p.point_weight), axis, offset,
+        &radius);
+    ++used;
+  }
+  if (used < 5) return false;
+  if (p.use_lines) {
+    problem.AddResidualBlock(CylinderBoundaryLineCost::Create(
+                                 p.n_a, origin0, e1, e2, p.sqrt_lambda),
+                             nullptr, axis, offset, &radius);
+    problem.AddResidualBlock(CylinderBoundaryLineCost::Create(
+                                 p.n_b, origin0, e1, e2, p.sqrt_lambda),
+                             nullptr, axis, offset, &radius);
+  }
+  problem.SetManifold(axis, new ceres::SphereManifold<3>());
+  problem.SetParameterLowerBound(&radius, 0, p.min_radius);
+  problem.SetParameterUpperBound(&radius, 0, p.max_radius);
+  ceres::Solver::Options options;
+  options.linear_solver_type = ceres::DENSE_QR;
+  options.max_num_iterations = p.max_iterations;
+  options.logging_type = ceres::SILENT;
+  options.num_threads = 1;
+  ceres::Solver::Summary summary;
+  ceres::Solve(options, &problem, &summary);
+  if (!summary.IsSolutionUsable()) return false;
+  cylinder->axis = Eigen::Vector3d(axis[0], axis[1], axis[2]).normalized();
+  cylinder->point = origin0 + offset[0] * e1 + offset[1] * e2;
+  cylinder->radius = radius;
+  *final_cost = summary.final_cost;
+  return true;
+}
+
+}  // namespace
+
+const char* TrunkFitStatusName(TrunkFitStatus status) {
+  switch (status) {
+    case TrunkFitStatus::kOk:
+      return "ok";
+    case TrunkFitStatus::kTooFewPoints:
+      return "too_few_points";
+    case TrunkFitStatus::kNoEdges:
+      return "no_edges";
+    case TrunkFitStatus::kRansacFailed:
+      return "ransac_failed";
+    case TrunkFitStatus::kRadiusOutOfRange:
+      return "radius_out_of_range";
+    case TrunkFitStatus::kRefineFailed:
+      return "refine_failed";
+  }
+  return "unknown";
+}
+
+void TrunkFitOptions::Check() const {
+  Require(depth_sigma_at_1m_m > 0.0, "depth_sigma_at_1m_m", "must be > 0");
+  Require(min_depth_sigma_m > 0.0, "min_depth_sigma_m", "must be > 0");
+  Require(inlier_sigmas > 0.0, "inlier_sigmas", "must be > 0");
+  Require(min_depth_m > 0.0 && max_depth_m > min_depth_m, "max_depth_m",
+          "must be > min_depth_m > 0");
+  Require(normal_half_window_px >= 1, "normal_half_window_px", "must be >= 1");
+  Require(normal_max_jump_sigmas > 0.0, "normal_max_jump_sigmas",
+          "must be > 0");
+  Require(depth_correlation_px >= 1.0, "depth_correlation_px", "must be >= 1");
+  Require(edge_sigma_px > 0.0, "edge_sigma_px", "must be > 0");
+  Require(ransac_line_gate_px > 0.0, "ransac_line_gate_px", "must be > 0");
+  Require(min_points >= 9, "min_points", "must be >= 9");
+  Require(max_num_iterations >= 1, "max_num_iterations", "must be >= 1");
+  ransac.Check();
+  edges.Check();
+}
+
+void ExtractTrunkPoints(const TrunkFrameInput& input,
+                        const TrunkFitOptions& options,
+                        std::vector<Eigen::Vector3d>* points,
+                        std::vector<Eigen::Vector2i>* pixels) {
+  const cv::Mat& depth = input.depth_m;
+  if (depth.empty()) throw std::invalid_argument("trunk frame: empty depth");
+  if (depth.type() != CV_32F) {
+    throw std::invalid_argument("trunk frame: depth is not CV_32F metres");
+  }
+  if (depth.cols != input.camera.width || depth.rows != input.camera.height) {
+    throw std::invalid_argument(
+        "trunk frame: depth size differs from the camera's");
+  }
+  CheckPolygon(input.polygon, depth.cols, depth.rows, "trunk polygon");
+  for (const auto& n : input.neighbors) {
+    CheckPolygon(n.polygon, n.camera.width, n.camera.height,
+                 "neighbour trunk polygon");
+  }
+  points->clear();
+  pixels->clear();
+  const cv::Mat mask = PolygonMask(input.polygon, depth.size());
+  for (int v = 0; v < depth.rows; ++v) {
+    const uint8_t* m = mask.ptr<uint8_t>(v);
+    const float* z = depth.ptr<float>(v);
+    for (int u = 0; u < depth.cols; ++u) {
+      if (!m[u]) continue;
+      const double zu = z[u];
+      if (!(zu >= options.min_depth_m && zu <= options.max_depth_m)) continue;
+      const Eigen::Vector3d x =
+          BackProjectDepthPixel(input.camera, Eigen::Vector2d(u, v), zu);
+      bool keep = true;
+      for (const auto& n : input.neighbors) {
+        Eigen::Vector2d uv;
+        if (!n.camera.ImageFromCamera(n.neighbor_from_frame * x, &uv) ||
+            !InsidePolygon(n.polygon, uv)) {
+          keep = false;
+          break;
+        }
+      }
+      if (!keep) continue;
+      points->push_back(x);
+      pixels->emplace_back(u, v);
+    }
+  }
+}
+
+std::vector<Eigen::Vector3d> EstimateDepthNormals(
+    const cv::Mat& depth_m, const CameraIntrinsics& camera,
+    const std::vector<Eigen::Vector2i>& pixels, int half_window_px,
+    double max_jump_m) {
+  std::vector<Eigen::Vector3d> normals(pixels.size(), Eigen::Vector3d::Zero());
+  const int h = half_window_px;
+  for (size_t k = 0; k < pixels.size(); ++k) {
+    const int u0 = pixels[k].x(), v0 = pixels[k].y();
+    const double z0 = depth_m.at<float>(v0, u0);
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d second = Eigen::Matrix3d::Zero();
+    int count = 0;
+    for (int v = std::max(0, v0 - h); v <= std::min(depth_m.rows - 1, v0 + h);
+         ++v) {
+      for (int u = std::max(0, u0 - h);
+           u <= std::min(depth_m.cols - 1, u0 + h); ++u) {
+        const double z = depth_m.at<float>(v, u);
+        if (!(z > 0.0) || std::abs(z - z0) > max_jump_m) continue;
+        const Eigen::Vector3d x =
+            BackProjectDepthPixel(camera, Eigen::Vector2d(u, v), z);
+        sum += x;
+        second += x * x.transpose();
+        ++count;
+      }
+    }
+    if (count < 6) continue;
+    const Eigen::Vector3d mean = sum / count;
+    const Eigen::Matrix3d cov = second / count - mean * mean.transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    // A degenerate (line-like) neighbourhood has two small eigenvalues.
+    if (!(eig.eigenvalues()(1) > 4.0 * eig.eigenvalues()(0))) continue;
+    Eigen::Vector3d n = eig.eigenvectors().col(0).normalized();
+    if (n.dot(mean) > 0.0) n = -n;
+    normals[k] = n;
+  }
+  return normals;
+}
+
+bool ProjectedCylinderBoundaries(const Cylinder& cylinder,
+                                 Eigen::Vector3d* n_plus,
+                                 Eigen::Vector3d* n_minus) {
+  const Eigen::Vector3d a = cylinder.axis.normalized();
+  const double r = cylinder.radius;
+  double np[3], nm[3];
+  if (!CylinderBoundaryPlanes(a.data(), cylinder.point.data(), r, np, nm)) {
+    return false;
+  }
+  *n_plus = Eigen::Vector3d(np[0], np[1], np[2]);
+  *n_minus = Eigen::Vector3d(nm[0], nm[1], nm[2]);
+  return true;
+}
+
+Eigen::Vector3d InterpretationPlaneNormal(const CameraIntrinsics& camera,
+                                          const Eigen::Vector2d& p1,
+                                          const Eigen::Vector2d& p2,
+                                          const Eigen::Vector2d& inside) {
+  const Eigen::Vector2d x1 = camera.CameraFromImage(p1);
+  const Eigen::Vector2d x2 = camera.CameraFromImage(p2);
+  const Eigen::Vector2d xi = camera.CameraFromImage(inside);
+  Eigen::Vector3d n =
+      Eigen::Vector3d(x1.x(), x1.y(), 1.0).cross(Eigen::Vector3d(x2.x(), x2.y(), 1.0));
+  n.normalize();
+  if (n.dot(Eigen::Vector3d(xi.x(), xi.y(), 1.0)) < 0.0) n = -n;
+  return n;
+}
+
+TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
+                             const TrunkFitOptions& options) {
+  options.Check();
+  TrunkFitResult result;
+  result.used_2d_constraints = options.use_2d_constraints;
+  std::vector<Eigen::Vector3d> points;
+  std::vector<Eigen::Vector2i> pixels;
+  ExtractTrunkPoints(input, options, &points, &pixels);
+  if (options.use_2d_constraints && input.color.empty()) {
+    throw std::invalid_argument(
+        "trunk frame: 2D constraints need the colour image");
+  }
+  result.num_points = static_cast<int>(points.size());
+  if (result.num_points < options.min_points) {
+    result.status = TrunkFitStatus::kTooFewPoints;
+    result.message = std::to_string(result.num_points) +
+                     " valid depth pixels in the polygon (need " +
+                     std::to_string(options.min_points) + ")";
+    return result;
+  }
+  std::vector<double> zs;
+  zs.reserve(points.size());
+  for (const auto& x : points) zs.push_back(x.z());
+  std::nth_element(zs.begin(), zs.begin() + zs.size() / 2, zs.end());
+  const double z_med = zs[zs.size() / 2];
+  const double sigma_d = std::max(options.min_depth_sigma_m,
+                                  options.depth_sigma_at_1m_m * z_med * z_med);
+  result.depth_sigma_m = sigma_d;
+  const double threshold = options.inlier_sigmas * sigma_d;
+  const std::vector<Eigen::Vector3d> normals =
+      EstimateDepthNormals(input.depth_m, input.camera, pixels,
+                           options.normal_half_window_px,
+                           options.normal_max_jump_sigmas * sigma_d);
+
+  const double focal = input.camera.FocalX();
+  Eigen::Vector3d n_a = Eigen::Vector3d::Zero(), n_b = Eigen::Vector3d::Zero();
+  if (options.use_2d_constraints) {
+    result.lines =
+        DetectTrunkBoundaryLines(input.color, input.polygon, options.edges);
+    if (!result.lines.found()) {
+      result.status = TrunkFitStatus::kNoEdges;
+      result.message = std::string("no ") +
+                       (result.lines.left.found ? "right" : "left") +
+                       " trunk boundary line";
+      return result;
+    }
+    Eigen::Vector2d inside = Eigen::Vector2d::Zero();
+    for (const auto& px : pixels) inside += px.cast<double>();
+    inside /= static_cast<double>(pixels.size());
+    n_a = InterpretationPlaneNormal(input.camera, result.lines.left.top,
+                                    result.lines.left.bottom, inside);
+    n_b = InterpretationPlaneNormal(input.camera, result.lines.right.top,
+                                    result.lines.right.bottom, inside);
+  }
+
+  CylinderRansacOptions ransac = options.ransac;
+  ransac.inlier_threshold_m = threshold;
+  CylinderHypothesisGate gate = nullptr;
+  if (options.use_2d_constraints) {
+    const double max_angle = options.ransac_line_gate_px / focal;
+    gate = [&](const Cylinder& c) {
+      Eigen::Vector3d np, nm;
+      if (!ProjectedCylinderBoundaries(c, &np, &nm)) return false;
+      double da, db;
+      const int ia = ClosestBoundary(np, nm, n_a, &da);
+      const int ib = ClosestBoundary(np, nm, n_b, &db);
+      return ia != ib && da < max_angle && db < max_angle;
+    };
+  }
+  const CylinderRansacResult rr = RansacCylinder(points, normals, ransac, gate);
+  result.ransac_iterations = rr.num_iterations;
+  if (!rr.success || rr.num_inliers < options.min_points / 2) {
+    result.status = TrunkFitStatus::kRansacFailed;
+    result.message = rr.success ? "too few RANSAC inliers"
+                                : "no admissible cylinder hypothesis";
+    return result;
+  }
+
+  Eq4Problem problem;
+  problem.points = &points;
+  problem.point_weight = 1.0 / (sigma_d * options.depth_correlation_px);
+  problem.huber_m = 2.0 * sigma_d;
+  problem.gate_m = 2.0 * threshold;
+  problem.use_lines = options.use_2d_constraints;
+  problem.n_a = n_a;
+  problem.n_b = n_b;
+  problem.sqrt_lambda = focal / options.edge_sigma_px;
+  problem.min_radius = ransac.min_radius_m;
+  problem.max_radius = ransac.max_radius_m;
+  problem.max_iterations = options.max_num_iterations;
+  Cylinder cyl = rr.cylinder;
+  // Two rounds: the second re-selects the points near the refined surface.
+  for (int round = 0; round < 2; ++round) {
+    if (!SolveEq4(problem, &cyl, &result.final_cost)) {
+      result.status = TrunkFitStatus::kRefineFailed;
+      result.message = "Ceres refinement failed";
+      result.cylinder = cyl;
+      return result;
+    }
+  }
+  std::vector<Eigen::Vector3d> inliers;
+  double sum2 = 0.0;
+  for (const auto& x : points) {
+    const double e = cyl.SignedDistance(x);
+    if (std::abs(e) < threshold) {
+      inliers.push_back(x);
+      sum2 += e * e;
+    }
+  }
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const auto& x : inliers) centroid += x;
+  if (!inliers.empty()) {
+    centroid /= static_cast<double>(inliers.size());
+    cyl = CanonicalCylinder(cyl, centroid);
+    result.rms_distance_m = std::sqrt(sum2 / inliers.size());
+  }
+  // The axis direction is a sign convention: point it up in the image
+  // (towards -y), as a standing trunk's.
+  if (cyl.axis.y() > 0.0) cyl.axis = -cyl.axis;
+  result.cylinder = cyl;
+  result.num_inliers = static_cast<int>(inliers.size());
+  AxialExtent(cyl, inliers, &result.axial_min_m, &result.axial_max_m);
+  if (options.use_2d_constraints) {
+    Eigen::Vector3d np, nm;
+    if (ProjectedCylinderBoundaries(cyl, &np, &nm)) {
+      double d;
+      const Eigen::Vector3d la = PixelLineFromPlane(
+          input.camera, ClosestBoundary(np, nm, n_a, &d) == 0 ? np : nm);
+      const Eigen::Vector3d lb = PixelLineFromPlane(
+          input.camera, ClosestBoundary(np, nm, n_b, &d) == 0 ? np : nm);
+      result.left_line_residual_px = SegmentToLinePx(la, result.lines.left);
+      result.right_line_residual_px = SegmentToLinePx(lb, result.lines.right);
+    }
+  }
+  const double eps = 1e-6;
+  if (cyl.radius <= ransac.min_radius_m + eps ||
+      cyl.radius >= ransac.max_radius_m - eps) {
+    result.status = TrunkFitStatus::kRadiusOutOfRange;
+    result.message = "refined radius at a limit";
+    return result;
+  }
+  if (result.num_inliers < options.min_points / 2) {
+    result.status = TrunkFitStatus::kRansacFailed;
+    result.message = "too few inliers after refinement";
+    return result;
+  }
+  result.status = TrunkFitStatus::kOk;
+  return result;
+}
+
+}  // namespace treemorph

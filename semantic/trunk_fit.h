@@ -1,0 +1,155 @@
+#pragma once
+
+// Per-frame trunk cylinder (Sec. "Trunk Cylinder", Eq. (4)).
+//
+// 1. Trunk points: the depth pixels inside the annotated polygon of frame c
+//    (optionally only those whose 3D point also projects inside the
+//    polygons of the neighbouring frames c-1 and c+1), back-projected into
+//    the colour camera frame c. Normals from a local plane fit in the
+//    organised depth image.
+// 2. RANSAC (semantic/cylinder_ransac.h) with radius limits and an inlier
+//    threshold of `inlier_sigmas` times the depth noise; with 2D constraints
+//    a hypothesis must also project near both boundary lines (the paper's
+//    "2D constraints integrated into the RANSAC scheme").
+// 3. Ceres refinement of Eq. (4):
+//      sum_p rho((e_d(X_p) / sigma_d)^2) / A
+//        + sum_{a,b} |l_hat_cyl - l_hat_obs|^2 / sigma_l^2,
+//    i.e. lambda = sigma_d^2 A / sigma_l^2 in the paper's form, where
+//    sigma_d is the depth noise at the trunk's distance, A =
+//    depth_correlation_px^2 the number of depth pixels that share one
+//    stereo measurement (neighbouring depth pixels come from overlapping
+//    matching windows and are not independent), and sigma_l =
+//    edge_sigma_px / f the angular precision of a boundary line (unit
+//    interpretation-plane normals, trunk_cost_functions.h).
+//
+// Camera frame: x right, y down, z forward; pixels in the OpenCV
+// convention; metres.
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "colmap_ext/camera_models.h"
+#include "colmap_ext/geometry.h"
+#include "semantic/cylinder_ransac.h"
+#include "semantic/trunk_edges.h"
+
+namespace treemorph {
+
+enum class TrunkFitStatus {
+  kOk,
+  kTooFewPoints,     // too few valid depth pixels in the polygon
+  kNoEdges,          // 2D constraints asked for, boundary lines not found
+  kRansacFailed,     // no admissible cylinder / too few inliers
+  kRadiusOutOfRange, // the refined radius ended at a limit
+  kRefineFailed,     // Ceres returned no usable solution
+};
+const char* TrunkFitStatusName(TrunkFitStatus status);  // "ok", "no_edges"...
+
+// A neighbouring frame whose polygon also masks the trunk points.
+struct TrunkNeighborMask {
+  CameraIntrinsics camera;
+  Rigid3d neighbor_from_frame;  // maps frame-c camera points into it
+  std::vector<Eigen::Vector2d> polygon;
+};
+
+struct TrunkFrameInput {
+  CameraIntrinsics camera;   // colour camera (OpenCV convention)
+  cv::Mat depth_m;           // CV_32F metres, registered to colour, 0 = none
+  cv::Mat color;             // CV_8UC3 BGR; only needed for 2D constraints
+  std::vector<Eigen::Vector2d> polygon;  // trunk polygon, pixels
+  std::vector<TrunkNeighborMask> neighbors;  // c-1, c+1 (optional)
+};
+
+struct TrunkFitOptions {
+  // Eq. (4) with the boundary-line terms; false = depth only.
+  bool use_2d_constraints = true;
+  // Depth noise model: sigma_d(z) = max(min_depth_sigma_m,
+  // depth_sigma_at_1m_m * z^2) (stereo noise grows with z^2). The defaults
+  // describe a consumer stereo RGB-D camera (about 2 mm RMS at 1 m) with a
+  // 1 mm floor for bark roughness and depth quantisation.
+  double depth_sigma_at_1m_m = 0.002;
+  double min_depth_sigma_m = 0.001;
+  // RANSAC inlier threshold and refinement gate in sigmas.
+  double inlier_sigmas = 3.0;
+  // Depth pixels outside this range are ignored (metres).
+  double min_depth_m = 0.1;
+  double max_depth_m = 10.0;
+  // Half size of the window of the normal plane fit (pixels) and the depth
+  // jump (in sigmas) beyond which a neighbour belongs to another surface.
+  int normal_half_window_px = 4;
+  double normal_max_jump_sigmas = 10.0;
+  // Side of the stereo matching footprint (pixels): A = this^2 depth pixels
+  // per independent measurement (see above).
+  double depth_correlation_px = 5.0;
+  // Edge localisation noise (pixels) giving sigma_l = edge_sigma_px / f.
+  double edge_sigma_px = 1.0;
+  // A RANSAC hypothesis must project within this angle (expressed in
+  // pixels at the focal length) of both boundary lines.
+  double ransac_line_gate_px = 15.0;
+  int min_points = 50;
+  int max_num_iterations = 100;
+  CylinderRansacOptions ransac;  // radius limits, iterations, seed
+  TrunkEdgeOptions edges;
+  void Check() const;  // throws std::invalid_argument naming the field
+};
+
+struct TrunkFitResult {
+  TrunkFitStatus status = TrunkFitStatus::kTooFewPoints;
+  std::string message;     // detail for the status
+  bool used_2d_constraints = false;
+  Cylinder cylinder;       // camera frame c; point = inlier centroid's foot
+  double diameter_m() const { return 2.0 * cylinder.radius; }
+  // Height extent: inlier bounding box along the axis, relative to point.
+  double axial_min_m = 0.0, axial_max_m = 0.0;
+  double height_m() const { return axial_max_m - axial_min_m; }
+  int num_points = 0;      // trunk points after masking
+  int num_inliers = 0;     // within the inlier threshold after refinement
+  int ransac_iterations = 0;
+  double rms_distance_m = 0.0;  // over the inliers
+  double depth_sigma_m = 0.0;   // sigma_d used
+  TrunkBoundaryLines lines;     // observed l_a (left), l_b (right)
+  // Mean distance (pixels) of the observed segment ends to the projected
+  // cylinder boundaries; negative when not available.
+  double left_line_residual_px = -1.0;
+  double right_line_residual_px = -1.0;
+  double final_cost = 0.0;
+};
+
+// Trunk points of a frame (step 1): camera-frame points and their pixels.
+// Throws std::invalid_argument for an empty / non-CV_32F depth image, a size
+// other than the camera's, a polygon with fewer than 3 points or with a
+// point outside the image.
+void ExtractTrunkPoints(const TrunkFrameInput& input,
+                        const TrunkFitOptions& options,
+                        std::vector<Eigen::Vector3d>* points,
+                        std::vector<Eigen::Vector2i>* pixels);
+
+// Unit normals (towards the camera) of organised depth pixels by a plane fit
+// over the (2 h + 1)^2 window; zero where the fit is not possible.
+std::vector<Eigen::Vector3d> EstimateDepthNormals(
+    const cv::Mat& depth_m, const CameraIntrinsics& camera,
+    const std::vector<Eigen::Vector2i>& pixels, int half_window_px,
+    double max_jump_m);
+
+// The cylinder's two projected boundaries as unit interpretation-plane
+// normals (trunk_cost_functions.h); false when the camera is inside it.
+bool ProjectedCylinderBoundaries(const Cylinder& cylinder,
+                                 Eigen::Vector3d* n_plus,
+                                 Eigen::Vector3d* n_minus);
+
+// Unit interpretation-plane normal of an image line through two pixels,
+// oriented so that pixel `inside` is on the positive side.
+Eigen::Vector3d InterpretationPlaneNormal(const CameraIntrinsics& camera,
+                                          const Eigen::Vector2d& p1,
+                                          const Eigen::Vector2d& p2,
+                                          const Eigen::Vector2d& inside);
+
+// Steps 1-3. Never throws for a failed estimate (status says why); throws
+// std::invalid_argument for invalid input (see ExtractTrunkPoints) or
+// options.
+TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
+                             const TrunkFitOptions& options);
+
+}  // namespace treemorph

@@ -1,0 +1,44 @@
+#pragma once
+
+// `treemorph synth`: renders a synthetic two-sided orchard row and writes it
+// as a row dataset (../shared/docs/dataset-format.md): rig.json, front/ and
+// back/ colour + depth + LabelMe annotations, ground_truth.json. Nothing
+// else is written, so the pipeline cannot tell it from a real recording.
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "colmap_ext/labelme.h"
+#include "colmap_ext/rig.h"
+#include "synth/scene.h"
+#include "synth/synth_config.h"
+
+namespace treemorph::synth {
+
+struct GenerateReport {
+  int frames_front = 0, frames_back = 0;
+  int trunk_annotations = 0, ground_annotations = 0;  // shapes written
+  double seconds = 0;                                  // wall time
+  std::vector<std::string> warnings;  // e.g. a trunk never fully visible
+};
+
+// The rig of the synthetic sensor (OpenCV pixel convention).
+Rig MakeRig(const SynthConfig& config);
+
+// Silhouette of a (locally) cylindrical trunk of radius r around the axis
+// point `p` (unit axis `a`) seen from camera centre `c`: the two tangent
+// points of the circle at p. Returns false when c is inside the cylinder.
+bool TrunkSilhouette(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
+                     const Eigen::Vector3d& a, double r, Eigen::Vector3d* left,
+                     Eigen::Vector3d* right);
+
+// Generates the row into `output_dir` (written as a whole: a half-written
+// row never replaces a good one). An existing non-empty folder is an
+// InputError unless `overwrite`. `progress` receives one-line messages.
+GenerateReport GenerateRow(const SynthConfig& config,
+                           const std::string& output_dir, bool overwrite,
+                           const std::function<void(const std::string&)>&
+                               progress = nullptr);
+
+}  // namespace treemorph::synth

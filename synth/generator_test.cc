@@ -1,0 +1,311 @@
+#include "synth/generator.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "colmap_ext/error.h"
+#include "colmap_ext/row_dataset.h"
+#include "synth/sensor.h"
+#include "tests/test_support.h"
+
+namespace treemorph::synth {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A very small row for the byte-identity tests.
+SynthConfig MiniConfig() {
+  SynthConfig c = PresetConfig("tiny");
+  c.scene.num_trees = 2;
+  c.capture.frames_per_side = 8;
+  c.capture.width = 160;
+  c.capture.height = 120;
+  return c;
+}
+
+std::map<std::string, std::string> ReadTree(const std::string& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(root)) {
+    if (!e.is_regular_file()) continue;
+    std::ifstream in(e.path(), std::ios::binary);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    files[fs::relative(e.path(), root).string()] = ss.str();
+  }
+  return files;
+}
+
+TEST(SynthGenerator, SameSeedWritesByteIdenticalFiles) {
+  test::TempDir dir("synth_det");
+  SynthConfig c = MiniConfig();
+  GenerateRow(c, dir / "a", false);
+  c.threads = 1;  // thread count must not change a byte
+  GenerateRow(c, dir / "b", false);
+  const auto a = ReadTree(dir / "a");
+  const auto b = ReadTree(dir / "b");
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_GE(a.size(), 2u + 2 * 2 * 8);  // rig, gt, colour + depth per frame
+  for (const auto& [name, bytes] : a) {
+    ASSERT_TRUE(b.count(name)) << name;
+    EXPECT_TRUE(bytes == b.at(name)) << name << " differs";
+  }
+  c.seed = 7;
+  GenerateRow(c, dir / "c", false);
+  const auto other = ReadTree(dir / "c");
+  EXPECT_NE(other.at("front/color/000003.png"), a.at("front/color/000003.png"));
+}
+
+TEST(SynthGenerator, RefusesNonEmptyOutputUnlessOverwrite) {
+  test::TempDir dir("synth_ow");
+  const std::string out = dir / "row";
+  fs::create_directories(out);
+  std::ofstream(out + "/keep.txt") << "x";
+  try {
+    GenerateRow(MiniConfig(), out, false);
+    ADD_FAILURE() << "overwrote a non-empty folder";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(out), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(fs::exists(out + "/keep.txt"));
+  GenerateRow(MiniConfig(), out, true);
+  EXPECT_FALSE(fs::exists(out + "/keep.txt"));
+  EXPECT_TRUE(fs::exists(out + "/rig.json"));
+}
+
+TEST(SynthGenerator, BadConfigRejected) {
+  test::TempDir dir("synth_bad");
+  SynthConfig c = MiniConfig();
+  c.capture.fps = -1;
+  EXPECT_THROW(GenerateRow(c, dir / "row", false), std::invalid_argument);
+  EXPECT_FALSE(fs::exists(dir / "row"));
+}
+
+// Distance along the ray c + t d (|d| = 1) to the tapered trunk surface.
+bool RayTrunk(const Tree& tree, const Eigen::Vector3d& c, const Eigen::Vector3d& d,
+              double* t_hit) {
+  double r = tree.RadiusAt(tree.measurement_height_m);
+  double t = 0;
+  for (int it = 0; it < 6; ++it) {
+    const Eigen::Vector3d w = c - tree.base;
+    const Eigen::Vector3d dp = d - d.dot(tree.axis) * tree.axis;
+    const Eigen::Vector3d wp = w - w.dot(tree.axis) * tree.axis;
+    const double a = dp.squaredNorm(), b = 2 * dp.dot(wp), cc = wp.squaredNorm() - r * r;
+    const double disc = b * b - 4 * a * cc;
+    if (disc < 0) return false;
+    t = (-b - std::sqrt(disc)) / (2 * a);
+    const double s = (c + t * d - tree.base).dot(tree.axis);
+    r = tree.RadiusAt(s);
+  }
+  *t_hit = t;
+  return true;
+}
+
+bool InsidePolygon(const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& p) {
+  bool in = false;
+  for (size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
+    if ((poly[i].y() > p.y()) != (poly[j].y() > p.y()) &&
+        p.x() < (poly[j].x() - poly[i].x()) * (p.y() - poly[i].y()) /
+                        (poly[j].y() - poly[i].y()) +
+                    poly[i].x()) {
+      in = !in;
+    }
+  }
+  return in;
+}
+
+class TinyRow : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new test::TempDir("synth_tiny");
+    config_ = new SynthConfig(PresetConfig("tiny"));
+    report_ = new GenerateReport(GenerateRow(*config_, *dir_ / "row", false));
+  }
+  static void TearDownTestSuite() {
+    delete report_;
+    delete config_;
+    delete dir_;
+  }
+  static test::TempDir* dir_;
+  static SynthConfig* config_;
+  static GenerateReport* report_;
+};
+test::TempDir* TinyRow::dir_ = nullptr;
+SynthConfig* TinyRow::config_ = nullptr;
+GenerateReport* TinyRow::report_ = nullptr;
+
+TEST_F(TinyRow, LoadsAsARowDatasetWithAnnotationsOnBothSides) {
+  const RowDataset row = RowDataset::Load(*dir_ / "row");
+  EXPECT_EQ(static_cast<int>(row.frames(Side::kFront).size()), config_->capture.frames_per_side);
+  EXPECT_EQ(static_cast<int>(row.frames(Side::kBack).size()), config_->capture.frames_per_side);
+  ASSERT_TRUE(row.ground_truth().has_value());
+  const GroundTruth& gt = *row.ground_truth();
+  EXPECT_EQ(gt.trees.size(), 4u);
+  EXPECT_EQ(gt.cameras.at("front").size(), row.frames(Side::kFront).size());
+  EXPECT_TRUE(row.rig().has_ir);
+  ASSERT_TRUE(row.rig().stereo_baseline_m.has_value());
+  for (Side side : {Side::kFront, Side::kBack}) {
+    std::map<std::string, int> trunk, ground;
+    for (const Frame& f : row.frames(side)) {
+      const auto ann = row.ReadAnnotation(f);
+      if (!ann) continue;
+      for (const LabelMeShape& s : ann->shapes) {
+        if (s.kind == AnnotationKind::kTrunk) {
+          ++trunk[s.tree_id];
+          EXPECT_GE(s.points.size(), 4u);
+          EXPECT_LE(s.points.size(), 8u);
+        }
+        if (s.kind == AnnotationKind::kGround) ++ground[s.tree_id];
+      }
+    }
+    for (const GroundTruthTree& t : gt.trees) {
+      EXPECT_GE(trunk[t.id], 3) << SideName(side) << " " << t.id;
+      EXPECT_LE(trunk[t.id], 4) << SideName(side) << " " << t.id;
+      EXPECT_GE(ground[t.id], 1) << SideName(side) << " " << t.id;
+      EXPECT_LE(ground[t.id], 2) << SideName(side) << " " << t.id;
+    }
+  }
+  // Colour has texture (not flat) and depth has measurements.
+  const Frame& f = row.frames(Side::kFront)[10];
+  cv::Mat color = row.ReadColor(f);
+  cv::Scalar mean, sd;
+  cv::meanStdDev(color, mean, sd);
+  EXPECT_GT(sd[1], 15);
+  cv::Mat depth = row.ReadDepthMetres(f);
+  EXPECT_GT(cv::countNonZero(depth), depth.total() / 3);
+}
+
+// GT axes project into the trunk polygons, the polygons hold both trunk
+// silhouettes, and depth inside the band matches the GT trunk surface
+// within the stereo noise model.
+TEST_F(TinyRow, GroundTruthIsConsistentWithPixels) {
+  const RowDataset row = RowDataset::Load(*dir_ / "row");
+  const GroundTruth& gt = *row.ground_truth();
+  const Scene scene = BuildScene(*config_);
+  const CameraIntrinsics& K = row.rig().color;
+  int polygons = 0;
+  std::vector<double> normalised_errors;
+  for (Side side : {Side::kFront, Side::kBack}) {
+    const auto& cams = gt.cameras.at(SideName(side));
+    const auto& frames = row.frames(side);
+    for (size_t fi = 0; fi < frames.size(); ++fi) {
+      const auto ann = row.ReadAnnotation(frames[fi]);
+      if (!ann) continue;
+      ASSERT_EQ(cams[fi].frame, frames[fi].stem);
+      const Rigid3d& pose = cams[fi].world_from_camera;
+      cv::Mat depth;
+      for (const LabelMeShape& s : ann->shapes) {
+        if (s.kind != AnnotationKind::kTrunk) continue;
+        ++polygons;
+        const GroundTruthTree* g = gt.FindTree(s.tree_id);
+        ASSERT_NE(g, nullptr);
+        const Tree* tree = nullptr;
+        for (const Tree& t : scene.trees) {
+          if (t.id == s.tree_id) tree = &t;
+        }
+        ASSERT_NE(tree, nullptr);
+        EXPECT_LT((tree->base - g->trunk->base).norm(), 1e-9);
+        const double h = *g->trunk->measurement_height_m;
+        const Eigen::Vector3d axis_point = g->trunk->base + h * g->trunk->axis;
+        Eigen::Vector2d uv;
+        ASSERT_TRUE(ProjectWorldPoint(K, pose, axis_point, &uv));
+        EXPECT_TRUE(InsidePolygon(s.points, uv)) << frames[fi].stem << " " << s.tree_id;
+        // Both silhouette lines at the measurement height are inside.
+        Eigen::Vector3d l, r;
+        ASSERT_TRUE(TrunkSilhouette(pose.translation, axis_point, g->trunk->axis,
+                                    0.5 * *g->trunk->diameter_m, &l, &r));
+        Eigen::Vector2d ul, ur;
+        ASSERT_TRUE(ProjectWorldPoint(K, pose, l, &ul));
+        ASSERT_TRUE(ProjectWorldPoint(K, pose, r, &ur));
+        EXPECT_TRUE(InsidePolygon(s.points, ul));
+        EXPECT_TRUE(InsidePolygon(s.points, ur));
+        // The polygon is a drawn band, not much wider than the trunk.
+        double minx = 1e9, maxx = -1e9;
+        for (const auto& p : s.points) {
+          minx = std::min(minx, p.x());
+          maxx = std::max(maxx, p.x());
+        }
+        EXPECT_LT((maxx - minx) - std::abs(ur.x() - ul.x()), 20);
+        // Depth in the inner half of the trunk band.
+        if (depth.empty()) depth = row.ReadDepthMetres(frames[fi]);
+        const double u0 = std::min(ul.x(), ur.x()), u1 = std::max(ul.x(), ur.x());
+        const double w = u1 - u0;
+        for (int v = static_cast<int>(uv.y()) - 3; v <= static_cast<int>(uv.y()) + 3; ++v) {
+          for (int u = static_cast<int>(std::ceil(u0 + 0.25 * w));
+               u <= static_cast<int>(std::floor(u1 - 0.25 * w)); ++u) {
+            const float z = depth.at<float>(v, u);
+            if (z <= 0) continue;
+            const Eigen::Vector3d ray_c = BackProjectDepthPixel(K, Eigen::Vector2d(u, v), 1.0);
+            const Eigen::Vector3d d = (pose.RotationMatrix() * ray_c).normalized();
+            double t;
+            if (!RayTrunk(*tree, pose.translation, d, &t)) continue;
+            const double z_true = t / ray_c.norm();
+            const double sigma = std::hypot(
+                StereoDepthSigma(z_true, config_->sensor, row.rig().ir.params[0]),
+                config_->sensor.depth_scale / std::sqrt(12.0));
+            normalised_errors.push_back((z - z_true) / sigma);
+          }
+        }
+      }
+    }
+  }
+  EXPECT_GE(polygons, 4 * 2 * 3);
+  ASSERT_GT(normalised_errors.size(), 200u);
+  std::vector<double> abs_err;
+  double mean = 0;
+  for (double e : normalised_errors) {
+    abs_err.push_back(std::abs(e));
+    mean += e;
+  }
+  mean /= normalised_errors.size();
+  std::sort(abs_err.begin(), abs_err.end());
+  const double median = abs_err[abs_err.size() / 2];
+  // For N(0, 1) the median of |e| is 0.674; allow for the few flying pixels
+  // and the polygonal trunk (< 0.1 mm).
+  EXPECT_LT(median, 1.0);
+  EXPECT_GT(median, 0.4);  // the noise is really there
+  EXPECT_LT(std::abs(mean), 0.3);
+}
+
+TEST_F(TinyRow, NoiseFreeDepthIsExactUpToQuantisation) {
+  SynthConfig c = *config_;
+  ApplyNoiseLevel("none", &c);
+  c.capture.frames_per_side = 12;
+  test::TempDir dir("synth_clean");
+  GenerateRow(c, dir / "row", false);
+  const RowDataset row = RowDataset::Load(dir / "row");
+  const Scene scene = BuildScene(c);
+  const GroundTruth& gt = *row.ground_truth();
+  const CameraIntrinsics& K = row.rig().color;
+  int checked = 0;
+  for (size_t fi = 0; fi < row.frames(Side::kFront).size(); ++fi) {
+    const Frame& f = row.frames(Side::kFront)[fi];
+    const Rigid3d& pose = gt.cameras.at("front")[fi].world_from_camera;
+    cv::Mat depth = row.ReadDepthMetres(f);
+    for (const Tree& tree : scene.trees) {
+      const Eigen::Vector3d p = tree.AxisPoint(tree.measurement_height_m);
+      Eigen::Vector2d uv;
+      if (!ProjectWorldPoint(K, pose, p, &uv)) continue;
+      const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+      if (u < 1 || v < 1 || u >= K.width - 1 || v >= K.height - 1) continue;
+      const float z = depth.at<float>(v, u);
+      if (z <= 0) continue;
+      const Eigen::Vector3d ray_c = BackProjectDepthPixel(K, Eigen::Vector2d(u, v), 1.0);
+      double t;
+      if (!RayTrunk(tree, pose.translation, (pose.RotationMatrix() * ray_c).normalized(), &t)) continue;
+      const double z_true = t / ray_c.norm();
+      if (std::abs(z - z_true) > 0.05) continue;  // occluded by a weed or a leaf
+      // Quantisation (0.5 mm) + supersample averaging over a curved surface.
+      EXPECT_NEAR(z, z_true, 0.0008) << f.stem << " " << tree.id;
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 10);
+}
+
+}  // namespace
+}  // namespace treemorph::synth
