@@ -24,8 +24,8 @@ namespace {
 SideSemantics ReadSide(const std::string& path, const std::string& expected) {
   SideSemantics s = ReadSideSemantics(path);
   if (s.side != expected) {
-    throw InputError(path, "holds side \"" + s.side + "\", expected \"" +
-                               expected + "\"");
+    throw InputError(
+        path, "holds side \"" + s.side + "\", expected \"" + expected + "\"");
   }
   return s;
 }
@@ -59,7 +59,8 @@ int RunAlignSides(int argc, char** argv) {
     options.Add("min_outlier_angle_deg", &o.min_outlier_angle_deg,
                 "lower bound of the final angle threshold (deg)");
     options.Add("trunk_axis_weight", &o.trunk_axis_weight, "weight of e1");
-    options.Add("ground_normal_weight", &o.ground_normal_weight, "weight of e2");
+    options.Add("ground_normal_weight", &o.ground_normal_weight,
+                "weight of e2");
     options.Add("trunk_position_weight", &o.trunk_position_weight,
                 "weight of e3 (per metre)");
     options.Add("ground_offset_weight", &o.ground_offset_weight,

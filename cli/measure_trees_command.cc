@@ -39,8 +39,8 @@ std::vector<ViewCamera> CamerasOfModel(const Reconstruction& rec,
     RequireInput(camera != nullptr, path,
                  "image '" + image.name + "' has an unknown camera");
     const CameraModelInfo* info = FindCameraModel(camera->model_id);
-    RequireInput(info != nullptr &&
-                     static_cast<int>(camera->params.size()) == info->num_params,
+    RequireInput(info != nullptr && static_cast<int>(camera->params.size()) ==
+                                        info->num_params,
                  path, "camera of image '" + image.name + "' is malformed");
     ViewCamera v;
     v.cam_from_world = image.cam_from_world;
@@ -94,7 +94,8 @@ int RunMeasureTrees(int argc, char** argv) {
                 "one canopy point per voxel before the alpha shape (0 = all)");
     options.Add("ground_band_m", &m.segmentation.ground_band_m,
                 "points below this height over the local ground are ground");
-    options.Add("max_across_half_width_m", &m.segmentation.max_across_half_width_m,
+    options.Add("max_across_half_width_m",
+                &m.segmentation.max_across_half_width_m,
                 "cuboid half-width across the row");
     options.Add("end_half_length_m", &m.segmentation.end_half_length_m,
                 "end trees: half-length beyond the trunk (0 = mirrored)");
@@ -139,7 +140,8 @@ int RunMeasureTrees(int argc, char** argv) {
         MeasureTrees(cloud, trees, m, cameras.empty() ? nullptr : &visible);
     const auto files = WriteMorphologyOutputs(output_path, cloud, row);
 
-    std::cout << "tree_id  height_m  alpha_m3  hull_m3  cylinder_m3  alpha_m  status\n";
+    std::cout << "tree_id  height_m  alpha_m3  hull_m3  cylinder_m3  alpha_m  "
+                 "status\n";
     int ok = 0;
     for (const TreeMeasurement& t : row.trees) {
       ok += t.status == "ok";

@@ -45,8 +45,9 @@ int RunMeasureTrunkFrames(int argc, char** argv) {
                 "depth noise at 1 m (metres; grows with z^2)");
     options.Add("min_depth_sigma_m", &fit.min_depth_sigma_m,
                 "floor of the depth noise (metres)");
-    options.Add("depth_correlation_px", &fit.depth_correlation_px,
-                "side of the stereo matching footprint (pixels)");
+    options.Add("depth_effective_samples", &fit.depth_effective_samples,
+                "effective number of independent depth measurements in a "
+                "trunk cloud (weight of the depth term)");
     options.Add("edge_sigma_px", &fit.edge_sigma_px,
                 "edge localisation noise of a boundary line (pixels)");
     options.Add("verbose", &verbose, "print one line per frame");
@@ -69,13 +70,16 @@ int RunMeasureTrunkFrames(int argc, char** argv) {
           };
           std::printf(
               "  %s tree %s  full %s mm  depth-only %s mm  plain %.1f mm  "
-              "gt %.1f mm  (pts %d, inl %d, rms %.1f mm, lines %.2f/%.2f px)\n",
+              "gt %.1f mm  (pts %d, inl %d, rms %.1f mm, lines %.2f/%.2f px, "
+              "shift %.1f px, polygon %.1f-%.1f, lines %.1f-%.1f)\n",
               m.frame.c_str(), m.tree_id.c_str(), fmt(m.full).c_str(),
               fmt(m.depth_only).c_str(), m.plain_m ? 1000 * *m.plain_m : -1.0,
               m.ground_truth_m ? 1000 * *m.ground_truth_m : -1.0,
               m.full.num_points, m.full.num_inliers,
               1000 * m.full.rms_distance_m, m.full.left_line_residual_px,
-              m.full.right_line_residual_px);
+              m.full.right_line_residual_px, m.full.registration_shift_px,
+              m.full.polygon_left_px, m.full.polygon_right_px,
+              m.full.line_left_px, m.full.line_right_px);
         });
     const TrunkMethod method =
         no_edges ? TrunkMethod::kDepthOnly : TrunkMethod::kFull;

@@ -151,9 +151,8 @@ int RunPropagateAnnotations(int argc, char** argv) {
             << "," << (e.proposal.flagged ? 1 : 0) << "," << e.proposal.reason
             << "," << e.proposal.num_pixels << ","
             << e.proposal.num_valid_pixels << ","
-            << e.proposal.projected_depth_m << ","
-            << e.proposal.median_depth_m << ","
-            << e.proposal.off_trunk_fraction << "\n";
+            << e.proposal.projected_depth_m << "," << e.proposal.median_depth_m
+            << "," << e.proposal.off_trunk_fraction << "\n";
         if (e.proposal.flagged) {
           std::cout << "CHECK " << frame.stem << " " << e.proposal.tree_id
                     << ": " << e.proposal.reason << " (median depth "
@@ -172,9 +171,8 @@ int RunPropagateAnnotations(int argc, char** argv) {
               << "Proposals: " << num_proposals << " in " << by_frame.size()
               << " frames\n"
               << "Flagged for re-annotation: " << num_flagged << "\n"
-              << "Written: " << ann_dir.string() << ", "
-              << overlay_dir.string() << ", "
-              << (out / "proposals.csv").string() << std::endl;
+              << "Written: " << ann_dir.string() << ", " << overlay_dir.string()
+              << ", " << (out / "proposals.csv").string() << std::endl;
     return 0;
   });
 }

@@ -136,10 +136,9 @@ int RunRefineDepth(int argc, char** argv) {
               << side_dir.string() << " (" << unregistered.size()
               << " unregistered: floating filter only); noise model: "
               << (noise.stereo_baseline_m ? "stereo" : "relative") << "\n";
-    DepthSequenceRefiner refiner(
-        rig.color, noise, o, poses, [&](size_t k) {
-          return row.ReadDepthMetres(all_frames[registered[k]]);
-        });
+    DepthSequenceRefiner refiner(rig.color, noise, o, poses, [&](size_t k) {
+      return row.ReadDepthMetres(all_frames[registered[k]]);
+    });
     DepthRefinementReport total;
     const auto start = std::chrono::steady_clock::now();
     for (size_t k = 0; k < registered.size(); ++k) {
@@ -169,8 +168,7 @@ int RunRefineDepth(int argc, char** argv) {
                     rig.depth_scale);
     }
     const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() -
-                                      start)
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count();
     std::cout << "Frames written: " << registered.size() + unregistered.size()
               << " into " << out_dir.string() << "\n"

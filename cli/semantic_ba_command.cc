@@ -43,8 +43,8 @@ namespace fs = std::filesystem;
 SideSemantics ReadSide(const std::string& path, const std::string& expected) {
   SideSemantics s = ReadSideSemantics(path);
   if (s.side != expected) {
-    throw InputError(path, "holds side \"" + s.side + "\", expected \"" +
-                               expected + "\"");
+    throw InputError(
+        path, "holds side \"" + s.side + "\", expected \"" + expected + "\"");
   }
   return s;
 }
@@ -67,9 +67,8 @@ std::vector<DepthObservation> SideDepth(const RowDataset& row, Side side,
     return row.ReadDepthMetres(*it->second);
   };
   DepthObservationStats stats;
-  std::vector<DepthObservation> obs =
-      CollectDepthObservations(rec, row.rig(), depth, DepthObservationOptions(),
-                               &stats);
+  std::vector<DepthObservation> obs = CollectDepthObservations(
+      rec, row.rig(), depth, DepthObservationOptions(), &stats);
   if (unknown > 0) {
     throw InputError(model_path, std::to_string(unknown) +
                                      " model images are not frames of " +
@@ -120,7 +119,8 @@ int RunSemanticBa(int argc, char** argv) {
     if (output_type != "BIN" && output_type != "TXT") {
       throw std::invalid_argument("--output_type must be BIN or TXT");
     }
-    if (initial_path.empty()) initial_path = workspace + "/initial_transform.json";
+    if (initial_path.empty())
+      initial_path = workspace + "/initial_transform.json";
 
     RowLoadOptions load;
     load.allow_missing_depth = allow_missing_depth;
@@ -156,8 +156,9 @@ int RunSemanticBa(int argc, char** argv) {
     const Reconstruction merged = MergeReconstructions(r.front, r.back);
     const std::string merged_path = workspace + "/merged";
     WriteFolderAtomically(merged_path, [&](const std::string& tmp) {
-      WriteModel(tmp, merged,
-                 output_type == "BIN" ? ModelFormat::kBinary : ModelFormat::kText);
+      WriteModel(
+          tmp, merged,
+          output_type == "BIN" ? ModelFormat::kBinary : ModelFormat::kText);
       WriteSideSemantics(tmp + "/front_semantics.json", r.front_semantics);
       WriteSideSemantics(tmp + "/back_semantics.json", r.back_semantics);
     });

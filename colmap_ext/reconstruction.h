@@ -82,9 +82,9 @@ class Reconstruction {
   // Image names in file order.
   std::vector<std::string> ImageNames() const;
 
-  // Camera centre of image `id` in world coordinates (metres of the model's
-  // frame): c = -R^T t for cam_from_world = (R, t). Throws std::out_of_range
-  // for an unknown image id.
+  // Camera centre of image `id` in the model's world frame (model units):
+  // c = -R^T t for cam_from_world = (R, t). Throws std::out_of_range for an
+  // unknown image id.
   Eigen::Vector3d ProjectionCenter(image_t id) const;
 
   // world_from_camera (the inverse of the stored cam_from_world) of every

@@ -1,7 +1,9 @@
 #include "merge/alignment_metrics.h"
 
+#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 namespace treemorph {
 
@@ -12,8 +14,8 @@ Eigen::Vector3d TrunkPointAtHeight(const Cylinder& c, const Plane* ground,
   const double denom = ground->normal.dot(axis);
   if (std::abs(denom) < 1e-6) return c.point;
   if (denom < 0) axis = -axis;
-  const double s = ground->normal.dot(ground->point - c.point) /
-                   ground->normal.dot(axis);
+  const double s =
+      ground->normal.dot(ground->point - c.point) / ground->normal.dot(axis);
   return c.point + (s + height_m) * axis;
 }
 
@@ -66,8 +68,8 @@ std::vector<TrunkAlignment> ComputeRowAlignment(const SideSemantics& front,
                          ? *tf.measurement_height_m
                          : (tb->measurement_height_m ? *tb->measurement_height_m
                                                      : default_height_m);
-    out.push_back(
-        ComputeTrunkAlignment(tf.tree_id, tf.cylinder, pf, tb->cylinder, pb, h));
+    out.push_back(ComputeTrunkAlignment(tf.tree_id, tf.cylinder, pf,
+                                        tb->cylinder, pb, h));
   }
   return out;
 }
@@ -85,6 +87,41 @@ AlignmentSummary Summarize(const std::vector<TrunkAlignment>& a) {
   s.mean_m = sum / a.size();
   s.rms_m = std::sqrt(sq / a.size());
   return s;
+}
+
+TrajectoryError ComputeTrajectoryError(
+    const std::vector<Eigen::Vector3d>& est,
+    const std::vector<Eigen::Vector3d>& truth) {
+  if (est.size() != truth.size() || est.size() < 3) {
+    throw std::invalid_argument(
+        "ComputeTrajectoryError needs two lists of the same size (>= 3)");
+  }
+  const double n = static_cast<double>(est.size());
+  Eigen::Vector3d me = Eigen::Vector3d::Zero(), mt = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < est.size(); ++i) {
+    me += est[i] / n;
+    mt += truth[i] / n;
+  }
+  Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+  for (size_t i = 0; i < est.size(); ++i) {
+    h += (est[i] - me) * (truth[i] - mt).transpose();
+  }
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(
+      h, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
+  d(2, 2) =
+      (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
+  const Eigen::Matrix3d r = svd.matrixV() * d * svd.matrixU().transpose();
+  TrajectoryError e;
+  e.truth_from_estimated = Rigid3d(r, Eigen::Vector3d(mt - r * me));
+  double sq = 0;
+  for (size_t i = 0; i < est.size(); ++i) {
+    const double err = (e.truth_from_estimated * est[i] - truth[i]).norm();
+    sq += err * err;
+    e.max_m = std::max(e.max_m, err);
+  }
+  e.rms_m = std::sqrt(sq / n);
+  return e;
 }
 
 }  // namespace treemorph

@@ -38,19 +38,19 @@ double DistanceToAxis(const Cylinder& c, const Eigen::Vector3d& x);
 struct TrunkAlignment {
   std::string tree_id;
   double measurement_height_m = 0;
-  double distance_m = 0;         // the symmetric d above
-  double front_to_back_m = 0;    // dist(M_F, L_B)
-  double back_to_front_m = 0;    // dist(M_B, L_F)
-  double axis_angle_deg = 0;     // angle between the two axes
-  double ground_offset_m = -1;   // |n_F . (O_B - O_F)| of the two grounds; -1 if not both
+  double distance_m = 0;       // the symmetric d above
+  double front_to_back_m = 0;  // dist(M_F, L_B)
+  double back_to_front_m = 0;  // dist(M_B, L_F)
+  double axis_angle_deg = 0;   // angle between the two axes
+  double ground_offset_m =
+      -1;  // |n_F . (O_B - O_F)| of the two grounds; -1 if not both
 };
 
 TrunkAlignment ComputeTrunkAlignment(const std::string& tree_id,
                                      const Cylinder& front_trunk,
                                      const Plane* front_ground,
                                      const Cylinder& back_trunk,
-                                     const Plane* back_ground,
-                                     double height_m);
+                                     const Plane* back_ground, double height_m);
 
 // Every tree with an "ok" trunk on both sides; both sides' objects must be
 // in the same frame. The height is the front trunk's measurement height,
@@ -64,5 +64,17 @@ struct AlignmentSummary {
   double mean_m = 0, max_m = 0, rms_m = 0;
 };
 AlignmentSummary Summarize(const std::vector<TrunkAlignment>& a);
+
+// Absolute trajectory error of camera centres: the RMS (and max) of
+// |T est_i - truth_i| after the rigid transform T (no scale) that best
+// aligns `estimated` onto `truth` in the least-squares sense (Kabsch).
+// The two lists correspond by index and must have the same size (>= 3).
+struct TrajectoryError {
+  double rms_m = 0, max_m = 0;
+  Rigid3d truth_from_estimated;
+};
+TrajectoryError ComputeTrajectoryError(
+    const std::vector<Eigen::Vector3d>& estimated,
+    const std::vector<Eigen::Vector3d>& truth);
 
 }  // namespace treemorph

@@ -22,8 +22,9 @@ TEST(AlignmentMetrics, DistanceOfParallelAndTiltedAxesAtTheMeasurementHeight) {
   EXPECT_NEAR(a.ground_offset_m, 0.0, 1e-12);
   // Axis sign does not matter.
   b.axis = -b.axis;
-  EXPECT_NEAR(ComputeTrunkAlignment("T", f, &ground, b, &ground, 0.3).distance_m,
-              0.005, 1e-12);
+  EXPECT_NEAR(
+      ComputeTrunkAlignment("T", f, &ground, b, &ground, 0.3).distance_m, 0.005,
+      1e-12);
 
   // Back axis crossing the front axis at height 0.3 with a 10 degree tilt:
   // zero at 0.3, and 0.1 * tan(10 deg) when measured at 0.4.
@@ -31,7 +32,12 @@ TEST(AlignmentMetrics, DistanceOfParallelAndTiltedAxesAtTheMeasurementHeight) {
   b.axis = Eigen::Vector3d(std::sin(tilt), 0, std::cos(tilt));
   b.point = Eigen::Vector3d(0, 0, 0.3);
   a = ComputeTrunkAlignment("T", f, &ground, b, &ground, 0.3);
-  EXPECT_NEAR(a.distance_m, 0.0, 1e-12);
+  // M_F = (0,0,0.3) lies on the back axis; M_B is 0.3 along the tilted axis
+  // from its base (-0.3 tan, 0, 0), i.e. slightly lower and to the side.
+  EXPECT_NEAR(a.front_to_back_m, 0.0, 1e-12);
+  EXPECT_NEAR(a.back_to_front_m,
+              std::abs(-0.3 * std::tan(tilt) + 0.3 * std::sin(tilt)), 1e-12);
+  EXPECT_LT(a.distance_m, 0.001);
   EXPECT_NEAR(a.axis_angle_deg, 10.0, 1e-9);
   a = ComputeTrunkAlignment("T", f, &ground, b, &ground, 0.4);
   // M_F = (0,0,0.4): distance to the tilted line = 0.1 sin(10deg);
@@ -39,15 +45,17 @@ TEST(AlignmentMetrics, DistanceOfParallelAndTiltedAxesAtTheMeasurementHeight) {
   // of the back axis is (-0.3 tan, 0, 0); M_B is 0.4 along the axis from it.
   const Eigen::Vector3d base_b(-0.3 * std::tan(tilt), 0, 0);
   const Eigen::Vector3d mb = base_b + 0.4 * b.axis;
-  const double expected = 0.5 * (0.1 * std::sin(tilt) + std::hypot(mb.x(), mb.y()));
+  const double expected =
+      0.5 * (0.1 * std::sin(tilt) + std::hypot(mb.x(), mb.y()));
   EXPECT_NEAR(a.distance_m, expected, 1e-12);
 
   // Without grounds the cylinder points are used.
   const Cylinder g = f;
   Cylinder h = f;
   h.point.x() += 0.01;
-  EXPECT_NEAR(ComputeTrunkAlignment("T", g, nullptr, h, nullptr, 0.3).distance_m,
-              0.01, 1e-12);
+  EXPECT_NEAR(
+      ComputeTrunkAlignment("T", g, nullptr, h, nullptr, 0.3).distance_m, 0.01,
+      1e-12);
 }
 
 TEST(AlignmentMetrics, RowAlignmentPairsByTreeIdAndSummarizes) {
@@ -97,7 +105,8 @@ TEST(Drift, ZeroDriftIsTheIdentityAndDriftIsSmoothAndSeeded) {
   EXPECT_GT(rep.max_camera_displacement_m, 0.005);
   // Yaw only: camera heights along up do not change.
   for (size_t i = 0; i < r1.images.size(); ++i) {
-    const double h0 = d.up->dot(scene.back.ProjectionCenter(scene.back.images[i].image_id));
+    const double h0 =
+        d.up->dot(scene.back.ProjectionCenter(scene.back.images[i].image_id));
     const double h1 = d.up->dot(r1.ProjectionCenter(r1.images[i].image_id));
     EXPECT_NEAR(h0, h1, 1e-9);
   }
@@ -112,7 +121,8 @@ TEST(Drift, ZeroDriftIsTheIdentityAndDriftIsSmoothAndSeeded) {
         first = el.image_id;
       }
     }
-    const Eigen::Vector3d x0 = scene.back.FindImage(first)->cam_from_world * p0->xyz;
+    const Eigen::Vector3d x0 =
+        scene.back.FindImage(first)->cam_from_world * p0->xyz;
     const Eigen::Vector3d x1 = r1.FindImage(first)->cam_from_world * p1.xyz;
     EXPECT_LT((x0 - x1).norm(), 1e-9);
   }
@@ -126,8 +136,9 @@ TEST(Drift, ZeroDriftIsTheIdentityAndDriftIsSmoothAndSeeded) {
     const Eigen::Vector3d p_cam1 =
         r1.FindImageByName(name)->cam_from_world * s1.trunks[t].cylinder.point;
     // Mean correction of the frames vs this frame's: within the drift
-    // change across the observing frames (< 1 mm here).
-    EXPECT_LT((p_cam0 - p_cam1).norm(), 1e-3);
+    // change across the observing frames (1 m of path at 2 deg / 10 m:
+    // 0.1 deg about a pivot ~1.6 m away, < 4 mm).
+    EXPECT_LT((p_cam0 - p_cam1).norm(), 4e-3);
   }
   // ... and the last tree, metres down the trajectory, really moved.
   EXPECT_GT((s1.trunks.back().cylinder.point -
@@ -142,8 +153,8 @@ TEST(Drift, ZeroDriftIsTheIdentityAndDriftIsSmoothAndSeeded) {
   InjectDrift(w, &b, nullptr);
   w.seed = 2;
   InjectDrift(w, &c, nullptr);
-  EXPECT_EQ((a.points3D[5].xyz - b.points3D[5].xyz).norm(), 0.0);
-  EXPECT_GT((a.points3D[5].xyz - c.points3D[5].xyz).norm(), 1e-6);
+  EXPECT_EQ((a.points3D.back().xyz - b.points3D.back().xyz).norm(), 0.0);
+  EXPECT_GT((a.points3D.back().xyz - c.points3D.back().xyz).norm(), 1e-6);
 
   DriftOptions bad;
   bad.walk_sigma_m_per_sqrt_m = -1;
@@ -163,14 +174,16 @@ TEST(SemanticTransform, ReconstructionAndSemanticsFollowARigidChange) {
   // Now in the world frame: equal to the truth.
   for (size_t t = 0; t < sem.trunks.size(); ++t) {
     const SyntheticTree& tree = scene.trees[t];
-    EXPECT_LT((sem.trunks[t].cylinder.point -
-               (tree.base + 0.3 * tree.axis)).norm(), 1e-9);
+    EXPECT_LT(
+        (sem.trunks[t].cylinder.point - (tree.base + 0.3 * tree.axis)).norm(),
+        1e-9);
     EXPECT_LT((sem.trunks[t].cylinder.axis - tree.axis).norm(), 1e-9);
   }
   // Camera-frame coordinates of every point are unchanged.
   for (const auto& p : back.points3D) {
     const auto& el = p.track[0];
-    const Eigen::Vector3d a = back.FindImage(el.image_id)->cam_from_world * p.xyz;
+    const Eigen::Vector3d a =
+        back.FindImage(el.image_id)->cam_from_world * p.xyz;
     const Eigen::Vector3d b =
         scene.back.FindImage(el.image_id)->cam_from_world *
         scene.back.FindPoint3D(p.point3D_id)->xyz;

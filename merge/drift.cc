@@ -15,7 +15,8 @@ void DriftOptions::Check() const {
   if (!std::isfinite(yaw_deg_per_10m)) {
     throw std::invalid_argument("DriftOptions.yaw_deg_per_10m must be finite");
   }
-  if (!(walk_sigma_m_per_sqrt_m >= 0) || !std::isfinite(walk_sigma_m_per_sqrt_m)) {
+  if (!(walk_sigma_m_per_sqrt_m >= 0) ||
+      !std::isfinite(walk_sigma_m_per_sqrt_m)) {
     throw std::invalid_argument(
         "DriftOptions.walk_sigma_m_per_sqrt_m must be non-negative");
   }
@@ -103,7 +104,8 @@ DriftReport InjectDrift(const DriftOptions& options, Reconstruction* rec,
     if (best == std::numeric_limits<size_t>::max()) {
       double best_d = std::numeric_limits<double>::infinity();
       for (const auto& im : old_rec.images) {
-        const double dd = (old_rec.ProjectionCenter(im.image_id) - p.xyz).norm();
+        const double dd =
+            (old_rec.ProjectionCenter(im.image_id) - p.xyz).norm();
         if (dd < best_d) {
           best_d = dd;
           first = im.image_id;

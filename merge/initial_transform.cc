@@ -132,9 +132,10 @@ bool SolveTranslation(const Correspondences& c, const Eigen::Matrix3d& r,
     ata += n * n.transpose();
     atb += n * n.dot(p.front_origin - r * p.back_origin);
   }
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(ata,
-                                        Eigen::ComputeFullU | Eigen::ComputeFullV);
-  if (svd.singularValues()(2) <= 1e-12 * std::max(1.0, svd.singularValues()(0))) {
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(
+      ata, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  if (svd.singularValues()(2) <=
+      1e-12 * std::max(1.0, svd.singularValues()(0))) {
     return false;
   }
   *t = svd.solve(atb);
@@ -173,10 +174,11 @@ bool GeometricStart(const Correspondences& c, Eigen::Matrix3d* r,
   }
   const double w_up = std::max(1.0, total);
   h += w_up * ub * uf.transpose();
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(h,
-                                        Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(
+      h, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  d(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
+  d(2, 2) =
+      (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0 ? -1 : 1;
   *r = svd.matrixV() * d * svd.matrixU().transpose();
   return SolveTranslation(c, *r, t);
 }
@@ -188,8 +190,8 @@ bool LinearStart(const Correspondences& c, const InitialTransformOptions& o,
   Eigen::MatrixXd a;
   Eigen::VectorXd b;
   BuildLinearSystem(c.trunks, c.grounds, &a, &b);
-  Eigen::JacobiSVD<Eigen::MatrixXd> svd(a,
-                                        Eigen::ComputeThinU | Eigen::ComputeThinV);
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(
+      a, Eigen::ComputeThinU | Eigen::ComputeThinV);
   *sv = svd.singularValues();
   const double smax = sv->size() > 0 ? (*sv)(0) : 0.0;
   *rank = 0;
@@ -220,14 +222,14 @@ void BuildProblem(const Correspondences& c, const InitialTransformOptions& o,
                   double* aa, double* t, ceres::Problem* problem) {
   for (const auto& l : c.trunks) {
     problem->AddResidualBlock(
-        new ceres::AutoDiffCostFunction<TrunkCost, 6, 3, 3>(new TrunkCost(
-            l, o.trunk_axis_weight, o.trunk_position_weight)),
+        new ceres::AutoDiffCostFunction<TrunkCost, 6, 3, 3>(
+            new TrunkCost(l, o.trunk_axis_weight, o.trunk_position_weight)),
         nullptr, aa, t);
   }
   for (const auto& p : c.grounds) {
     problem->AddResidualBlock(
-        new ceres::AutoDiffCostFunction<GroundCost, 4, 3, 3>(new GroundCost(
-            p, o.ground_normal_weight, o.ground_offset_weight)),
+        new ceres::AutoDiffCostFunction<GroundCost, 4, 3, 3>(
+            new GroundCost(p, o.ground_normal_weight, o.ground_offset_weight)),
         nullptr, aa, t);
   }
 }
@@ -312,9 +314,9 @@ Fit SolveAll(const Correspondences& c, const InitialTransformOptions& o,
 }
 
 // Residuals of every correspondence (uncentred) under (r, t).
-std::vector<CorrespondenceResidual> ComputeResiduals(
-    const Correspondences& c, const Eigen::Matrix3d& r,
-    const Eigen::Vector3d& t) {
+std::vector<CorrespondenceResidual> ComputeResiduals(const Correspondences& c,
+                                                     const Eigen::Matrix3d& r,
+                                                     const Eigen::Vector3d& t) {
   std::vector<CorrespondenceResidual> out;
   for (const auto& l : c.trunks) {
     CorrespondenceResidual res;
@@ -490,10 +492,11 @@ void BuildLinearSystem(const std::vector<LineCorrespondence>& trunks,
 }
 
 Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& m) {
-  Eigen::JacobiSVD<Eigen::Matrix3d> svd(m,
-                                        Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(
+      m, Eigen::ComputeFullU | Eigen::ComputeFullV);
   Eigen::Matrix3d d = Eigen::Matrix3d::Identity();
-  d(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
+  d(2, 2) =
+      (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1 : 1;
   return svd.matrixU() * d * svd.matrixV().transpose();
 }
 
@@ -591,8 +594,7 @@ InitialTransformResult EstimateInitialTransform(
       size_t count = 0;
       double score = 0;
       for (const auto& r : res) {
-        const double e =
-            std::max(r.angle_deg / deg, r.distance_m / dist);
+        const double e = std::max(r.angle_deg / deg, r.distance_m / dist);
         if (e <= 1.0) ++count;
         score += std::min(e * e, 1.0);
       }
@@ -600,8 +602,8 @@ InitialTransformResult EstimateInitialTransform(
         best_count = count;
         best_score = score;
         for (size_t k = 0; k < nt; ++k) {
-          trunk_in[k] = std::max(res[k].angle_deg / deg,
-                                 res[k].distance_m / dist) <= 1.0;
+          trunk_in[k] =
+              std::max(res[k].angle_deg / deg, res[k].distance_m / dist) <= 1.0;
         }
         for (size_t k = 0; k < ng; ++k) {
           ground_in[k] = std::max(res[nt + k].angle_deg / deg,
@@ -622,9 +624,11 @@ InitialTransformResult EstimateInitialTransform(
   Fit fit;
   std::vector<CorrespondenceResidual> res;
   for (int round = 0; round < 6; ++round) {
-    result.report = InitialTransformReport{
-        result.report.num_trunk_pairs, result.report.num_ground_pairs,
-        result.report.num_hypotheses};
+    InitialTransformReport fresh;
+    fresh.num_trunk_pairs = result.report.num_trunk_pairs;
+    fresh.num_ground_pairs = result.report.num_ground_pairs;
+    fresh.num_hypotheses = result.report.num_hypotheses;
+    result.report = fresh;
     CollectCorrespondences(front, back, options, &all.trunks, &all.grounds,
                            &result.report.flipped);
     fit = FitSubset(Subset(all, trunk_in, ground_in), options, true,
@@ -640,17 +644,20 @@ InitialTransformResult EstimateInitialTransform(
     const double sd = 1.4826 * Median(dists), sa = 1.4826 * Median(angles);
     result.report.sigma_distance_m = sd;
     result.report.sigma_angle_deg = sa;
-    const double thr_d =
-        std::max(options.min_outlier_distance_m, options.outlier_sigma_factor * sd);
-    const double thr_a =
-        std::max(options.min_outlier_angle_deg, options.outlier_sigma_factor * sa);
+    const double thr_d = std::max(options.min_outlier_distance_m,
+                                  options.outlier_sigma_factor * sd);
+    const double thr_a = std::max(options.min_outlier_angle_deg,
+                                  options.outlier_sigma_factor * sa);
     result.report.threshold_distance_m = thr_d;
     result.report.threshold_angle_deg = thr_a;
     if (!options.robust) break;
     std::vector<bool> nti(nt), ngi(ng);
     for (size_t k = 0; k < res.size(); ++k) {
       const bool in = res[k].distance_m <= thr_d && res[k].angle_deg <= thr_a;
-      if (k < nt) nti[k] = in; else ngi[k - nt] = in;
+      if (k < nt)
+        nti[k] = in;
+      else
+        ngi[k - nt] = in;
     }
     if (std::count(nti.begin(), nti.end(), true) < 2 ||
         std::count(ngi.begin(), ngi.end(), true) < 1) {
@@ -703,13 +710,12 @@ InitialTransformResult EstimateInitialTransform(
 std::string InitialTransformReport::ToString() const {
   std::ostringstream s;
   s << "trunk pairs " << num_trunk_pairs << ", ground pairs "
-    << num_ground_pairs << ", hypotheses " << num_hypotheses
-    << ", rank(A) " << linear_rank << "/12, start " << start << ", cost "
-    << initial_cost << " -> " << final_cost << " in " << num_iterations
+    << num_ground_pairs << ", hypotheses " << num_hypotheses << ", rank(A) "
+    << linear_rank << "/12, start " << start << ", cost " << initial_cost
+    << " -> " << final_cost << " in " << num_iterations
     << " iterations, noise sigma " << sigma_distance_m * 1000 << " mm / "
     << sigma_angle_deg << " deg, outlier threshold "
-    << threshold_distance_m * 1000 << " mm / " << threshold_angle_deg
-    << " deg";
+    << threshold_distance_m * 1000 << " mm / " << threshold_angle_deg << " deg";
   return s.str();
 }
 
@@ -722,7 +728,8 @@ std::string InitialTransformToJson(const InitialTransformResult& r) {
   ordered_json rows = ordered_json::array();
   for (int i = 0; i < 3; ++i) rows.push_back({rot(i, 0), rot(i, 1), rot(i, 2)});
   const Eigen::Vector3d& t = r.front_from_back.translation;
-  j["front_from_back"] = {{"rotation", rows}, {"translation", {t.x(), t.y(), t.z()}}};
+  j["front_from_back"] = {{"rotation", rows},
+                          {"translation", {t.x(), t.y(), t.z()}}};
   ordered_json res = ordered_json::array();
   for (const auto& c : r.residuals) {
     ordered_json e = {{"tree_id", c.tree_id},
@@ -778,8 +785,9 @@ InitialTransformFile ReadInitialTransform(const std::string& path) {
                           ? ": " + j["message"].get<std::string>()
                           : std::string()));
   }
-  RequireInput(j.contains("front_from_back") && j["front_from_back"].is_object(),
-               path, "has no \"front_from_back\" object");
+  RequireInput(
+      j.contains("front_from_back") && j["front_from_back"].is_object(), path,
+      "has no \"front_from_back\" object");
   const auto& f = j["front_from_back"];
   RequireInput(f.contains("rotation") && f["rotation"].is_array() &&
                    f["rotation"].size() == 3,
@@ -795,9 +803,10 @@ InitialTransformFile ReadInitialTransform(const std::string& path) {
       r(i, k) = row[k].get<double>();
     }
   }
-  RequireInput((r.transpose() * r - Eigen::Matrix3d::Identity()).norm() < 1e-6 &&
-                   std::abs(r.determinant() - 1.0) < 1e-6,
-               path, "front_from_back.rotation is not a rotation matrix");
+  RequireInput(
+      (r.transpose() * r - Eigen::Matrix3d::Identity()).norm() < 1e-6 &&
+          std::abs(r.determinant() - 1.0) < 1e-6,
+      path, "front_from_back.rotation is not a rotation matrix");
   RequireInput(f.contains("translation") && f["translation"].is_array() &&
                    f["translation"].size() == 3,
                path, "front_from_back.translation must be 3 numbers");
@@ -810,7 +819,8 @@ InitialTransformFile ReadInitialTransform(const std::string& path) {
   InitialTransformFile out;
   out.front_from_back = Rigid3d(NearestRotation(r), t);
   if (j.contains("rejected")) {
-    RequireInput(j["rejected"].is_array(), path, "\"rejected\" must be an array");
+    RequireInput(j["rejected"].is_array(), path,
+                 "\"rejected\" must be an array");
     for (const auto& e : j["rejected"]) {
       RequireInput(e.is_string(), path, "\"rejected\" must hold strings");
       out.rejected.push_back(e.get<std::string>());

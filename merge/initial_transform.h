@@ -111,11 +111,11 @@ const char* InitialTransformStatusName(InitialTransformStatus s);
 // One trunk or ground correspondence and its residuals under the result.
 struct CorrespondenceResidual {
   std::string tree_id;
-  std::string kind;  // "trunk" or "ground"
+  std::string kind;       // "trunk" or "ground"
   double angle_deg = 0;   // angle between R n and n' (e1 / e2)
   double distance_m = 0;  // |e3| (back axis point to front axis line) or |e4|
   bool inlier = true;
-  std::string reason;     // why it was rejected (empty for inliers)
+  std::string reason;  // why it was rejected (empty for inliers)
 };
 
 struct InitialTransformReport {
@@ -146,7 +146,7 @@ struct InitialTransformResult {
 };
 
 // A correspondence in the form the equations use, axes already oriented.
-struct LineCorrespondence {   // trunk: n_d, O_d on both sides
+struct LineCorrespondence {  // trunk: n_d, O_d on both sides
   std::string tree_id;
   Eigen::Vector3d back_axis, back_origin, front_axis, front_origin;
 };

@@ -37,18 +37,18 @@ Eigen::Vector3d Perturb(const Eigen::Vector3d& axis, double sigma_rad,
 
 struct SceneSpec {
   int num_trees = 5;
-  bool row = true;                 // trees on a line, near-vertical trunks
-  double max_tilt_deg = 5.0;       // trunk tilt (row)
-  double sigma_axis_deg = 0.0;     // noise on fitted axes and normals
-  double sigma_position_m = 0.0;   // noise on fitted origins
-  bool flip_back_signs = false;    // store some back axes/normals flipped
-  bool vertical = false;           // every axis and normal exactly up (row)
+  bool row = true;                // trees on a line, near-vertical trunks
+  double max_tilt_deg = 5.0;      // trunk tilt (row)
+  double sigma_axis_deg = 0.0;    // noise on fitted axes and normals
+  double sigma_position_m = 0.0;  // noise on fitted origins
+  bool flip_back_signs = false;   // store some back axes/normals flipped
+  bool vertical = false;          // every axis and normal exactly up (row)
   uint64_t seed = 7;
 };
 
 struct Scene {
   SideSemantics front, back;
-  Rigid3d front_from_back;  // truth
+  Rigid3d front_from_back;                        // truth
   std::vector<Eigen::Vector3d> tree_points_back;  // trunk points, back frame
 };
 
@@ -72,9 +72,13 @@ Scene MakeScene(const SceneSpec& spec) {
     if (spec.row) {
       base = Eigen::Vector3d(1.0 * i + 0.2 * u(rng), 0.05 * u(rng),
                              0.03 * i + 0.02 * u(rng));
-      axis = Perturb(Eigen::Vector3d::UnitZ(), spec.max_tilt_deg * kDeg / 2, rng);
+      axis =
+          Perturb(Eigen::Vector3d::UnitZ(), spec.max_tilt_deg * kDeg / 2, rng);
       normal = Perturb(Eigen::Vector3d::UnitZ(), 2 * kDeg, rng);
-      if (spec.vertical) axis = normal = Eigen::Vector3d::UnitZ();
+      if (spec.vertical) {  // exactly up, bases exactly on one line
+        axis = normal = Eigen::Vector3d::UnitZ();
+        base = Eigen::Vector3d(1.0 * i, 0.0, 0.03 * i);
+      }
     } else {
       base = Eigen::Vector3d(3 * u(rng), 3 * u(rng), 3 * u(rng));
       axis = Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
@@ -91,8 +95,8 @@ Scene MakeScene(const SceneSpec& spec) {
       t.tree_id = id;
       // Origin anywhere along the axis (each side fits its own).
       const Eigen::Vector3d origin_w = point_w + 0.1 * u(rng) * axis;
-      t.cylinder.point = from_w * origin_w +
-                         Eigen::Vector3d(np(rng), np(rng), np(rng));
+      t.cylinder.point =
+          from_w * origin_w + Eigen::Vector3d(np(rng), np(rng), np(rng));
       t.cylinder.axis = Perturb(r * axis, spec.sigma_axis_deg * kDeg, rng);
       t.cylinder.radius = radius;
       t.measurement_height_m = 0.3;
@@ -159,10 +163,10 @@ TEST(InitialTransform, LinearSystemIsSatisfiedByTheTruth) {
 TEST(InitialTransform, LinearSystemMatchesThePrintedRows) {
   // One trunk and one ground with distinct numbers; rows compared with the
   // paper's printed matrix entry by entry.
-  LineCorrespondence t{"T", {0.1, 0.2, 0.97}, {1, 2, 3}, {0.3, -0.1, 0.95},
-                       {4, 5, 6}};
-  PlaneCorrespondence g{"T", {0.05, 0.1, 0.99}, {7, 8, 9}, {-0.2, 0.1, 0.97},
-                        {10, 11, 12}};
+  LineCorrespondence t{
+      "T", {0.1, 0.2, 0.97}, {1, 2, 3}, {0.3, -0.1, 0.95}, {4, 5, 6}};
+  PlaneCorrespondence g{
+      "T", {0.05, 0.1, 0.99}, {7, 8, 9}, {-0.2, 0.1, 0.97}, {10, 11, 12}};
   Eigen::MatrixXd a;
   Eigen::VectorXd b;
   BuildLinearSystem({t}, {g}, &a, &b);
@@ -196,8 +200,8 @@ TEST(InitialTransform, LinearSystemMatchesThePrintedRows) {
   const auto& po = g.back_origin;
   Eigen::RowVectorXd r10(12);
   r10 << pn[0] * po[0], pn[1] * po[0], pn[2] * po[0], pn[0] * po[1],
-      pn[1] * po[1], pn[2] * po[1], pn[0] * po[2], pn[1] * po[2],
-      pn[2] * po[2], pn[0], pn[1], pn[2];
+      pn[1] * po[1], pn[2] * po[1], pn[0] * po[2], pn[1] * po[2], pn[2] * po[2],
+      pn[0], pn[1], pn[2];
   EXPECT_LT((a.row(9) - r10).norm(), 1e-15);
   EXPECT_NEAR(b(9), pn.dot(g.front_origin), 1e-15);
   // Rows 4-6: the ground normal's Eq. (5) rows; b = n'.
@@ -215,7 +219,8 @@ TEST(InitialTransform, RecoversKnownTransformExactlyWithoutNoise) {
       spec.row = row;
       spec.seed = 100 + trees;
       const Scene s = MakeScene(spec);
-      const InitialTransformResult r = EstimateInitialTransform(s.front, s.back);
+      const InitialTransformResult r =
+          EstimateInitialTransform(s.front, s.back);
       ASSERT_TRUE(r.ok()) << r.message;
       EXPECT_LT(RotationErrorDeg(r.front_from_back, s.front_from_back), 1e-6);
       EXPECT_LT(MaxPointError(s, r.front_from_back), 1e-7);
@@ -396,7 +401,8 @@ TEST(InitialTransform, OptionsCheckNamesTheField) {
     o.Check();
     FAIL();
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("inlier_distance_m"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("inlier_distance_m"),
+              std::string::npos);
   }
   InitialTransformOptions h;
   h.max_hypotheses = 0;
@@ -415,8 +421,9 @@ TEST(InitialTransform, JsonRoundTripAndBadFiles) {
   std::ofstream(path) << InitialTransformToJson(r);
   const InitialTransformFile f = ReadInitialTransform(path);
   EXPECT_LT(RotationErrorDeg(f.front_from_back, r.front_from_back), 1e-9);
-  EXPECT_LT((f.front_from_back.translation - r.front_from_back.translation).norm(),
-            1e-9);
+  EXPECT_LT(
+      (f.front_from_back.translation - r.front_from_back.translation).norm(),
+      1e-9);
 
   auto expect_bad = [&](const std::string& text, const std::string& what) {
     const std::string bad = dir / "bad.json";
@@ -426,18 +433,21 @@ TEST(InitialTransform, JsonRoundTripAndBadFiles) {
       FAIL() << text;
     } catch (const InputError& e) {
       EXPECT_NE(std::string(e.what()).find(bad), std::string::npos);
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos)
+          << e.what();
     }
   };
   expect_bad("{", "malformed JSON");
   expect_bad("{\"status\": \"degenerate\", \"message\": \"x\"}", "degenerate");
   expect_bad("{\"status\": \"ok\"}", "front_from_back");
-  expect_bad("{\"front_from_back\": {\"rotation\": [[2,0,0],[0,1,0],[0,0,1]], "
-             "\"translation\": [0,0,0]}}",
-             "not a rotation");
-  expect_bad("{\"front_from_back\": {\"rotation\": [[1,0,0],[0,1,0],[0,0,1]], "
-             "\"translation\": [0,0]}}",
-             "translation");
+  expect_bad(
+      "{\"front_from_back\": {\"rotation\": [[2,0,0],[0,1,0],[0,0,1]], "
+      "\"translation\": [0,0,0]}}",
+      "not a rotation");
+  expect_bad(
+      "{\"front_from_back\": {\"rotation\": [[1,0,0],[0,1,0],[0,0,1]], "
+      "\"translation\": [0,0]}}",
+      "translation");
   EXPECT_THROW(ReadInitialTransform(dir / "missing.json"), InputError);
 }
 

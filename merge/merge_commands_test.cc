@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -46,7 +47,8 @@ void WriteScene(const SyntheticTwoSidedScene& s, const std::string& row,
       const int v = static_cast<int>(std::lround(d.uv_opencv.y()));
       for (int dv = -1; dv <= 1; ++dv) {
         for (int du = -1; du <= 1; ++du) {
-          if (u + du < 0 || u + du >= 640 || v + dv < 0 || v + dv >= 480) continue;
+          if (u + du < 0 || u + du >= 640 || v + dv < 0 || v + dv >= 480)
+            continue;
           maps[d.image_index].at<float>(v + dv, u + du) =
               static_cast<float>(d.depth_m);
         }
@@ -69,8 +71,11 @@ void WriteScene(const SyntheticTwoSidedScene& s, const std::string& row,
 class MergeCommands : public ::testing::Test {
  protected:
   void SetUp() override {
-    exe_ = test::TreemorphExecutable();
-    if (!fs::exists(exe_)) GTEST_SKIP() << "treemorph binary not built: " << exe_;
+    // TREEMORPH_EXECUTABLE overrides the binary under test.
+    const char* env = std::getenv("TREEMORPH_EXECUTABLE");
+    exe_ = env ? env : test::TreemorphExecutable();
+    if (!fs::exists(exe_))
+      GTEST_SKIP() << "treemorph binary not built: " << exe_;
     SyntheticTwoSidedOptions o;
     o.num_trees = 4;
     o.feature_points_per_tree = 45;
@@ -101,25 +106,27 @@ class MergeCommands : public ::testing::Test {
 };
 
 TEST_F(MergeCommands, AlignSidesThenSemanticBaWriteAMergedModelAndAlignment) {
-  const auto a = AlignSides(ws_ + "/front/semantics.json",
-                            ws_ + "/back/semantics.json");
+  const auto a =
+      AlignSides(ws_ + "/front/semantics.json", ws_ + "/back/semantics.json");
   ASSERT_EQ(a.exit_code, 0) << a.output;
-  const auto init = nlohmann::json::parse(
-      ReadFileToString(ws_ + "/initial_transform.json"));
+  const auto init =
+      nlohmann::json::parse(ReadFileToString(ws_ + "/initial_transform.json"));
   EXPECT_EQ(init["status"], "ok");
   EXPECT_EQ(init["residuals"].size(), 8u);  // 4 trunks + 4 grounds
 
   const auto b = RunCommand(ShellQuote(exe_) + " semantic_ba --row_path " +
-                            ShellQuote(row_) + " --workspace " + ShellQuote(ws_) +
-                            " --max_num_iterations 30");
+                            ShellQuote(row_) + " --workspace " +
+                            ShellQuote(ws_) + " --max_num_iterations 30");
   ASSERT_EQ(b.exit_code, 0) << b.output;
   EXPECT_NE(b.output.find("semantic_ba: iteration 1 "), std::string::npos)
       << b.output;
   const Reconstruction merged = ReadModel(ws_ + "/merged");
-  EXPECT_EQ(merged.images.size(), scene_.front.images.size() + scene_.back.images.size());
+  EXPECT_EQ(merged.images.size(),
+            scene_.front.images.size() + scene_.back.images.size());
   EXPECT_EQ(merged.images.front().name, "front/000000.png");
   EXPECT_TRUE(fs::exists(ws_ + "/merged/front_semantics.json"));
-  const auto al = nlohmann::json::parse(ReadFileToString(ws_ + "/alignment.json"));
+  const auto al =
+      nlohmann::json::parse(ReadFileToString(ws_ + "/alignment.json"));
   ASSERT_EQ(al["trees"].size(), 4u);
   const double before = al["summary"]["initial"]["mean_m"].get<double>();
   const double after = al["summary"]["semantic_ba"]["mean_m"].get<double>();
@@ -156,18 +163,21 @@ TEST_F(MergeCommands, BadInputsAreRejectedNamingTheFile) {
   WriteSideSemantics(ws_ + "/few.json", few);
   r = AlignSides(ws_ + "/front/semantics.json", ws_ + "/few.json");
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.output.find("at least two trunks"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("at least two trunks"), std::string::npos)
+      << r.output;
   // semantic_ba refuses a failed initial transformation ...
   const std::string sba = ShellQuote(exe_) + " semantic_ba --row_path " +
                           ShellQuote(row_) + " --workspace " + ShellQuote(ws_);
   r = RunCommand(sba);
   EXPECT_NE(r.exit_code, 0);
-  EXPECT_NE(r.output.find("initial_transform.json"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("initial_transform.json"), std::string::npos)
+      << r.output;
   EXPECT_NE(r.output.find("insufficient"), std::string::npos) << r.output;
   // ... and a missing side.
-  ASSERT_EQ(AlignSides(ws_ + "/front/semantics.json", ws_ + "/back/semantics.json")
-                .exit_code,
-            0);
+  ASSERT_EQ(
+      AlignSides(ws_ + "/front/semantics.json", ws_ + "/back/semantics.json")
+          .exit_code,
+      0);
   fs::remove(ws_ + "/back/semantics.json");
   r = RunCommand(sba);
   EXPECT_NE(r.exit_code, 0);

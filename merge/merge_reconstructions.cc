@@ -4,9 +4,9 @@
 
 namespace treemorph {
 
-Reconstruction MergeReconstructions(const Reconstruction& front,
-                                    const Reconstruction& back,
-                                    const MergeReconstructionsOptions& options) {
+Reconstruction MergeReconstructions(
+    const Reconstruction& front, const Reconstruction& back,
+    const MergeReconstructionsOptions& options) {
   Reconstruction out;
   camera_t next_camera = 1;
   image_t next_image = 1;

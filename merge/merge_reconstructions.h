@@ -21,8 +21,8 @@ struct MergeReconstructionsOptions {
   std::string back_prefix = "back/";
 };
 
-Reconstruction MergeReconstructions(const Reconstruction& front,
-                                    const Reconstruction& back,
-                                    const MergeReconstructionsOptions& options = {});
+Reconstruction MergeReconstructions(
+    const Reconstruction& front, const Reconstruction& back,
+    const MergeReconstructionsOptions& options = {});
 
 }  // namespace treemorph

@@ -39,7 +39,8 @@ struct SideParams {
 void LoadParams(const Reconstruction& rec, SideParams* p) {
   p->images.resize(rec.images.size());
   for (size_t i = 0; i < rec.images.size(); ++i) {
-    const Eigen::Quaterniond q = rec.images[i].cam_from_world.rotation.normalized();
+    const Eigen::Quaterniond q =
+        rec.images[i].cam_from_world.rotation.normalized();
     QuaternionToColmap(q, p->images[i].q);
     for (int k = 0; k < 3; ++k) {
       p->images[i].t[k] = rec.images[i].cam_from_world.translation[k];
@@ -56,9 +57,9 @@ void LoadParams(const Reconstruction& rec, SideParams* p) {
 void StoreParams(const SideParams& p, Reconstruction* rec) {
   for (size_t i = 0; i < rec->images.size(); ++i) {
     Eigen::Quaterniond q = QuaternionFromColmap(p.images[i].q).normalized();
-    rec->images[i].cam_from_world =
-        Rigid3d(q, Eigen::Vector3d(p.images[i].t[0], p.images[i].t[1],
-                                   p.images[i].t[2]));
+    rec->images[i].cam_from_world = Rigid3d(
+        q,
+        Eigen::Vector3d(p.images[i].t[0], p.images[i].t[1], p.images[i].t[2]));
   }
   for (size_t i = 0; i < rec->points3D.size(); ++i) {
     rec->points3D[i].xyz =
@@ -90,7 +91,8 @@ DepthModel MakeDepthModel(const Rig& rig) {
     m.ir_from_color = rig.ir_from_color;
   } else if (rig.stereo_baseline_m && *rig.stereo_baseline_m > 0) {
     m.camera = rig.color;
-    m.ir_from_color.translation = Eigen::Vector3d(-*rig.stereo_baseline_m, 0, 0);
+    m.ir_from_color.translation =
+        Eigen::Vector3d(-*rig.stereo_baseline_m, 0, 0);
   } else {
     m.ir = false;
     m.focal_px = rig.color.FocalX();
@@ -169,8 +171,9 @@ class Progress : public ceres::IterationCallback {
 
 void CheckPositive(double v, const char* name) {
   if (!(v > 0) || !std::isfinite(v)) {
-    throw std::invalid_argument(std::string("SemanticBundleAdjustmentOptions.") +
-                                name + " must be positive");
+    throw std::invalid_argument(
+        std::string("SemanticBundleAdjustmentOptions.") + name +
+        " must be positive");
   }
 }
 
@@ -218,10 +221,9 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   result.front_semantics_initial = input.front_semantics;
   result.back_semantics_initial = input.back_semantics;
   TransformSideSemantics(input.front_from_back, &result.back_semantics_initial);
-  result.alignment_initial =
-      ComputeRowAlignment(result.front_semantics_initial,
-                          result.back_semantics_initial,
-                          options.default_measurement_height_m);
+  result.alignment_initial = ComputeRowAlignment(
+      result.front_semantics_initial, result.back_semantics_initial,
+      options.default_measurement_height_m);
 
   const Reconstruction* recs[2] = {&front_initial, &back_initial};
   const std::vector<DepthObservation>* depth[2] = {&input.front_depth,
@@ -253,8 +255,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         if (it == p.point_index.end()) continue;
         reproj_ids.push_back(problem.AddResidualBlock(
             ReprojectionCost::Create(intr, p2.xy),
-            new ceres::HuberLoss(options.huber_reprojection_px),
-            p.images[i].q, p.images[i].t, p.points[it->second].data()));
+            new ceres::HuberLoss(options.huber_reprojection_px), p.images[i].q,
+            p.images[i].t, p.points[it->second].data()));
       }
     }
     if (!options.use_depth) continue;
@@ -263,14 +265,15 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
       auto it = p.point_index.find(o.point3D_id);
       if (it == p.point_index.end()) continue;
       ceres::CostFunction* cost =
-          depth_model.ir ? DepthIrCost::Create(depth_model.camera,
-                                               depth_model.ir_from_color,
-                                               o.x_color)
-                         : DepthPointCost::Create(depth_model.focal_px, o.x_color);
+          depth_model.ir
+              ? DepthIrCost::Create(depth_model.camera,
+                                    depth_model.ir_from_color, o.x_color)
+              : DepthPointCost::Create(depth_model.focal_px, o.x_color);
       ceres::LossFunction* loss = new ceres::HuberLoss(options.huber_depth_px);
       if (options.depth_weight != 1.0) {
-        loss = new ceres::ScaledLoss(loss, options.depth_weight * options.depth_weight,
-                                     ceres::TAKE_OWNERSHIP);
+        loss = new ceres::ScaledLoss(
+            loss, options.depth_weight * options.depth_weight,
+            ceres::TAKE_OWNERSHIP);
       }
       depth_ids.push_back(problem.AddResidualBlock(
           cost, loss, p.images[o.image_index].q, p.images[o.image_index].t,
@@ -297,15 +300,18 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         }
         ImageBlock& ib = params[s].images[it->second];
         const size_t n = ob.points_in_camera.size();
-        const size_t m = std::min<size_t>(n, options.max_points_per_observation);
+        const size_t m =
+            std::min<size_t>(n, options.max_points_per_observation);
         for (size_t k = 0; k < m; ++k) {
           const Eigen::Vector3d& x = ob.points_in_camera[k * n / m];
           ceres::CostFunction* cost =
               obj->kind == "trunk"
-                  ? SemanticCylinderCost::Create(x, obj->shape, options.lambda_s)
+                  ? SemanticCylinderCost::Create(x, obj->shape,
+                                                 options.lambda_s)
                   : SemanticPlaneCost::Create(x, obj->shape, options.lambda_s);
           const ceres::ResidualBlockId id = problem.AddResidualBlock(
-              cost, new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m),
+              cost,
+              new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m),
               ib.q, ib.t, obj->aa, obj->t);
           obj->residuals.push_back(id);
           semantic_ids.push_back(id);
@@ -395,11 +401,13 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     }
   }
   report.num_images = front_initial.images.size() + back_initial.images.size();
-  report.num_points = front_initial.points3D.size() + back_initial.points3D.size();
+  report.num_points =
+      front_initial.points3D.size() + back_initial.points3D.size();
 
   report.rms_reprojection_px_initial = Rms(&problem, reproj_ids, 1.0);
   report.rms_depth_px_initial = Rms(&problem, depth_ids, 1.0);
-  report.rms_semantic_m_initial = Rms(&problem, semantic_ids, 1.0 / sqrt_lambda);
+  report.rms_semantic_m_initial =
+      Rms(&problem, semantic_ids, 1.0 / sqrt_lambda);
   std::vector<double> obj_rms_initial;
   for (const auto& o : objects) {
     obj_rms_initial.push_back(Rms(&problem, o->residuals, 1.0 / sqrt_lambda));
@@ -430,7 +438,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     so.callbacks.push_back(&progress);
     ceres::Solver::Summary summary;
     ceres::Solve(so, &problem, &summary);
-    for (const auto& it : summary.iterations) report.iteration_costs.push_back(it.cost);
+    for (const auto& it : summary.iterations)
+      report.iteration_costs.push_back(it.cost);
     report.num_iterations = static_cast<int>(summary.iterations.size()) - 1;
     report.converged = summary.termination_type == ceres::CONVERGENCE;
     report.termination = summary.message;
@@ -450,7 +459,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   result.back.Reindex();
   result.front_semantics = result.front_semantics_initial;
   result.back_semantics = result.back_semantics_initial;
-  MoveSemanticsWithCameras(front_initial, result.front, &result.front_semantics);
+  MoveSemanticsWithCameras(front_initial, result.front,
+                           &result.front_semantics);
   MoveSemanticsWithCameras(back_initial, result.back, &result.back_semantics);
   result.alignment_final =
       ComputeRowAlignment(result.front_semantics, result.back_semantics,
@@ -478,9 +488,9 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     result.objects.push_back(r);
   }
   report.num_missing_observation_images = missing_images;
-  report.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() -
-                                                t_start)
-                      .count();
+  report.time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start)
+          .count();
   return result;
 }
 
@@ -518,9 +528,11 @@ std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
       if (f.tree_id != a.tree_id) continue;
       t["semantic_ba_distance_m"] = f.distance_m;
       t["semantic_ba_axis_angle_deg"] = f.axis_angle_deg;
-      if (f.ground_offset_m >= 0) t["semantic_ba_ground_offset_m"] = f.ground_offset_m;
+      if (f.ground_offset_m >= 0)
+        t["semantic_ba_ground_offset_m"] = f.ground_offset_m;
     }
-    if (a.ground_offset_m >= 0) t["initial_ground_offset_m"] = a.ground_offset_m;
+    if (a.ground_offset_m >= 0)
+      t["initial_ground_offset_m"] = a.ground_offset_m;
     t["in_semantic_ba"] = used.count(a.tree_id) > 0;
     trees.push_back(t);
   }
@@ -536,36 +548,40 @@ std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
                   {"semantic_ba", summary(r.alignment_final)}};
   j["iteration_costs"] = r.report.iteration_costs;
   const auto& rep = r.report;
-  j["report"] = {{"num_images", rep.num_images},
-                 {"num_points", rep.num_points},
-                 {"num_reprojection_residuals", rep.num_reprojection_residuals},
-                 {"num_depth_residuals", rep.num_depth_residuals},
-                 {"depth_residual_kind", rep.depth_residual_kind},
-                 {"num_semantic_residuals", rep.num_semantic_residuals},
-                 {"num_objects", rep.num_objects},
-                 {"rms_reprojection_px_initial", rep.rms_reprojection_px_initial},
-                 {"rms_reprojection_px", rep.rms_reprojection_px},
-                 {"rms_depth_px_initial", rep.rms_depth_px_initial},
-                 {"rms_depth_px", rep.rms_depth_px},
-                 {"rms_semantic_m_initial", rep.rms_semantic_m_initial},
-                 {"rms_semantic_m", rep.rms_semantic_m},
-                 {"num_iterations", rep.num_iterations},
-                 {"converged", rep.converged},
-                 {"termination", rep.termination},
-                 {"time_s", rep.time_s}};
+  j["report"] = {
+      {"num_images", rep.num_images},
+      {"num_points", rep.num_points},
+      {"num_reprojection_residuals", rep.num_reprojection_residuals},
+      {"num_depth_residuals", rep.num_depth_residuals},
+      {"depth_residual_kind", rep.depth_residual_kind},
+      {"num_semantic_residuals", rep.num_semantic_residuals},
+      {"num_objects", rep.num_objects},
+      {"rms_reprojection_px_initial", rep.rms_reprojection_px_initial},
+      {"rms_reprojection_px", rep.rms_reprojection_px},
+      {"rms_depth_px_initial", rep.rms_depth_px_initial},
+      {"rms_depth_px", rep.rms_depth_px},
+      {"rms_semantic_m_initial", rep.rms_semantic_m_initial},
+      {"rms_semantic_m", rep.rms_semantic_m},
+      {"num_iterations", rep.num_iterations},
+      {"converged", rep.converged},
+      {"termination", rep.termination},
+      {"time_s", rep.time_s}};
   ordered_json objs = ordered_json::array();
   for (const auto& o : r.objects) {
-    const Eigen::Vector3d p = o.kind == "trunk" ? o.cylinder.point : o.plane.point;
-    const Eigen::Vector3d a = o.kind == "trunk" ? o.cylinder.axis : o.plane.normal;
-    objs.push_back({{"tree_id", o.tree_id},
-                    {"kind", o.kind},
-                    {o.kind == "trunk" ? "radius_m" : "t_s_m", o.radius_or_t_s},
-                    {"point", {p.x(), p.y(), p.z()}},
-                    {o.kind == "trunk" ? "axis" : "normal", {a.x(), a.y(), a.z()}},
-                    {"num_front_points", o.num_front_points},
-                    {"num_back_points", o.num_back_points},
-                    {"rms_phi_initial_m", o.rms_phi_initial_m},
-                    {"rms_phi_m", o.rms_phi_m}});
+    const Eigen::Vector3d p =
+        o.kind == "trunk" ? o.cylinder.point : o.plane.point;
+    const Eigen::Vector3d a =
+        o.kind == "trunk" ? o.cylinder.axis : o.plane.normal;
+    objs.push_back(
+        {{"tree_id", o.tree_id},
+         {"kind", o.kind},
+         {o.kind == "trunk" ? "radius_m" : "t_s_m", o.radius_or_t_s},
+         {"point", {p.x(), p.y(), p.z()}},
+         {o.kind == "trunk" ? "axis" : "normal", {a.x(), a.y(), a.z()}},
+         {"num_front_points", o.num_front_points},
+         {"num_back_points", o.num_back_points},
+         {"rms_phi_initial_m", o.rms_phi_initial_m},
+         {"rms_phi_m", o.rms_phi_m}});
   }
   j["objects"] = objs;
   return j.dump(1) + "\n";

@@ -51,8 +51,8 @@ struct SemanticBundleAdjustmentOptions {
   double huber_depth_px = 1.0;
   double huber_semantic_m = 0.01;  // Huber threshold on phi (metres)
   double depth_weight = 1.0;
-  bool use_depth = true;       // E_i terms of Eq. (2)
-  bool use_semantics = true;   // false: Eq. (2) on both sides only
+  bool use_depth = true;      // E_i terms of Eq. (2)
+  bool use_semantics = true;  // false: Eq. (2) on both sides only
   bool use_trunks = true;
   bool use_grounds = true;
   int max_points_per_observation = 50;
@@ -61,7 +61,7 @@ struct SemanticBundleAdjustmentOptions {
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-9;
   int num_threads = 2;
-  bool print_progress = true;      // one line per iteration to stdout
+  bool print_progress = true;  // one line per iteration to stdout
   double default_measurement_height_m = 0.3;
   void Check() const;  // std::invalid_argument naming the field
 };
@@ -70,7 +70,7 @@ struct SemanticBundleAdjustmentInput {
   Reconstruction front, back;  // each in its own metric world frame
   SideSemantics front_semantics, back_semantics;  // each in its own frame
   std::vector<DepthObservation> front_depth, back_depth;  // may be empty
-  Rigid3d front_from_back;     // the initial transformation
+  Rigid3d front_from_back;  // the initial transformation
   // Correspondences to leave out ("trunk:T-03", "ground:T-03"), e.g. the
   // rejected ones of the initial transformation.
   std::vector<std::string> excluded;

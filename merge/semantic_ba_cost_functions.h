@@ -55,7 +55,9 @@ class SemanticCylinderCost {
  public:
   SemanticCylinderCost(const Eigen::Vector3d& point_in_camera, double radius,
                        double lambda)
-      : x_cam_(point_in_camera), radius_(radius), sqrt_lambda_(std::sqrt(lambda)) {}
+      : x_cam_(point_in_camera),
+        radius_(radius),
+        sqrt_lambda_(std::sqrt(lambda)) {}
 
   static ceres::CostFunction* Create(const Eigen::Vector3d& point_in_camera,
                                      double radius, double lambda) {

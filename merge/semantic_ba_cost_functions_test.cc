@@ -10,8 +10,8 @@ namespace treemorph {
 namespace {
 
 struct Poses {
-  double q[4], t[3];     // cam_from_world (w, x, y, z)
-  double aa[3], ts[3];   // object_from_world
+  double q[4], t[3];    // cam_from_world (w, x, y, z)
+  double aa[3], ts[3];  // object_from_world
   Rigid3d cam_from_world, object_from_world;
 };
 
@@ -56,8 +56,8 @@ TEST(SemanticBaCost, CylinderIsZeroOnTheSurfaceAndLinearInTheDistance) {
     const double phi = M_PI * u(rng), s = u(rng);
     const Eigen::Vector3d dir(0, std::cos(phi), std::sin(phi));
     const Eigen::Vector3d on = Eigen::Vector3d(s, 0, 0) + radius * dir;
-    EXPECT_NEAR(Evaluate(SemanticCylinderCost::Create(CameraPoint(p, on), radius,
-                                                      lambda),
+    EXPECT_NEAR(Evaluate(SemanticCylinderCost::Create(CameraPoint(p, on),
+                                                      radius, lambda),
                          p),
                 0.0, 1e-9);
     // Outside and inside: sqrt(lambda) * signed distance, linear in it.
@@ -88,7 +88,8 @@ TEST(SemanticBaCost, PlaneIsZeroInsideTheSlabAndLinearOutside) {
     for (double x3 : {0.0, 0.019, -0.019, 0.01}) {
       const Eigen::Vector3d x(x1, x2, x3);
       EXPECT_NEAR(
-          Evaluate(SemanticPlaneCost::Create(CameraPoint(p, x), t_s, lambda), p),
+          Evaluate(SemanticPlaneCost::Create(CameraPoint(p, x), t_s, lambda),
+                   p),
           0.0, 1e-9)
           << x3;
       EXPECT_EQ(PlaneLossPhi0(x, t_s), 0.0);
@@ -152,11 +153,12 @@ TEST(SemanticBaCost, AutodiffJacobiansMatchNumericOnes) {
         p);
     // Plane: points above and below the slab (away from the kinks).
     for (double x3 : {0.05, -0.07}) {
-      const Eigen::Vector3d xp = CameraPoint(p, Eigen::Vector3d(u(rng), u(rng), x3));
+      const Eigen::Vector3d xp =
+          CameraPoint(p, Eigen::Vector3d(u(rng), u(rng), x3));
       CompareJacobians<SemanticPlaneCost>(
           SemanticPlaneCost::Create(xp, 0.02, 4e4),
-          new ceres::NumericDiffCostFunction<SemanticPlaneCost, ceres::CENTRAL, 1,
-                                             4, 3, 3, 3>(
+          new ceres::NumericDiffCostFunction<SemanticPlaneCost, ceres::CENTRAL,
+                                             1, 4, 3, 3, 3>(
               new SemanticPlaneCost(xp, 0.02, 4e4)),
           p);
     }

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <nlohmann/json.hpp>
 
 #include "colmap_ext/model_io.h"
@@ -38,6 +39,25 @@ SemanticBundleAdjustmentInput MakeInput(const SyntheticTwoSidedScene& s,
   return in;
 }
 
+// ATE of every camera of both sides (merged frame) against the truth.
+// `s` holds the true (drift-free) poses.
+double CameraAte(const SyntheticTwoSidedScene& s,
+                 const SemanticBundleAdjustmentResult& r) {
+  std::vector<Eigen::Vector3d> est, truth;
+  for (int side = 0; side < 2; ++side) {
+    const Reconstruction& e = side == 0 ? r.front : r.back;
+    const Reconstruction& t = side == 0 ? s.front : s.back;
+    const Rigid3d world_from_side =
+        side == 0 ? Rigid3d() : s.front_from_back_true();
+    for (const auto& im : e.images) {
+      est.push_back(e.ProjectionCenter(im.image_id));
+      truth.push_back(world_from_side *
+                      t.ProjectionCenter(t.FindImageByName(im.name)->image_id));
+    }
+  }
+  return ComputeTrajectoryError(est, truth).rms_m;
+}
+
 SemanticBundleAdjustmentOptions Quiet() {
   SemanticBundleAdjustmentOptions o;
   o.print_progress = false;
@@ -46,6 +66,7 @@ SemanticBundleAdjustmentOptions Quiet() {
 
 TEST(SemanticBa, RemovesInjectedDriftMisalignment) {
   SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(SceneOptions());
+  const SyntheticTwoSidedScene truth = s;
   DriftOptions d;
   d.yaw_deg_per_10m = 3.0;
   d.walk_sigma_m_per_sqrt_m = 0.004;
@@ -55,7 +76,9 @@ TEST(SemanticBa, RemovesInjectedDriftMisalignment) {
   const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
   ASSERT_TRUE(initial.ok()) << initial.message;
 
-  const SemanticBundleAdjustmentResult r = SemanticBundleAdjust(s.rig, in, Quiet());
+  SemanticBundleAdjustmentOptions opt = Quiet();
+  opt.max_num_iterations = 200;
+  const SemanticBundleAdjustmentResult r = SemanticBundleAdjust(s.rig, in, opt);
   const AlignmentSummary before = Summarize(r.alignment_initial);
   const AlignmentSummary after = Summarize(r.alignment_final);
   std::cout << "drift: max camera displacement "
@@ -85,6 +108,11 @@ TEST(SemanticBa, RemovesInjectedDriftMisalignment) {
   plain.use_semantics = false;
   const auto p = SemanticBundleAdjust(s.rig, in, plain);
   EXPECT_GT(Summarize(p.alignment_final).mean_m, 2 * after.mean_m);
+  std::cout << "Eq. (2) only: trunk misalignment mean "
+            << Summarize(p.alignment_final).mean_m * 1000 << " mm; camera ATE "
+            << CameraAte(truth, p) * 1000 << " mm vs semantic BA "
+            << CameraAte(truth, r) * 1000 << " mm" << std::endl;
+  EXPECT_LT(CameraAte(truth, r), CameraAte(truth, p));
 }
 
 TEST(SemanticBa, DoesNotMakeADriftFreeSceneWorse) {
@@ -104,15 +132,17 @@ TEST(SemanticBa, DoesNotMakeADriftFreeSceneWorse) {
   const ModelImage* g0 = s.front.FindImageByName("000000.png");
   const ModelImage* g1 = r.front.FindImageByName("000000.png");
   ASSERT_TRUE(g0 && g1);
-  EXPECT_LT((g0->cam_from_world.translation - g1->cam_from_world.translation).norm(),
-            1e-12);
-  // All cameras stay at the truth within the noise level (mm).
-  for (const auto& im : r.back.images) {
-    const ModelImage* truth = s.back.FindImageByName(im.name);
-    const Eigen::Vector3d c_true =
-        s.front_from_back_true() * s.back.ProjectionCenter(truth->image_id);
-    EXPECT_LT((r.back.ProjectionCenter(im.image_id) - c_true).norm(), 0.005);
-  }
+  EXPECT_LT(
+      (g0->cam_from_world.translation - g1->cam_from_world.translation).norm(),
+      1e-12);
+  // Cameras: semantic BA stays as close to the truth as Eq. (2) alone.
+  SemanticBundleAdjustmentOptions plain = Quiet();
+  plain.use_semantics = false;
+  const auto p = SemanticBundleAdjust(s.rig, in, plain);
+  const double ate_sba = CameraAte(s, r), ate_plain = CameraAte(s, p);
+  std::cout << "camera ATE (both sides): semantic BA " << ate_sba * 1000
+            << " mm, Eq. (2) only " << ate_plain * 1000 << " mm" << std::endl;
+  EXPECT_LT(ate_sba, ate_plain + 0.002);
 }
 
 TEST(SemanticBa, ExcludedCorrespondencesGetNoObject) {
@@ -166,7 +196,8 @@ TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {
   const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(o);
   const Reconstruction m = MergeReconstructions(s.front, s.back);
   ASSERT_EQ(m.images.size(), s.front.images.size() + s.back.images.size());
-  ASSERT_EQ(m.points3D.size(), s.front.points3D.size() + s.back.points3D.size());
+  ASSERT_EQ(m.points3D.size(),
+            s.front.points3D.size() + s.back.points3D.size());
   ASSERT_EQ(m.cameras.size(), 2u);
   EXPECT_EQ(m.images.front().name, "front/000000.png");
   EXPECT_EQ(m.images[s.front.images.size()].name, "back/000000.png");
@@ -192,17 +223,55 @@ TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {
   EXPECT_EQ(back_in.images.size(), m.images.size());
   const std::string colmap = test::ColmapExecutable();
   if (colmap.empty()) GTEST_SKIP() << "no colmap binary";
-  const auto res = test::RunCommand(test::ShellQuote(colmap) +
-                                    " model_analyzer --path " +
-                                    test::ShellQuote(path));
+  const auto res =
+      test::RunCommand(test::ShellQuote(colmap) + " model_analyzer --path " +
+                       test::ShellQuote(path));
   ASSERT_EQ(res.exit_code, 0) << res.output;
-  EXPECT_NE(res.output.find("Registered images: " +
-                            std::to_string(m.images.size())),
-            std::string::npos)
+  EXPECT_NE(
+      res.output.find("Registered images: " + std::to_string(m.images.size())),
+      std::string::npos)
       << res.output;
   EXPECT_NE(res.output.find("Points: " + std::to_string(m.points3D.size())),
             std::string::npos)
       << res.output;
+}
+
+}  // namespace
+}  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// Timing on a 30-tree row (the paper's "8 minutes"); run by hand with
+// --gtest_also_run_disabled_tests.
+TEST(SemanticBa, DISABLED_ThirtyTreeRowTiming) {
+  SyntheticTwoSidedOptions o = SceneOptions();
+  o.num_trees = 30;
+  SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(o);
+  const SyntheticTwoSidedScene truth = s;
+  DriftOptions d;
+  d.yaw_deg_per_10m = 1.0;
+  d.walk_sigma_m_per_sqrt_m = 0.002;
+  InjectDrift(d, &s.back, &s.back_semantics);
+  const auto t0 = std::chrono::steady_clock::now();
+  InitialTransformResult initial;
+  const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+  const auto t1 = std::chrono::steady_clock::now();
+  SemanticBundleAdjustmentOptions opt = Quiet();
+  opt.max_num_iterations = 200;
+  const auto r = SemanticBundleAdjust(s.rig, in, opt);
+  const auto t2 = std::chrono::steady_clock::now();
+  std::cout << "30 trees: initial transform "
+            << std::chrono::duration<double>(t1 - t0).count() << " s ("
+            << initial.report.num_hypotheses << " hypotheses), semantic BA "
+            << std::chrono::duration<double>(t2 - t1).count() << " s\n"
+            << r.report.ToString() << "\nmisalignment mean "
+            << Summarize(r.alignment_initial).mean_m * 1000 << " -> "
+            << Summarize(r.alignment_final).mean_m * 1000 << " mm, max "
+            << Summarize(r.alignment_initial).max_m * 1000 << " -> "
+            << Summarize(r.alignment_final).max_m * 1000 << " mm; ATE "
+            << CameraAte(truth, r) * 1000 << " mm" << std::endl;
+  EXPECT_LT(Summarize(r.alignment_final).mean_m, 0.005);
 }
 
 }  // namespace

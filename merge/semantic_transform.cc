@@ -27,7 +27,8 @@ void TransformReconstruction(const Rigid3d& new_from_old, Reconstruction* rec) {
 void TransformSideSemantics(const Rigid3d& t, SideSemantics* s) {
   for (auto& trunk : s->trunks) {
     trunk.cylinder = TransformCylinder(t, trunk.cylinder);
-    for (auto& f : trunk.frame_fits) f.cylinder = TransformCylinder(t, f.cylinder);
+    for (auto& f : trunk.frame_fits)
+      f.cylinder = TransformCylinder(t, f.cylinder);
   }
   for (auto& g : s->grounds) g.plane = TransformPlane(t, g.plane);
 }
@@ -45,7 +46,8 @@ Rigid3d AverageRigid(const std::vector<Rigid3d>& transforms) {
   }
   Eigen::Quaterniond q;
   q.coeffs() = q_sum.normalized();
-  return Rigid3d(q, Eigen::Vector3d(t_sum / static_cast<double>(transforms.size())));
+  return Rigid3d(
+      q, Eigen::Vector3d(t_sum / static_cast<double>(transforms.size())));
 }
 
 void MoveSemanticsWithCameras(const Reconstruction& old_rec,
@@ -75,12 +77,14 @@ void MoveSemanticsWithCameras(const Reconstruction& old_rec,
     }
     for (auto& f : trunk.frame_fits) {
       Rigid3d df;
-      if (correction(f.image_name, &df)) f.cylinder = TransformCylinder(df, f.cylinder);
+      if (correction(f.image_name, &df))
+        f.cylinder = TransformCylinder(df, f.cylinder);
     }
   }
   for (auto& g : s->grounds) {
     Rigid3d d;
-    if (mean_correction(g.observations, &d)) g.plane = TransformPlane(d, g.plane);
+    if (mean_correction(g.observations, &d))
+      g.plane = TransformPlane(d, g.plane);
   }
 }
 

@@ -71,8 +71,8 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
   camera.model_id = static_cast<int>(CameraModelId::kPinhole);
   camera.width = 640;
   camera.height = 480;
-  camera.params = CameraParamsColmapFromOpenCv(CameraModelId::kPinhole,
-                                               rig.color.params);
+  camera.params =
+      CameraParamsColmapFromOpenCv(CameraModelId::kPinhole, rig.color.params);
   CameraIntrinsics colmap_intr = rig.color;
   colmap_intr.params = camera.params;
 
@@ -95,17 +95,19 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
   }
 
   // Back frame: an arbitrary rigid transform (turned around, shifted).
-  scene.back_from_world = Rigid3d(
-      Eigen::Matrix3d(Eigen::AngleAxisd(u(2.5, 3.5), Eigen::Vector3d::UnitZ()) *
-                      Eigen::AngleAxisd(u(-0.2, 0.2), Eigen::Vector3d::UnitX())),
-      Eigen::Vector3d(u(-5, 5), u(-5, 5), u(-2, 2)));
+  scene.back_from_world =
+      Rigid3d(Eigen::Matrix3d(
+                  Eigen::AngleAxisd(u(2.5, 3.5), Eigen::Vector3d::UnitZ()) *
+                  Eigen::AngleAxisd(u(-0.2, 0.2), Eigen::Vector3d::UnitX())),
+              Eigen::Vector3d(u(-5, 5), u(-5, 5), u(-2, 2)));
 
   const double x_min = -o.margin_m;
   const double x_max = (o.num_trees - 1) * o.tree_spacing_m + o.margin_m;
   for (int side = 0; side < 2; ++side) {
     const double sy = side == 0 ? 1.0 : -1.0;  // cameras at y = sy * d
     Reconstruction& rec = side == 0 ? scene.front : scene.back;
-    SideSemantics& sem = side == 0 ? scene.front_semantics : scene.back_semantics;
+    SideSemantics& sem =
+        side == 0 ? scene.front_semantics : scene.back_semantics;
     std::vector<DepthObservation>& depth =
         side == 0 ? scene.front_depth : scene.back_depth;
     const Rigid3d side_from_world =
@@ -140,7 +142,8 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
     // Feature points: trunk, ground and canopy on this side of each tree.
     point3D_t next_id = 1;
     for (const auto& t : scene.trees) {
-      const Eigen::Vector3d e1 = t.axis.cross(Eigen::Vector3d::UnitX()).normalized();
+      const Eigen::Vector3d e1 =
+          t.axis.cross(Eigen::Vector3d::UnitX()).normalized();
       const Eigen::Vector3d e2 = t.axis.cross(e1).normalized();
       for (int n = 0; n < o.feature_points_per_tree; ++n) {
         Eigen::Vector3d x;
@@ -156,8 +159,8 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
           const double gx = t.base.x() + u(-0.5, 0.5), gy = sy * u(0.1, 1.0);
           x = Eigen::Vector3d(gx, gy, GroundHeight(gx, gy));
         } else {  // canopy
-          x = t.base + Eigen::Vector3d(u(-0.4, 0.4), sy * u(0.0, 0.4),
-                                       u(0.9, 1.6));
+          x = t.base +
+              Eigen::Vector3d(u(-0.4, 0.4), sy * u(0.0, 0.4), u(0.9, 1.6));
         }
         ModelPoint3D p;
         p.point3D_id = next_id;
@@ -172,13 +175,15 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
           if (xc.z() < 0.3 || xc.z() > 6.0) continue;
           Eigen::Vector2d uv;
           if (!colmap_intr.ImageFromCamera(xc, &uv)) continue;
-          if (uv.x() < 2 || uv.y() < 2 || uv.x() > 638 || uv.y() > 478) continue;
+          if (uv.x() < 2 || uv.y() < 2 || uv.x() > 638 || uv.y() > 478)
+            continue;
           obs.emplace_back(c, uv);
         }
         if (obs.size() < 2) continue;
         for (const auto& [c, uv_true] : obs) {
           const Eigen::Vector2d uv =
-              uv_true + o.pixel_noise_px * Eigen::Vector2d(gauss(rng), gauss(rng));
+              uv_true +
+              o.pixel_noise_px * Eigen::Vector2d(gauss(rng), gauss(rng));
           ModelImage& im = rec.images[c];
           ModelPoint2D p2;
           p2.xy = uv;
@@ -221,8 +226,9 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
       ground.tree_id = t.id;
       ground.plane.point = side_from_world * t.ground.point;
       ground.plane.normal = side_from_world.RotationMatrix() * t.ground.normal;
-      ground.t_s = 0.01;
-      const Eigen::Vector3d e1 = t.axis.cross(Eigen::Vector3d::UnitX()).normalized();
+      ground.t_s = 0.003;  // 3 sigma of the default semantic noise
+      const Eigen::Vector3d e1 =
+          t.axis.cross(Eigen::Vector3d::UnitX()).normalized();
       const Eigen::Vector3d e2 = t.axis.cross(e1).normalized();
       const Eigen::Vector3d g1 = t.ground.normal.unitOrthogonal();
       const Eigen::Vector3d g2 = t.ground.normal.cross(g1);

@@ -30,13 +30,13 @@ struct SyntheticTwoSidedOptions {
   double camera_height_m = 0.8;
   double camera_pitch_deg = 15.0;  // looking down
   double camera_step_m = 0.2;
-  double margin_m = 0.6;           // trajectory beyond the end trees
+  double margin_m = 0.6;             // trajectory beyond the end trees
   int feature_points_per_tree = 60;  // per side
   double pixel_noise_px = 0.3;
   double depth_noise_m = 0.002;
-  double semantic_noise_m = 0.001;   // on the annotated depth points
+  double semantic_noise_m = 0.001;  // on the annotated depth points
   int semantic_points_per_frame = 40;
-  double annotate_within_m = 0.5;    // frames this close (along x) annotate
+  double annotate_within_m = 0.5;  // frames this close (along x) annotate
   double max_tilt_deg = 3.0;
   uint64_t seed = 1;
   void Check() const;
@@ -47,7 +47,7 @@ struct SyntheticTree {
   Eigen::Vector3d base, axis;  // world
   double radius = 0.03;
   double measurement_height_m = 0.3;
-  Plane ground;                // world
+  Plane ground;  // world
 };
 
 struct SyntheticTwoSidedScene {

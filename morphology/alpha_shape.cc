@@ -100,15 +100,15 @@ AlphaShape::AlphaShape(const std::vector<Eigen::Vector3d>& points)
       cell.vertex[i] = vertex_id.at(c->vertex(i));
       cell.neighbor[i] = c->neighbor(i)->info();
     }
-    cell.volume = TetVolume(vertices_[cell.vertex[0]], vertices_[cell.vertex[1]],
-                            vertices_[cell.vertex[2]], vertices_[cell.vertex[3]]);
+    cell.volume =
+        TetVolume(vertices_[cell.vertex[0]], vertices_[cell.vertex[1]],
+                  vertices_[cell.vertex[2]], vertices_[cell.vertex[3]]);
   }
 
   std::vector<int> order(cells_.size());
   std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](int a, int b) {
-    return cells_[a].alpha < cells_[b].alpha;
-  });
+  std::sort(order.begin(), order.end(),
+            [&](int a, int b) { return cells_[a].alpha < cells_[b].alpha; });
   sorted_alpha_.resize(order.size());
   volume_prefix_.resize(order.size() + 1, 0.0);
   for (size_t i = 0; i < order.size(); ++i) {
@@ -127,6 +127,7 @@ double AlphaShape::MaxCellAlpha() const {
 }
 
 double AlphaShape::Volume(double radius_m) const {
+  if (sorted_alpha_.empty()) return 0.0;
   const double alpha = CgalAlphaFromRadius(radius_m);
   const size_t n =
       std::upper_bound(sorted_alpha_.begin(), sorted_alpha_.end(), alpha) -
@@ -196,8 +197,9 @@ AlphaShapeTopology AlphaShape::Topology(double radius_m) const {
   // Duplicates merged by the triangulation count as covered with their
   // representative: coverage is over distinct positions.
   const double num_covered = std::count(covered.begin(), covered.end(), 1);
-  t.point_coverage =
-      vertices_.empty() ? 0.0 : num_covered / static_cast<double>(vertices_.size());
+  t.point_coverage = vertices_.empty()
+                         ? 0.0
+                         : num_covered / static_cast<double>(vertices_.size());
   return t;
 }
 
@@ -220,8 +222,9 @@ TriangleMesh AlphaShape::FacetsMesh(double alpha, bool hull) const {
       if (!boundary) continue;
       int f[3] = {c.vertex[(k + 1) & 3], c.vertex[(k + 2) & 3],
                   c.vertex[(k + 3) & 3]};
-      const Eigen::Vector3d normal = (vertices_[f[1]] - vertices_[f[0]])
-                                         .cross(vertices_[f[2]] - vertices_[f[0]]);
+      const Eigen::Vector3d normal =
+          (vertices_[f[1]] - vertices_[f[0]])
+              .cross(vertices_[f[2]] - vertices_[f[0]]);
       // Outward: away from the cell's fourth vertex.
       if (normal.dot(vertices_[c.vertex[k]] - vertices_[f[0]]) > 0) {
         std::swap(f[1], f[2]);

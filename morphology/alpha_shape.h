@@ -24,6 +24,7 @@
 // that frame.
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstddef>
 #include <memory>
 #include <vector>
@@ -50,8 +51,8 @@ struct TriangleMesh {
 // Connectivity of the alpha shape at one radius.
 struct AlphaShapeTopology {
   double radius_m = 0.0;
-  double volume_m3 = 0.0;       // sum of the INTERIOR cells
-  int num_components = 0;       // face-connected groups of INTERIOR cells
+  double volume_m3 = 0.0;  // sum of the INTERIOR cells
+  int num_components = 0;  // face-connected groups of INTERIOR cells
   double largest_component_volume_m3 = 0.0;
   // Voids: non-INTERIOR finite cells not face-connected to the outside (the
   // infinite cells); enclosed cavities of the solid.
@@ -97,9 +98,9 @@ class AlphaShape {
 
  private:
   struct Cell {
-    double alpha = 0.0;   // squared circumradius (CGAL alpha value)
-    double volume = 0.0;  // > 0
-    int vertex[4] = {0, 0, 0, 0};     // into vertices_
+    double alpha = 0.0;            // squared circumradius (CGAL alpha value)
+    double volume = 0.0;           // > 0
+    int vertex[4] = {0, 0, 0, 0};  // into vertices_
     int neighbor[4] = {-1, -1, -1, -1};  // opposite vertex i; -1 = infinite
   };
   bool Interior(const Cell& c, double alpha) const { return c.alpha <= alpha; }

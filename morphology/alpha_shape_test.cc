@@ -18,9 +18,8 @@ std::vector<Eigen::Vector3d> FibonacciSphere(int n, double radius,
     const double z = 1.0 - (i + 0.5) * 2.0 / n;
     const double r = std::sqrt(1.0 - z * z);
     const double phi = golden * i;
-    points.push_back(center +
-                     radius * Eigen::Vector3d(r * std::cos(phi),
-                                              r * std::sin(phi), z));
+    points.push_back(center + radius * Eigen::Vector3d(r * std::cos(phi),
+                                                       r * std::sin(phi), z));
   }
   return points;
 }
@@ -66,8 +65,7 @@ TEST(AlphaShapeTest, RadiusMapsToSquaredCgalAlpha) {
 // CGAL unsquared (0.78 read as radius 0.883), they would join at 0.78.
 TEST(AlphaShapeTest, TwoClustersJoinIffRadiusExceedsHalfTheGap) {
   const double h = 0.1, d = 1.6;
-  std::vector<Eigen::Vector3d> points =
-      BoxGrid({0, 0, 0}, {1.0, 1.0, 0.5}, h);
+  std::vector<Eigen::Vector3d> points = BoxGrid({0, 0, 0}, {1.0, 1.0, 0.5}, h);
   const auto second = BoxGrid({0, 0, 0.5 + d}, {1.0, 1.0, 1.0 + d}, h);
   points.insert(points.end(), second.begin(), second.end());
   const AlphaShape shape(points);
@@ -93,8 +91,7 @@ TEST(AlphaShapeTest, BoxVolumesAreExactOnAGrid) {
   EXPECT_EQ(shape.Volume(0.45 * h), 0.0);
   const TriangleMesh alpha_mesh = shape.BoundaryMesh(0.9 * h);
   EXPECT_NEAR(alpha_mesh.SignedVolume(), truth, 1e-9);
-  EXPECT_NEAR(alpha_mesh.Area(), 2 * (0.7 * 0.4 + 0.7 * 0.6 + 0.4 * 0.6),
-              1e-9);
+  EXPECT_NEAR(alpha_mesh.Area(), 2 * (0.7 * 0.4 + 0.7 * 0.6 + 0.4 * 0.6), 1e-9);
   const TriangleMesh hull_mesh = shape.ConvexHullMesh();
   EXPECT_NEAR(hull_mesh.SignedVolume(), truth, 1e-9);
   // Only the box's 8 corners... and the other face points are on the hull's
@@ -103,57 +100,74 @@ TEST(AlphaShapeTest, BoxVolumesAreExactOnAGrid) {
     const Eigen::Vector3d n =
         (hull_mesh.vertices[t[1]] - hull_mesh.vertices[t[0]])
             .cross(hull_mesh.vertices[t[2]] - hull_mesh.vertices[t[0]]);
-    const Eigen::Vector3d c = (hull_mesh.vertices[t[0]] +
-                               hull_mesh.vertices[t[1]] +
-                               hull_mesh.vertices[t[2]]) / 3.0;
+    const Eigen::Vector3d c =
+        (hull_mesh.vertices[t[0]] + hull_mesh.vertices[t[1]] +
+         hull_mesh.vertices[t[2]]) /
+        3.0;
     EXPECT_GT(n.dot(c - Eigen::Vector3d(0.05, 0.3, 1.3)), 0.0);
   }
 }
 
 // The hull of N Fibonacci points on a sphere of radius R is an inscribed
-// polytope of 2N nearly equilateral triangles of area 2 pi R^2 / N; each
-// cuts a cap of mean depth rho^2 / (4 R) (rho: circumradius,
-// rho^2 = 8 pi R^2 / (3 sqrt(3) N)), so the volume deficit is
-// 3 rho^2 / (4 R^2) = 2 pi / (sqrt(3) N) = 3.63 / N of the sphere.
+// polytope of 2N nearly equilateral triangles of area 2 pi R^2 / N and
+// circumradius rho (rho^2 = a^2 / 3 = 8 pi R^2 / (3 sqrt(3) N)). Below a
+// triangle the sphere's cap has depth (rho^2 - r^2) / (2 R); the mean of r^2
+// over an equilateral triangle is rho^2 / 4, so the mean depth is
+// 3 rho^2 / (8 R) and the volume deficit 3 x depth / R = 9 rho^2 / (8 R^2)
+// = sqrt(3) pi / N = 5.44 / N of the sphere (the O(h^2) term, h^2 ~ 1 / N).
 TEST(AlphaShapeTest, SphereHullDeficitFollowsTheSamplingDensity) {
   const double radius = 0.7;
   for (int n : {2000, 8000}) {
     const AlphaShape shape(FibonacciSphere(n, radius, {1, 2, 3}));
     const double sphere = 4.0 / 3.0 * M_PI * std::pow(radius, 3);
     const double deficit = 1.0 - shape.ConvexHullVolume() / sphere;
-    const double expected = 2.0 * M_PI / (std::sqrt(3.0) * n);
+    const double expected = std::sqrt(3.0) * M_PI / n;
     EXPECT_GT(deficit, 0.0) << n;
     EXPECT_NEAR(deficit, expected, 0.15 * expected) << n;
     // The hull mesh encloses the same volume.
-    EXPECT_NEAR(shape.ConvexHullMesh().SignedVolume(),
-                shape.ConvexHullVolume(), 1e-9);
+    EXPECT_NEAR(shape.ConvexHullMesh().SignedVolume(), shape.ConvexHullVolume(),
+                1e-9);
   }
 }
 
-// Solid ball sampled on its surface and inside: the alpha shape (radius a
-// few sample spacings) recovers the ball; the surface shell alone leaves a
-// void until the radius reaches the ball's.
-TEST(AlphaShapeTest, SolidBallVolumeAndShellVoid) {
+// A thick spherical shell (outer radius R, inner R - 0.15) sampled densely
+// encloses a cavity: at a radius of a few spacings the alpha shape is one
+// solid with one void; filling the cavity with samples removes it and the
+// volume is the ball's. (Points only ON a sphere are cospherical: every
+// Delaunay cell then has the sphere itself as circumsphere, so the shell
+// needs thickness.)
+TEST(AlphaShapeTest, ThickShellHasAVoidFilledBallHasNone) {
   std::mt19937_64 rng(7);
-  const double radius = 0.5, h = 0.05;
-  std::vector<Eigen::Vector3d> points = FibonacciSphere(6000, radius, {0, 0, 0});
+  const double radius = 0.5, h = 0.04;
+  std::vector<Eigen::Vector3d> solid;
+  AddSolidBall(radius, {0, 0, 0}, h, &rng, &solid);
+  std::vector<Eigen::Vector3d> points =
+      FibonacciSphere(6000, radius, {0, 0, 0});
+  std::vector<Eigen::Vector3d> core;
+  for (const Eigen::Vector3d& p : solid) {
+    (p.norm() > radius - 0.15 ? points : core).push_back(p);
+  }
+  const double ball = 4.0 / 3.0 * M_PI * std::pow(radius, 3);
+  const double cavity = 4.0 / 3.0 * M_PI * std::pow(radius - 0.15, 3);
   const AlphaShape shell(points);
-  const AlphaShapeTopology shell_topology = shell.Topology(3 * h);
-  EXPECT_EQ(shell_topology.num_components, 1);
-  EXPECT_EQ(shell_topology.num_voids, 1);
-  EXPECT_GT(shell_topology.void_volume_m3,
-            0.8 * 4.0 / 3.0 * M_PI * std::pow(radius, 3));
+  const AlphaShapeTopology st = shell.Topology(2.5 * h);
+  EXPECT_EQ(st.num_components, 1);
+  EXPECT_EQ(st.num_voids, 1);
+  // The void is the cavity up to the inner layer's jitter (~h/2 either way).
+  EXPECT_GT(st.void_volume_m3, 0.7 * cavity);
+  EXPECT_LT(st.void_volume_m3, 1.15 * cavity);
+  EXPECT_NEAR(st.volume_m3 + st.void_volume_m3, ball, 0.01 * ball);
 
-  AddSolidBall(radius, {0, 0, 0}, h, &rng, &points);
-  const AlphaShape ball(points);
-  const AlphaShapeTopology t = ball.Topology(3 * h);
+  points.insert(points.end(), core.begin(), core.end());
+  const AlphaShape filled(points);
+  const AlphaShapeTopology t = filled.Topology(2.5 * h);
   EXPECT_EQ(t.num_components, 1);
   EXPECT_EQ(t.num_voids, 0);
-  const double sphere = 4.0 / 3.0 * M_PI * std::pow(radius, 3);
-  // The surface sampling deficit (6000 points: 0.06%) and the boundary
-  // cells' bridging are well below 1%.
-  EXPECT_NEAR(t.volume_m3, sphere, 0.01 * sphere);
-  EXPECT_LE(t.volume_m3, ball.ConvexHullVolume() + 1e-12);
+  EXPECT_GT(t.point_coverage, 0.999);
+  // The surface sampling deficit (6000 points: 0.06%) and the bridging of
+  // the boundary cells stay well below 1%.
+  EXPECT_NEAR(t.volume_m3, ball, 0.01 * ball);
+  EXPECT_LE(t.volume_m3, filled.ConvexHullVolume() + 1e-12);
 }
 
 // Union of two overlapping balls: the alpha shape keeps the concave waist,
@@ -168,12 +182,8 @@ TEST(AlphaShapeTest, UnionOfBallsAgainstHull) {
     if ((p - c2).norm() >= radius) points.push_back(p);
   for (const Eigen::Vector3d& p : FibonacciSphere(8000, radius, c2))
     if ((p - c1).norm() >= radius) points.push_back(p);
-  std::vector<Eigen::Vector3d> solid;
-  AddSolidBall(radius, c1, h, &rng, &solid);
-  AddSolidBall(radius, c2, h, &rng, &solid);
-  for (const Eigen::Vector3d& p : solid)
-    if ((p - c1).norm() < radius - 0.5 * h || (p - c2).norm() > radius + 0.5 * h)
-      points.push_back(p);
+  AddSolidBall(radius, c1, h, &rng, &points);
+  AddSolidBall(radius, c2, h, &rng, &points);
   const AlphaShape shape(points);
   // Union volume: two balls minus the lens (cap height R - D / 2 each).
   const double cap_h = radius - gap / 2;
@@ -184,8 +194,9 @@ TEST(AlphaShapeTest, UnionOfBallsAgainstHull) {
   const AlphaShapeTopology t = shape.Topology(2.5 * h);
   EXPECT_EQ(t.num_voids, 0);
   EXPECT_EQ(t.num_components, 1);
-  // The alpha ball of radius r fills the crease circle a little: a wedge of
-  // cross-section ~ r^2 / 10 around the crease, < 1.5% here.
+  // The alpha ball of radius r fills the concave crease a little: a wedge of
+  // cross-section r^2 (cot(phi) - (pi/2 - phi)) = 0.29 r^2 (phi = 41 deg,
+  // the crease's half-opening) along the crease circle: 0.9% here.
   EXPECT_NEAR(t.volume_m3, union_volume, 0.015 * union_volume);
   EXPECT_NEAR(shape.ConvexHullVolume(), hull_volume, 0.005 * hull_volume);
   EXPECT_LT(t.volume_m3, 0.97 * shape.ConvexHullVolume());
@@ -212,7 +223,8 @@ TEST(AlphaShapeTest, VolumeIsMonotoneAndConvergesToTheHull) {
 TEST(AlphaShapeTest, DegenerateInputsHaveNoVolume) {
   EXPECT_FALSE(AlphaShape({}).is_solid());
   EXPECT_FALSE(AlphaShape({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}).is_solid());
-  const AlphaShape flat({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}, {2, 3, 0}});
+  const AlphaShape flat(
+      {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {1, 1, 0}, {2, 3, 0}});
   EXPECT_FALSE(flat.is_solid());
   EXPECT_EQ(flat.ConvexHullVolume(), 0.0);
   EXPECT_EQ(flat.Volume(10.0), 0.0);
@@ -228,9 +240,9 @@ TEST(AlphaShapeTest, HundredThousandPointsInSeconds) {
   const auto start = std::chrono::steady_clock::now();
   const AlphaShape shape(points);
   const AlphaShapeTopology t = shape.Topology(0.8);
-  const double seconds = std::chrono::duration<double>(
-                             std::chrono::steady_clock::now() - start)
-                             .count();
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count();
   EXPECT_GT(t.volume_m3, 0.0);
   EXPECT_LT(seconds, 20.0);
   std::printf("100k points: %.2f s, %zu cells\n", seconds, shape.num_cells());

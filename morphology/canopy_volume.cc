@@ -30,7 +30,8 @@ double Extent(std::vector<double> values, double lower_percentile) {
 }
 
 // Unit horizontal direction across the row: up x along, normalised.
-Eigen::Vector3d Across(const Eigen::Vector3d& up, const Eigen::Vector3d& along) {
+Eigen::Vector3d Across(const Eigen::Vector3d& up,
+                       const Eigen::Vector3d& along) {
   return up.normalized().cross(along).normalized();
 }
 
@@ -60,8 +61,8 @@ std::vector<AlphaCurvePoint> VolumeCurve(const AlphaShape& shape,
   std::vector<AlphaCurvePoint> curve;
   for (double r : options.Radii()) {
     const AlphaShapeTopology t = shape.Topology(r);
-    curve.push_back({r, t.volume_m3, t.num_components, t.num_voids,
-                     t.void_volume_m3});
+    curve.push_back(
+        {r, t.volume_m3, t.num_components, t.num_voids, t.void_volume_m3});
   }
   return curve;
 }
@@ -183,11 +184,10 @@ void CanopyBaseOptions::Check() const {
           "must be >= bin_m");
 }
 
-std::optional<double> DetectCanopyBase(const std::vector<Eigen::Vector3d>& points,
-                                       const Plane& ground,
-                                       const Eigen::Vector3d& trunk_point,
-                                       const Eigen::Vector3d& trunk_axis,
-                                       const CanopyBaseOptions& options) {
+std::optional<double> DetectCanopyBase(
+    const std::vector<Eigen::Vector3d>& points, const Plane& ground,
+    const Eigen::Vector3d& trunk_point, const Eigen::Vector3d& trunk_axis,
+    const CanopyBaseOptions& options) {
   options.Check();
   const Eigen::Vector3d up = ground.normal.normalized();
   const Eigen::Vector3d axis = trunk_axis.normalized();

@@ -145,10 +145,9 @@ struct CanopyBaseOptions {
 };
 
 // nullopt when no point is off the trunk.
-std::optional<double> DetectCanopyBase(const std::vector<Eigen::Vector3d>& points,
-                                       const Plane& ground,
-                                       const Eigen::Vector3d& trunk_point,
-                                       const Eigen::Vector3d& trunk_axis,
-                                       const CanopyBaseOptions& options = {});
+std::optional<double> DetectCanopyBase(
+    const std::vector<Eigen::Vector3d>& points, const Plane& ground,
+    const Eigen::Vector3d& trunk_point, const Eigen::Vector3d& trunk_axis,
+    const CanopyBaseOptions& options = {});
 
 }  // namespace treemorph

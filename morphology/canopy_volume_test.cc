@@ -16,22 +16,39 @@ std::vector<Eigen::Vector3d> FibonacciSphere(int n, double radius,
     const double z = 1.0 - (i + 0.5) * 2.0 / n;
     const double r = std::sqrt(1.0 - z * z);
     points.push_back(center + radius * Eigen::Vector3d(r * std::cos(golden * i),
-                                                       r * std::sin(golden * i), z));
+                                                       r * std::sin(golden * i),
+                                                       z));
   }
   return points;
 }
 
-// A "hollow-ish canopy": a dense foliage shell (surface of a ball) plus a
-// sparse interior (branches). Small radii leave the inside hollow (one big
-// void); the automatic radius is the smallest without voids.
+// A "hollow-ish canopy": a dense foliage layer (a 10 cm thick shell of
+// jittered samples with its outer surface sampled) around a sparse interior
+// (branches, 11 cm spacing). Small radii leave the inside hollow (a void);
+// the automatic radius is the smallest without voids, and then the volume is
+// the crown's.
 TEST(CanopyVolumeTest, AutomaticAlphaHasNoInteriorVoids) {
   std::mt19937_64 rng(21);
-  const double radius = 0.6;
-  std::vector<Eigen::Vector3d> points = FibonacciSphere(5000, radius, {0, 0, 1.5});
+  const double radius = 0.6, h = 0.03;
+  const Eigen::Vector3d center(0, 0, 1.5);
+  std::vector<Eigen::Vector3d> points = FibonacciSphere(8000, radius, center);
+  std::uniform_real_distribution<double> jitter(-0.3 * h, 0.3 * h);
+  const int n = static_cast<int>(radius / h);
+  for (int i = -n; i <= n; ++i)
+    for (int j = -n; j <= n; ++j)
+      for (int k = -n; k <= n; ++k) {
+        const Eigen::Vector3d p(i * h + jitter(rng), j * h + jitter(rng),
+                                k * h + jitter(rng));
+        if (p.norm() > radius - 0.1 && p.norm() < radius - 0.5 * h)
+          points.push_back(center + p);
+      }
   std::uniform_real_distribution<double> u(-radius, radius);
-  while (points.size() < 5600) {
+  for (int made = 0; made < 300;) {
     const Eigen::Vector3d p(u(rng), u(rng), u(rng));
-    if (p.norm() < radius - 0.05) points.push_back(p + Eigen::Vector3d(0, 0, 1.5));
+    if (p.norm() < radius - 0.12) {
+      points.push_back(center + p);
+      ++made;
+    }
   }
   const AlphaShape shape(points);
   AlphaSelectionOptions options;
@@ -43,15 +60,16 @@ TEST(CanopyVolumeTest, AutomaticAlphaHasNoInteriorVoids) {
   EXPECT_EQ(s.topology.num_components, 1);
   EXPECT_TRUE(IsHoleFreeSolid(shape.Topology(*s.radius_m), options));
   const double ball = 4.0 / 3.0 * M_PI * std::pow(radius, 3);
-  EXPECT_NEAR(s.topology.volume_m3, ball, 0.03 * ball);
+  EXPECT_NEAR(s.topology.volume_m3, ball, 0.02 * ball);
   // Minimality: 10% below the chosen radius the shape has holes (or is not
   // one covering solid).
-  const AlphaShapeTopology below = shape.Topology(0.9 * *s.radius_m);
-  EXPECT_FALSE(IsHoleFreeSolid(below, options));
-  // A small radius leaves the inside hollow.
-  const AlphaShapeTopology small = shape.Topology(0.06);
+  EXPECT_FALSE(IsHoleFreeSolid(shape.Topology(0.9 * *s.radius_m), options));
+  // A radius of ~2 foliage spacings leaves the inside hollow.
+  const AlphaShapeTopology small = shape.Topology(2 * h);
   EXPECT_GT(small.num_voids, 0);
   EXPECT_GT(small.void_volume_m3, 0.1 * ball);
+  std::printf("automatic radius %.3f m, volume %.4f (ball %.4f)\n", *s.radius_m,
+              s.topology.volume_m3, ball);
 }
 
 TEST(CanopyVolumeTest, FixedAlphaIsTakenAsIs) {
@@ -69,7 +87,8 @@ TEST(CanopyVolumeTest, CurveIsMonotoneAndEndsAtTheHull) {
   std::mt19937_64 rng(4);
   std::normal_distribution<double> g(0, 0.4);
   std::vector<Eigen::Vector3d> points;
-  for (int i = 0; i < 4000; ++i) points.emplace_back(g(rng), 0.5 * g(rng), g(rng));
+  for (int i = 0; i < 4000; ++i)
+    points.emplace_back(g(rng), 0.5 * g(rng), g(rng));
   const AlphaShape shape(points);
   AlphaCurveOptions options;
   options.min_radius_m = 0.02;
@@ -83,7 +102,12 @@ TEST(CanopyVolumeTest, CurveIsMonotoneAndEndsAtTheHull) {
     EXPECT_GT(curve[i].radius_m, curve[i - 1].radius_m);
     EXPECT_GE(curve[i].volume_m3, curve[i - 1].volume_m3);
   }
-  EXPECT_DOUBLE_EQ(curve.back().volume_m3, shape.ConvexHullVolume());
+  // Converges to the hull (the last hull slivers have huge circumradii;
+  // from sqrt(MaxCellAlpha()) on it is the hull exactly).
+  EXPECT_NEAR(curve.back().volume_m3, shape.ConvexHullVolume(),
+              1e-3 * shape.ConvexHullVolume());
+  EXPECT_DOUBLE_EQ(shape.Volume(std::sqrt(shape.MaxCellAlpha())),
+                   shape.ConvexHullVolume());
   EXPECT_LT(curve.front().volume_m3, 0.5 * shape.ConvexHullVolume());
   options.log_spacing = false;
   options.num_steps = 3;
@@ -97,8 +121,9 @@ TEST(CanopyVolumeTest, CylinderModelOfAKnownCylinder) {
   const double d = 1.2, h = 1.5;
   const Eigen::Vector3d up = Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitY()) *
                              Eigen::Vector3d::UnitZ();
-  const Eigen::Vector3d along = (Eigen::Vector3d::UnitX() -
-                                 Eigen::Vector3d::UnitX().dot(up) * up).normalized();
+  const Eigen::Vector3d along =
+      (Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitX().dot(up) * up)
+          .normalized();
   const Eigen::Vector3d across = up.cross(along);
   std::vector<Eigen::Vector3d> points;
   const Eigen::Vector3d origin(3, 4, 5);
@@ -117,7 +142,8 @@ TEST(CanopyVolumeTest, CylinderModelOfAKnownCylinder) {
   std::vector<Eigen::Vector3d> ellipse;
   for (int i = 0; i < 360; ++i) {
     const double a = 2 * M_PI * i / 360;
-    ellipse.push_back(origin + 0.8 * std::cos(a) * along + 0.3 * std::sin(a) * across);
+    ellipse.push_back(origin + 0.8 * std::cos(a) * along +
+                      0.3 * std::sin(a) * across);
   }
   const CanopyWidth w = MeasureCanopyWidth(ellipse, up, along);
   EXPECT_NEAR(w.along_m, 1.6, 1e-9);
@@ -135,7 +161,8 @@ TEST(CanopyVolumeTest, RobustWidthIgnoresAStrayPoint) {
   points.emplace_back(5.0, 0.0, 0.0);
   CanopyWidthOptions robust;
   robust.lower_percentile = 1.0;
-  EXPECT_NEAR(MeasureCanopyWidth(points, {0, 0, 1}, {1, 0, 0}).along_m, 5.0, 1e-12);
+  EXPECT_NEAR(MeasureCanopyWidth(points, {0, 0, 1}, {1, 0, 0}).along_m, 5.0,
+              1e-12);
   EXPECT_NEAR(MeasureCanopyWidth(points, {0, 0, 1}, {1, 0, 0}, robust).along_m,
               0.98, 0.01);
 }
@@ -151,7 +178,8 @@ TEST(CanopyVolumeTest, CanopyBaseAboveTrunkAndWeeds) {
   std::vector<Eigen::Vector3d> points;
   for (int i = 0; i < 2000; ++i) {
     const double a = 2 * M_PI * u(rng);
-    points.emplace_back(0.03 * std::cos(a), 0.03 * std::sin(a), 0.2 + 0.8 * u(rng));
+    points.emplace_back(0.03 * std::cos(a), 0.03 * std::sin(a),
+                        0.2 + 0.8 * u(rng));
   }
   for (int i = 0; i < 3000; ++i) {
     Eigen::Vector3d p(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
@@ -177,7 +205,8 @@ TEST(CanopyVolumeTest, OptionsAreChecked) {
     s.Check();
     FAIL();
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("max_void_fraction"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("max_void_fraction"),
+              std::string::npos);
   }
   CanopyWidthOptions w;
   w.lower_percentile = 60;

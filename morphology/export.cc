@@ -34,8 +34,12 @@ std::string CsvText(const std::string& s) {
   return q + "\"";
 }
 
-Json Opt(const std::optional<double>& v) { return v ? Json(*v) : Json(nullptr); }
-Json Vec(const Eigen::Vector3d& v) { return Json::array({v.x(), v.y(), v.z()}); }
+Json Opt(const std::optional<double>& v) {
+  return v ? Json(*v) : Json(nullptr);
+}
+Json Vec(const Eigen::Vector3d& v) {
+  return Json::array({v.x(), v.y(), v.z()});
+}
 
 }  // namespace
 
@@ -56,8 +60,9 @@ std::string MeasurementsCsv(const std::vector<TreeMeasurement>& trees) {
         << Cell(t.canopy_width_across_m) << ',' << Cell(t.canopy_base_height_m)
         << ',' << Cell(t.observed_canopy_share) << ','
         << (t.top_observed ? (*t.top_observed ? "1" : "0") : "") << ','
-        << Cell(t.trunk_diameter_front_m) << ',' << Cell(t.trunk_diameter_back_m)
-        << ',' << t.num_points << ',' << t.num_canopy_points << '\n';
+        << Cell(t.trunk_diameter_front_m) << ','
+        << Cell(t.trunk_diameter_back_m) << ',' << t.num_points << ','
+        << t.num_canopy_points << '\n';
   }
   return out.str();
 }
@@ -108,14 +113,14 @@ std::string MeasurementsJson(const RowMeasurement& row) {
                              {"volume_m3", t.cylinder->volume_m3}};
     }
     if (t.topology) {
-      d["alpha_topology"] = {
-          {"radius_m", t.topology->radius_m},
-          {"volume_m3", t.topology->volume_m3},
-          {"num_components", t.topology->num_components},
-          {"largest_component_volume_m3", t.topology->largest_component_volume_m3},
-          {"num_voids", t.topology->num_voids},
-          {"void_volume_m3", t.topology->void_volume_m3},
-          {"point_coverage", t.topology->point_coverage}};
+      d["alpha_topology"] = {{"radius_m", t.topology->radius_m},
+                             {"volume_m3", t.topology->volume_m3},
+                             {"num_components", t.topology->num_components},
+                             {"largest_component_volume_m3",
+                              t.topology->largest_component_volume_m3},
+                             {"num_voids", t.topology->num_voids},
+                             {"void_volume_m3", t.topology->void_volume_m3},
+                             {"point_coverage", t.topology->point_coverage}};
     }
     Json curve = Json::array();
     for (const AlphaCurvePoint& c : t.curve) {
@@ -166,7 +171,8 @@ std::vector<std::string> WriteMorphologyOutputs(const std::string& folder,
       written.push_back(p);
     }
   }
-  const std::string cloud_path = (fs::path(folder) / "merged_cloud.ply").string();
+  const std::string cloud_path =
+      (fs::path(folder) / "merged_cloud.ply").string();
   WritePointCloudPly(cloud_path, cloud, &row.segmentation.labels);
   written.push_back(cloud_path);
   return written;

@@ -42,7 +42,8 @@ RowMeasurement MeasureTwoTrees(PointCloud* cloud) {
   // Crown of tree 1: a solid ball of radius 0.5 at 1.5 m.
   while (cloud->size() < 6000) {
     const Eigen::Vector3d q(u(rng), u(rng), u(rng));
-    if (q.norm() < 1) cloud->positions.push_back(Eigen::Vector3d(0, 0, 1.5) + 0.5 * q);
+    if (q.norm() < 1)
+      cloud->positions.push_back(Eigen::Vector3d(0, 0, 1.5) + 0.5 * q);
   }
   // Tree 2: a handful of points.
   for (int i = 0; i < 10; ++i) {
@@ -66,12 +67,13 @@ TEST(ExportTest, CsvHasTheContractColumnsAndEmptyNotZero) {
   std::getline(in, header);
   std::getline(in, first);
   std::getline(in, second);
-  EXPECT_EQ(header.rfind(
-                "tree_id,trunk_diameter_m,tree_height_m,canopy_volume_alpha_m3,"
-                "canopy_volume_convex_hull_m3,canopy_volume_cylinder_m3,alpha_m,"
-                "status,",
-                0),
-            0u);
+  EXPECT_EQ(
+      header.rfind(
+          "tree_id,trunk_diameter_m,tree_height_m,canopy_volume_alpha_m3,"
+          "canopy_volume_convex_hull_m3,canopy_volume_cylinder_m3,alpha_m,"
+          "status,",
+          0),
+      0u);
   const auto h = Split(header), a = Split(first), b = Split(second);
   ASSERT_EQ(a.size(), h.size());
   ASSERT_EQ(b.size(), h.size());
@@ -97,7 +99,9 @@ TEST(ExportTest, CsvHasTheContractColumnsAndEmptyNotZero) {
         h[i] == "trunk_diameter_back_m") {
       EXPECT_EQ(a[i], "") << h[i];
     }
-    if (h[i] == "trunk_diameter_front_m") EXPECT_EQ(a[i], "0.064");
+    if (h[i] == "trunk_diameter_front_m") {
+      EXPECT_EQ(a[i], "0.064");
+    }
   }
 }
 
@@ -107,7 +111,8 @@ TEST(ExportTest, JsonAndFilesAreWritten) {
   test::TempDir dir("morph_export");
   const auto files = WriteMorphologyOutputs(dir / "out", cloud, row);
   EXPECT_EQ(files.size(), 5u);  // csv, json, 2 meshes of T-01, cloud
-  const auto json = nlohmann::json::parse(ReadFileToString(dir / "out/measurements.json"));
+  const auto json =
+      nlohmann::json::parse(ReadFileToString(dir / "out/measurements.json"));
   ASSERT_EQ(json["trees"].size(), 2u);
   EXPECT_EQ(json["trees"][0]["status"], "ok");
   EXPECT_TRUE(json["trees"][1]["tree_height_m"].is_null());
@@ -119,7 +124,8 @@ TEST(ExportTest, JsonAndFilesAreWritten) {
   const TriangleMesh alpha = ReadMeshPly(dir / "out/trees/T-01_alpha.ply");
   EXPECT_NEAR(alpha.SignedVolume(), *row.trees[0].canopy_volume_alpha_m3, 1e-4);
   const TriangleMesh hull = ReadMeshPly(dir / "out/trees/T-01_hull.ply");
-  EXPECT_NEAR(hull.SignedVolume(), *row.trees[0].canopy_volume_convex_hull_m3, 1e-4);
+  EXPECT_NEAR(hull.SignedVolume(), *row.trees[0].canopy_volume_convex_hull_m3,
+              1e-4);
   EXPECT_FALSE(std::filesystem::exists(dir / "out/trees/T-02_alpha.ply"));
   // The cloud round-trips with colours.
   const PointCloud back = ReadPointCloudPly(dir / "out/merged_cloud.ply");
@@ -130,12 +136,13 @@ TEST(ExportTest, JsonAndFilesAreWritten) {
 
 TEST(ExportTest, PlyReaderAcceptsAsciiAndRejectsBadFiles) {
   test::TempDir dir("morph_ply");
-  WriteStringAtomically(dir / "a.ply",
-                        "ply\nformat ascii 1.0\nelement vertex 2\n"
-                        "property double x\nproperty double y\nproperty double z\n"
-                        "property uchar red\nproperty uchar green\nproperty uchar blue\n"
-                        "property int side\nend_header\n"
-                        "1 2 3 255 0 0 0\n4 5 6 0 255 0 1\n");
+  WriteStringAtomically(
+      dir / "a.ply",
+      "ply\nformat ascii 1.0\nelement vertex 2\n"
+      "property double x\nproperty double y\nproperty double z\n"
+      "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+      "property int side\nend_header\n"
+      "1 2 3 255 0 0 0\n4 5 6 0 255 0 1\n");
   const PointCloud c = ReadPointCloudPly(dir / "a.ply");
   ASSERT_EQ(c.size(), 2u);
   EXPECT_EQ(c.positions[1], Eigen::Vector3d(4, 5, 6));
@@ -143,18 +150,23 @@ TEST(ExportTest, PlyReaderAcceptsAsciiAndRejectsBadFiles) {
   EXPECT_EQ(c.sides[1], 1);
   const std::vector<std::pair<std::string, std::string>> bad = {
       {"notply.ply", "hello\n"},
-      {"bigendian.ply", "ply\nformat binary_big_endian 1.0\nelement vertex 1\n"
-                        "property float x\nend_header\n"},
-      {"noxyz.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
-                    "end_header\n1\n"},
-      {"short.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
-                    "property float y\nproperty float z\nend_header\n1 2 3\n"},
-      {"truncated_bin.ply", "ply\nformat binary_little_endian 1.0\nelement vertex 2\n"
-                            "property float x\nproperty float y\nproperty float z\n"
-                            "end_header\nabcdefgh"},
+      {"bigendian.ply",
+       "ply\nformat binary_big_endian 1.0\nelement vertex 1\n"
+       "property float x\nend_header\n"},
+      {"noxyz.ply",
+       "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+       "end_header\n1\n"},
+      {"short.ply",
+       "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+       "property float y\nproperty float z\nend_header\n1 2 3\n"},
+      {"truncated_bin.ply",
+       "ply\nformat binary_little_endian 1.0\nelement vertex 2\n"
+       "property float x\nproperty float y\nproperty float z\n"
+       "end_header\nabcdefgh"},
       {"noheaderend.ply", "ply\nformat ascii 1.0\nelement vertex 1\n"},
-      {"nan.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
-                  "property float y\nproperty float z\nend_header\nnan 1 2\n"},
+      {"nan.ply",
+       "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+       "property float y\nproperty float z\nend_header\nnan 1 2\n"},
   };
   for (const auto& [name, text] : bad) {
     WriteStringAtomically(dir / name, text);
@@ -162,7 +174,8 @@ TEST(ExportTest, PlyReaderAcceptsAsciiAndRejectsBadFiles) {
       ReadPointCloudPly(dir / name);
       ADD_FAILURE() << name << " accepted";
     } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos)
+          << e.what();
     }
   }
   EXPECT_THROW(ReadPointCloudPly(dir / "missing.ply"), InputError);

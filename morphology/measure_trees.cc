@@ -15,10 +15,12 @@ void MeasureOptions::Check() const {
   width.Check();
   visibility.Check();
   if (voxel_subsample_m < 0) {
-    throw std::invalid_argument("MeasureOptions.voxel_subsample_m must be >= 0");
+    throw std::invalid_argument(
+        "MeasureOptions.voxel_subsample_m must be >= 0");
   }
   if (min_canopy_points < 4) {
-    throw std::invalid_argument("MeasureOptions.min_canopy_points must be >= 4");
+    throw std::invalid_argument(
+        "MeasureOptions.min_canopy_points must be >= 4");
   }
 }
 
@@ -61,9 +63,9 @@ TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
   m.base = TrunkBase(tree.seed, ground);
   auto finish = [&](const std::string& status) {
     if (m.status == "ok") m.status = status;
-    m.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() -
-                                              start)
-                    .count();
+    m.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+            .count();
     return m;
   };
   if (tree_points.size() < options.min_canopy_points) {
@@ -87,7 +89,8 @@ TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
     return finish("too_few_canopy_points");
   }
 
-  const CanopyWidth width = MeasureCanopyWidth(canopy, up, along, options.width);
+  const CanopyWidth width =
+      MeasureCanopyWidth(canopy, up, along, options.width);
   m.canopy_width_along_m = width.along_m;
   m.canopy_width_across_m = width.across_m;
   m.cylinder = MeasureCylinderModel(canopy, up, along, options.width);
@@ -119,8 +122,8 @@ TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
   const std::optional<TreeHeight> height =
       MeasureTreeHeight(shape_points, ground, options.height);
   if (visible) {
-    m.observed_canopy_share =
-        ObservedSurfaceShare(shape.ConvexHullMesh(), *visible, options.visibility);
+    m.observed_canopy_share = ObservedSurfaceShare(
+        shape.ConvexHullMesh(), *visible, options.visibility);
   }
   if (!height) return finish("no_alpha_shape");
   if (visible) {

@@ -85,8 +85,8 @@ struct TreeMeasurement {
   std::vector<AlphaCurvePoint> curve;
   std::optional<Pole> pole;
   bool pole_detected = false;
-  size_t num_points = 0;          // segmented tree
-  size_t num_canopy_points = 0;   // above the canopy base (before subsample)
+  size_t num_points = 0;         // segmented tree
+  size_t num_canopy_points = 0;  // above the canopy base (before subsample)
   size_t num_alpha_input_points = 0;  // after the subsample
   size_t num_pole_points = 0;
   size_t num_small_component_points = 0;

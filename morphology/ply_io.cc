@@ -11,17 +11,26 @@
 namespace treemorph {
 namespace {
 
-enum class Type { kInt8, kUint8, kInt16, kUint16, kInt32, kUint32, kFloat32, kFloat64 };
+enum class Type {
+  kInt8,
+  kUint8,
+  kInt16,
+  kUint16,
+  kInt32,
+  kUint32,
+  kFloat32,
+  kFloat64
+};
 
 bool ParseType(const std::string& s, Type* t) {
   static const std::map<std::string, Type> kTypes = {
-      {"char", Type::kInt8},     {"int8", Type::kInt8},
-      {"uchar", Type::kUint8},   {"uint8", Type::kUint8},
-      {"short", Type::kInt16},   {"int16", Type::kInt16},
-      {"ushort", Type::kUint16}, {"uint16", Type::kUint16},
-      {"int", Type::kInt32},     {"int32", Type::kInt32},
-      {"uint", Type::kUint32},   {"uint32", Type::kUint32},
-      {"float", Type::kFloat32}, {"float32", Type::kFloat32},
+      {"char", Type::kInt8},      {"int8", Type::kInt8},
+      {"uchar", Type::kUint8},    {"uint8", Type::kUint8},
+      {"short", Type::kInt16},    {"int16", Type::kInt16},
+      {"ushort", Type::kUint16},  {"uint16", Type::kUint16},
+      {"int", Type::kInt32},      {"int32", Type::kInt32},
+      {"uint", Type::kUint32},    {"uint32", Type::kUint32},
+      {"float", Type::kFloat32},  {"float32", Type::kFloat32},
       {"double", Type::kFloat64}, {"float64", Type::kFloat64}};
   auto it = kTypes.find(s);
   if (it == kTypes.end()) return false;
@@ -32,27 +41,63 @@ bool ParseType(const std::string& s, Type* t) {
 size_t TypeSize(Type t) {
   switch (t) {
     case Type::kInt8:
-    case Type::kUint8: return 1;
+    case Type::kUint8:
+      return 1;
     case Type::kInt16:
-    case Type::kUint16: return 2;
+    case Type::kUint16:
+      return 2;
     case Type::kInt32:
     case Type::kUint32:
-    case Type::kFloat32: return 4;
-    case Type::kFloat64: return 8;
+    case Type::kFloat32:
+      return 4;
+    case Type::kFloat64:
+      return 8;
   }
   return 0;
 }
 
 double ReadBinary(const char* p, Type t) {
   switch (t) {
-    case Type::kInt8: { int8_t v; std::memcpy(&v, p, 1); return v; }
-    case Type::kUint8: { uint8_t v; std::memcpy(&v, p, 1); return v; }
-    case Type::kInt16: { int16_t v; std::memcpy(&v, p, 2); return v; }
-    case Type::kUint16: { uint16_t v; std::memcpy(&v, p, 2); return v; }
-    case Type::kInt32: { int32_t v; std::memcpy(&v, p, 4); return v; }
-    case Type::kUint32: { uint32_t v; std::memcpy(&v, p, 4); return v; }
-    case Type::kFloat32: { float v; std::memcpy(&v, p, 4); return v; }
-    case Type::kFloat64: { double v; std::memcpy(&v, p, 8); return v; }
+    case Type::kInt8: {
+      int8_t v;
+      std::memcpy(&v, p, 1);
+      return v;
+    }
+    case Type::kUint8: {
+      uint8_t v;
+      std::memcpy(&v, p, 1);
+      return v;
+    }
+    case Type::kInt16: {
+      int16_t v;
+      std::memcpy(&v, p, 2);
+      return v;
+    }
+    case Type::kUint16: {
+      uint16_t v;
+      std::memcpy(&v, p, 2);
+      return v;
+    }
+    case Type::kInt32: {
+      int32_t v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case Type::kUint32: {
+      uint32_t v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case Type::kFloat32: {
+      float v;
+      std::memcpy(&v, p, 4);
+      return v;
+    }
+    case Type::kFloat64: {
+      double v;
+      std::memcpy(&v, p, 8);
+      return v;
+    }
   }
   return 0;
 }
@@ -115,22 +160,24 @@ Header ParseHeader(const std::string& data, const std::string& path) {
       e.count = static_cast<size_t>(count);
       h.elements.push_back(e);
     } else if (word == "property") {
-      RequireInput(!h.elements.empty(), path, "PLY property before any element");
+      RequireInput(!h.elements.empty(), path,
+                   "PLY property before any element");
       Property p;
       std::string t;
       in >> t;
       if (t == "list") {
         std::string ct, vt;
         in >> ct >> vt >> p.name;
-        RequireInput(ParseType(ct, &p.count_type) && ParseType(vt, &p.type), path,
-                     "unknown PLY type in '" + line + "'");
+        RequireInput(ParseType(ct, &p.count_type) && ParseType(vt, &p.type),
+                     path, "unknown PLY type in '" + line + "'");
         p.is_list = true;
       } else {
         in >> p.name;
         RequireInput(ParseType(t, &p.type), path,
                      "unknown PLY type '" + t + "'");
       }
-      RequireInput(!p.name.empty(), path, "malformed PLY property '" + line + "'");
+      RequireInput(!p.name.empty(), path,
+                   "malformed PLY property '" + line + "'");
       h.elements.back().properties.push_back(p);
     } else if (word == "end_header") {
       ended = true;
@@ -285,13 +332,16 @@ void WritePointCloudPly(const std::string& path, const PointCloud& cloud,
         << "comment treemorph merged point cloud (metres, merged frame)\n"
         << "element vertex " << cloud.size() << "\n"
         << "property float x\nproperty float y\nproperty float z\n";
-    if (colors) out << "property uchar red\nproperty uchar green\nproperty uchar blue\n";
+    if (colors)
+      out << "property uchar red\nproperty uchar green\nproperty uchar blue\n";
     if (sides) out << "property char side\n";
     if (with_labels) out << "property int tree\n";
     out << "end_header\n";
     for (size_t i = 0; i < cloud.size(); ++i) {
-      for (int k = 0; k < 3; ++k) Put<float>(out, static_cast<float>(cloud.positions[i][k]));
-      if (colors) for (int k = 0; k < 3; ++k) Put<uint8_t>(out, cloud.colors[i][k]);
+      for (int k = 0; k < 3; ++k)
+        Put<float>(out, static_cast<float>(cloud.positions[i][k]));
+      if (colors)
+        for (int k = 0; k < 3; ++k) Put<uint8_t>(out, cloud.colors[i][k]);
       if (sides) Put<int8_t>(out, cloud.sides[i]);
       if (with_labels) Put<int32_t>(out, (*labels)[i]);
     }
@@ -334,9 +384,11 @@ TriangleMesh ReadMeshPly(const std::string& path) {
   RequireInput(ix >= 0 && iy >= 0 && iz >= 0, path,
                "PLY vertex element lacks x, y or z");
   TriangleMesh mesh;
-  for (const auto& row : body[vertex]) mesh.vertices.emplace_back(row[ix], row[iy], row[iz]);
+  for (const auto& row : body[vertex])
+    mesh.vertices.emplace_back(row[ix], row[iy], row[iz]);
   for (const auto& row : body[face]) {
-    RequireInput(!row.empty() && row[0] == 3, path, "PLY face is not a triangle");
+    RequireInput(!row.empty() && row[0] == 3, path,
+                 "PLY face is not a triangle");
     Eigen::Vector3i t(static_cast<int>(row[1]), static_cast<int>(row[2]),
                       static_cast<int>(row[3]));
     RequireInput(t.minCoeff() >= 0 &&

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <random>
 #include <stdexcept>
@@ -13,7 +14,8 @@ namespace treemorph {
 namespace {
 
 void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok) throw std::invalid_argument("SegmentationOptions." + field + " " + what);
+  if (!ok)
+    throw std::invalid_argument("SegmentationOptions." + field + " " + what);
 }
 
 // Orthonormal horizontal basis (e1, e2) for `up`.
@@ -25,7 +27,8 @@ void HorizontalBasis(const Eigen::Vector3d& up, Eigen::Vector3d* e1,
   *e2 = up.cross(*e1);
 }
 
-Eigen::Vector3d Horizontal(const Eigen::Vector3d& v, const Eigen::Vector3d& up) {
+Eigen::Vector3d Horizontal(const Eigen::Vector3d& v,
+                           const Eigen::Vector3d& up) {
   return v - v.dot(up) * up;
 }
 
@@ -111,6 +114,9 @@ void SegmentationOptions::Check() const {
   Require(pole_min_height_coverage >= 0 && pole_min_height_coverage <= 1,
           "pole_min_height_coverage", "must be in [0, 1]");
   Require(pole_margin_m >= 0, "pole_margin_m", "must be >= 0");
+  Require(pole_max_inside_fraction >= 0, "pole_max_inside_fraction",
+          "must be >= 0");
+  Require(pole_track_slice_m > 0, "pole_track_slice_m", "must be > 0");
   Require(pole_ransac_iterations > 0, "pole_ransac_iterations", "must be > 0");
   Require(component_voxel_m > 0, "component_voxel_m", "must be > 0");
   Require(min_component_fraction >= 0 && min_component_fraction <= 1,
@@ -125,9 +131,9 @@ Eigen::Vector3d TrunkBase(const TreeSeed& tree, const Plane& ground) {
   return tree.trunk_point + t * tree.trunk_axis;
 }
 
-std::optional<Pole> DetectVerticalPole(const std::vector<Eigen::Vector3d>& points,
-                                       const Eigen::Vector3d& up_in,
-                                       const SegmentationOptions& options) {
+std::optional<Pole> DetectVerticalPole(
+    const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up_in,
+    const SegmentationOptions& options) {
   options.Check();
   if (static_cast<int>(points.size()) < options.pole_min_inliers) {
     return std::nullopt;
@@ -144,16 +150,28 @@ std::optional<Pole> DetectVerticalPole(const std::vector<Eigen::Vector3d>& point
   const auto [hmin_it, hmax_it] = std::minmax_element(h.begin(), h.end());
   const double hmin = *hmin_it, hmax = *hmax_it;
 
+  // Inliers on the circle; `inside` counts the points well inside it (a
+  // pole is hollow in the cloud: a circle through a blob is not a pole).
+  size_t inside = 0;
   auto inliers_of = [&](const Circle2& c, std::vector<size_t>* idx) {
     idx->clear();
+    inside = 0;
     for (size_t i = 0; i < xy.size(); ++i) {
-      if (std::abs((xy[i] - c.center).norm() - c.radius) < options.pole_inlier_m)
+      const double d = (xy[i] - c.center).norm() - c.radius;
+      if (std::abs(d) < options.pole_inlier_m) {
         idx->push_back(i);
+      } else if (d < -2 * options.pole_inlier_m) {
+        ++inside;
+      }
     }
+  };
+  auto hollow = [&](const std::vector<size_t>& idx) {
+    return inside <= options.pole_max_inside_fraction * idx.size();
   };
   auto coverage_of = [&](const std::vector<size_t>& idx) {
     const double bin = 0.05;
-    const int nbins = std::max(1, static_cast<int>(std::ceil((hmax - hmin) / bin)));
+    const int nbins =
+        std::max(1, static_cast<int>(std::ceil((hmax - hmin) / bin)));
     std::vector<char> occupied(nbins, 0);
     for (size_t i : idx) {
       occupied[std::min(nbins - 1, static_cast<int>((h[i] - hmin) / bin))] = 1;
@@ -177,12 +195,13 @@ std::optional<Pole> DetectVerticalPole(const std::vector<Eigen::Vector3d>& point
       continue;
     }
     inliers_of(circle, &idx);
-    if (idx.size() > best_count) {
+    if (idx.size() > best_count && hollow(idx)) {
       best_count = idx.size();
       best = circle;
     }
   }
-  if (static_cast<int>(best_count) < options.pole_min_inliers) return std::nullopt;
+  if (static_cast<int>(best_count) < options.pole_min_inliers)
+    return std::nullopt;
   // Refine: least-squares circle on the inliers, twice.
   for (int round = 0; round < 2; ++round) {
     inliers_of(best, &idx);
@@ -193,7 +212,7 @@ std::optional<Pole> DetectVerticalPole(const std::vector<Eigen::Vector3d>& point
     best = refined;
   }
   inliers_of(best, &idx);
-  if (static_cast<int>(idx.size()) < options.pole_min_inliers ||
+  if (static_cast<int>(idx.size()) < options.pole_min_inliers || !hollow(idx) ||
       best.radius < options.pole_min_radius_m ||
       best.radius > options.pole_max_radius_m ||
       coverage_of(idx) < options.pole_min_height_coverage) {
@@ -252,6 +271,97 @@ std::vector<int> VoxelComponents(const std::vector<Eigen::Vector3d>& points,
   }
   return component;
 }
+
+namespace {
+
+// Follows a detected pole up and down the tree in slices of
+// `pole_track_slice_m` along `up`: in each slice the circle is re-fitted
+// (least squares) on the points near the predicted circle, and the points
+// within radius + margin of the slice's centre are removed. The pole's axis
+// is then the least-squares line through the slice centres.
+void TrackAndRemovePole(const PointCloud& cloud, const Eigen::Vector3d& up,
+                        const SegmentationOptions& options, Pole* pole,
+                        std::vector<size_t>* idx, std::vector<int>* labels,
+                        size_t* num_removed) {
+  Eigen::Vector3d e1, e2;
+  HorizontalBasis(up, &e1, &e2);
+  const double r = pole->radius_m;
+  const double slice = options.pole_track_slice_m;
+  const double h0 = pole->point.dot(up);
+  const Eigen::Vector2d c0(pole->point.dot(e1), pole->point.dot(e2));
+  std::map<long, std::vector<size_t>> slices;  // slice index -> members
+  for (size_t j = 0; j < idx->size(); ++j) {
+    const double h = cloud.positions[(*idx)[j]].dot(up);
+    slices[static_cast<long>(std::floor((h - h0) / slice))].push_back(j);
+  }
+  std::vector<char> remove(idx->size(), 0);
+  std::vector<std::pair<double, Eigen::Vector2d>> centres;
+  auto process = [&](long k, Eigen::Vector2d* c) {
+    auto it = slices.find(k);
+    if (it == slices.end()) return;
+    std::vector<Eigen::Vector2d> near;
+    std::vector<Eigen::Vector2d> all;
+    for (size_t j : it->second) {
+      const Eigen::Vector3d& x = cloud.positions[(*idx)[j]];
+      const Eigen::Vector2d q(x.dot(e1), x.dot(e2));
+      all.push_back(q);
+      if (std::abs((q - *c).norm() - r) < 2 * options.pole_inlier_m) {
+        near.push_back(q);
+      }
+    }
+    Circle2 fit;
+    if (near.size() >= 8 && FitCircle(near, &fit) &&
+        std::abs(fit.radius - r) < 0.3 * r &&
+        (fit.center - *c).norm() < options.pole_margin_m) {
+      *c = fit.center;
+      centres.emplace_back(h0 + (k + 0.5) * slice, *c);
+    }
+    for (size_t n = 0; n < it->second.size(); ++n) {
+      if ((all[n] - *c).norm() <= r + options.pole_margin_m) {
+        remove[it->second[n]] = 1;
+      }
+    }
+  };
+  Eigen::Vector2d c = c0;
+  for (long k = 0; k <= slices.rbegin()->first; ++k) process(k, &c);
+  c = c0;
+  for (long k = -1; k >= slices.begin()->first; --k) process(k, &c);
+
+  std::vector<size_t> kept;
+  for (size_t j = 0; j < idx->size(); ++j) {
+    if (remove[j]) {
+      (*labels)[(*idx)[j]] = kLabelPole;
+      ++*num_removed;
+    } else {
+      kept.push_back((*idx)[j]);
+    }
+  }
+  idx->swap(kept);
+  if (centres.size() >= 2) {
+    // Least-squares c(h) = a + b (h - mean h).
+    double mh = 0;
+    Eigen::Vector2d mc = Eigen::Vector2d::Zero();
+    for (const auto& [h, cc] : centres) {
+      mh += h;
+      mc += cc;
+    }
+    mh /= centres.size();
+    mc /= centres.size();
+    double shh = 0;
+    Eigen::Vector2d shc = Eigen::Vector2d::Zero();
+    for (const auto& [h, cc] : centres) {
+      shh += (h - mh) * (h - mh);
+      shc += (h - mh) * (cc - mc);
+    }
+    const Eigen::Vector2d b =
+        shh > 0 ? Eigen::Vector2d(shc / shh) : Eigen::Vector2d::Zero();
+    const Eigen::Vector2d at_h0 = mc + b * (h0 - mh);
+    pole->point = at_h0.x() * e1 + at_h0.y() * e2 + h0 * up;
+    pole->axis = (up + b.x() * e1 + b.y() * e2).normalized();
+  }
+}
+
+}  // namespace
 
 Segmentation SegmentTrees(const PointCloud& cloud,
                           const std::vector<TreeSeed>& trees,
@@ -340,7 +450,8 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     double d_before = 0, d_after = 0;
   };
   std::vector<Region> region(n);
-  std::vector<Eigen::Vector3d> seg_dir(n > 1 ? n - 1 : 0);
+  std::vector<Eigen::Vector3d> seg_dir;
+  if (n > 1) seg_dir.resize(n - 1);
   for (size_t k = 0; k + 1 < n; ++k) {
     Eigen::Vector3d d = Horizontal(base[order[k + 1]] - base[order[k]], up);
     seg_dir[k] = d.norm() > 1e-9 ? d.normalized() : row_dir;
@@ -411,7 +522,8 @@ Segmentation SegmentTrees(const PointCloud& cloud,
       const Region& r = region[i];
       if ((x - r.before_point).dot(r.before_normal) < 0) continue;
       if ((x - r.after_point).dot(r.after_normal) >= 0) continue;
-      if (std::abs((x - base[i]).dot(r.across)) > options.max_across_half_width_m)
+      if (std::abs((x - base[i]).dot(r.across)) >
+          options.max_across_half_width_m)
         continue;
       owner = static_cast<int>(i);
     }
@@ -442,9 +554,9 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     if (options.remove_pole) {
       std::optional<Pole> pole = trees[i].pole;
       if (!pole && options.detect_pole) {
-        const double r_in =
-            std::max(options.pole_min_distance_m,
-                     trees[i].trunk_radius_m ? *trees[i].trunk_radius_m + 0.03 : 0.0);
+        const double r_in = std::max(
+            options.pole_min_distance_m,
+            trees[i].trunk_radius_m ? *trees[i].trunk_radius_m + 0.03 : 0.0);
         std::vector<Eigen::Vector3d> band;
         for (size_t p : idx) {
           const Eigen::Vector3d& x = cloud.positions[p];
@@ -452,15 +564,16 @@ Segmentation SegmentTrees(const PointCloud& cloud,
           if (h < options.pole_search_min_height_m ||
               h > options.pole_search_max_height_m)
             continue;
-          const double r = OffsetFromAxis(x, trees[i].trunk_point,
-                                          trees[i].trunk_axis, up)
-                               .norm();
+          const double r =
+              OffsetFromAxis(x, trees[i].trunk_point, trees[i].trunk_axis, up)
+                  .norm();
           if (r >= r_in && r <= options.pole_max_distance_m) band.push_back(x);
         }
         pole = DetectVerticalPole(band, up, options);
         ts.pole_detected = pole.has_value();
       }
-      if (pole) {
+      if (pole && !ts.pole_detected) {
+        // Given pole: a straight line.
         const Eigen::Vector3d axis = pole->axis.normalized();
         const double limit = pole->radius_m + options.pole_margin_m;
         std::vector<size_t> kept;
@@ -474,6 +587,12 @@ Segmentation SegmentTrees(const PointCloud& cloud,
           }
         }
         idx.swap(kept);
+        ts.pole = pole;
+      } else if (pole) {
+        // Detected pole: tracked slice by slice (poles stand plumb while the
+        // frame's "up" follows the ground, and they may lean), see header.
+        TrackAndRemovePole(cloud, up, options, &*pole, &idx, &seg.labels,
+                           &ts.num_pole_points);
         ts.pole = pole;
       }
     }

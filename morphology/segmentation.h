@@ -40,9 +40,14 @@
 //    pole_search_max_height_m] in the annulus [pole_min_distance_m,
 //    pole_max_distance_m] around the trunk axis, refined by an algebraic
 //    least-squares circle fit; accepted when the inliers cover
-//    `pole_min_height_coverage` of the height band. All the tree's points
-//    within (radius + pole_margin_m) of the pole axis are removed, at every
-//    height (the pole goes up through the crown).
+//    `pole_min_height_coverage` of the height band and the circle is hollow
+//    (few points inside it). A given pole is a straight line: the tree's
+//    points within (radius + pole_margin_m) of it are removed. A detected
+//    pole is tracked through the whole tree in slices of
+//    `pole_track_slice_m` along up (re-fitting the circle near the predicted
+//    one in each slice, as poles stand plumb while "up" follows the ground,
+//    and may lean), removing the points within radius + margin of each
+//    slice's centre; its reported axis is the line through the centres.
 //  * Small isolated components: the tree's remaining points are voxelised
 //    (`component_voxel_m`); voxels are 26-connected; components with fewer
 //    than `min_component_fraction` of the largest component's points are
@@ -109,6 +114,10 @@ struct SegmentationOptions {
   int pole_min_inliers = 30;
   double pole_min_height_coverage = 0.6;
   double pole_margin_m = 0.03;
+  // A circle with more points well inside it than this share of its inliers
+  // is not a (hollow) pole.
+  double pole_max_inside_fraction = 0.1;
+  double pole_track_slice_m = 0.2;
   int pole_ransac_iterations = 500;
   uint64_t seed = 1;
   // Components.
@@ -128,7 +137,7 @@ struct TreeSegment {
   std::string id;
   std::vector<size_t> point_indices;  // into the cloud, ascending
   std::string status = "ok";          // "ok", "no_ground", "no_points"
-  Eigen::Vector3d base = Eigen::Vector3d::Zero();  // trunk base
+  Eigen::Vector3d base = Eigen::Vector3d::Zero();    // trunk base
   Eigen::Vector3d along = Eigen::Vector3d::UnitX();  // track direction
   double half_length_before_m = 0;  // d_s towards the previous tree
   double half_length_after_m = 0;   // d_s towards the next tree
@@ -156,9 +165,9 @@ Segmentation SegmentTrees(const PointCloud& cloud,
 
 // Pole detection alone (exposed for tests): RANSAC of a vertical circle on
 // `points` (already restricted to the search band and annulus).
-std::optional<Pole> DetectVerticalPole(const std::vector<Eigen::Vector3d>& points,
-                                       const Eigen::Vector3d& up,
-                                       const SegmentationOptions& options);
+std::optional<Pole> DetectVerticalPole(
+    const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up,
+    const SegmentationOptions& options);
 
 // Voxel connectivity (exposed for tests): component id per point, and the
 // number of points per component.

@@ -59,9 +59,9 @@ Scene MakeScene(uint64_t seed) {
     }
     // Crown blobs: solid samples.
     for (int b = 0; b < 3; ++b) {
-      const Eigen::Vector3d c = base + Eigen::Vector3d(0.3 * (u(rng) - 0.5),
-                                                       0.3 * (u(rng) - 0.5),
-                                                       1.1 + 0.4 * u(rng));
+      const Eigen::Vector3d c =
+          base + Eigen::Vector3d(0.3 * (u(rng) - 0.5), 0.3 * (u(rng) - 0.5),
+                                 1.1 + 0.4 * u(rng));
       const Eigen::Vector3d axes(0.35 + 0.12 * u(rng), 0.35 + 0.2 * u(rng),
                                  0.3 + 0.15 * u(rng));
       int made = 0;
@@ -113,8 +113,9 @@ TEST(SegmentationTest, OverlappingCrownsPoleAndClutter) {
       trunk_as_pole += l == kLabelPole && s.cloud.positions[i].z() < 0.7;
     } else if (t == kPoleTruth) {
       // Pole points above the ground band.
-      if (s.cloud.positions[i].z() - GroundZ(s.cloud.positions[i].x(),
-                                              s.cloud.positions[i].y()) > 0.06) {
+      if (s.cloud.positions[i].z() -
+              GroundZ(s.cloud.positions[i].x(), s.cloud.positions[i].y()) >
+          0.06) {
         ++pole_points;
         pole_removed += l == kLabelPole;
       }
@@ -244,7 +245,8 @@ TEST(SegmentationTest, OptionsAreChecked) {
     o.Check();
     FAIL();
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("pole_max_radius_m"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("pole_max_radius_m"),
+              std::string::npos);
   }
   o = SegmentationOptions{};
   o.component_voxel_m = 0;

@@ -15,7 +15,8 @@ void TreeHeightOptions::Check() const {
 
 void VisibilityOptions::Check() const {
   auto require = [](bool ok, const char* what) {
-    if (!ok) throw std::invalid_argument(std::string("VisibilityOptions.") + what);
+    if (!ok)
+      throw std::invalid_argument(std::string("VisibilityOptions.") + what);
   };
   require(border_px >= 0, "border_px must be >= 0");
   require(min_depth_m >= 0, "min_depth_m must be >= 0");
@@ -38,7 +39,8 @@ std::optional<TreeHeight> MeasureTreeHeight(
   std::sort(h.begin(), h.end());
   // Nearest-rank percentile: the point at rank ceil(q/100 * n).
   const size_t n = h.size();
-  size_t rank = static_cast<size_t>(std::ceil(options.top_percentile / 100.0 * n));
+  size_t rank =
+      static_cast<size_t>(std::ceil(options.top_percentile / 100.0 * n));
   rank = std::clamp<size_t>(rank, 1, n);
   TreeHeight out;
   out.height_m = h[rank - 1].first;
@@ -54,13 +56,14 @@ VisibilityPredicate FrustumVisibility(std::vector<ViewCamera> cameras,
   for (const ViewCamera& c : cameras) {
     centers.push_back(c.cam_from_world.Inverse().translation);
   }
-  return [cameras = std::move(cameras), centers = std::move(centers),
-          options](const Eigen::Vector3d& x, const Eigen::Vector3d& n) {
+  return [cameras = std::move(cameras), centers = std::move(centers), options](
+             const Eigen::Vector3d& x, const Eigen::Vector3d& n) {
     for (size_t i = 0; i < cameras.size(); ++i) {
       const ViewCamera& c = cameras[i];
       if (n.squaredNorm() > 0 && n.dot(centers[i] - x) <= 0) continue;
       const Eigen::Vector3d xc = c.cam_from_world * x;
-      if (xc.z() < options.min_depth_m || xc.z() > options.max_depth_m) continue;
+      if (xc.z() < options.min_depth_m || xc.z() > options.max_depth_m)
+        continue;
       const double u = c.fx * xc.x() / xc.z() + c.cx;
       const double v = c.fy * xc.y() / xc.z() + c.cy;
       if (u >= options.border_px && u <= c.width - 1 - options.border_px &&
@@ -109,7 +112,8 @@ double ObservedSurfaceShare(const TriangleMesh& hull,
     const Eigen::Vector3d normal = cross.normalized();
     const double edge =
         std::max({(b - a).norm(), (c - b).norm(), (a - c).norm()});
-    const int k = std::max(1, static_cast<int>(std::ceil(edge / options.sample_spacing_m)));
+    const int k = std::max(
+        1, static_cast<int>(std::ceil(edge / options.sample_spacing_m)));
     // k^2 congruent sub-triangles (k(k+1)/2 upright, k(k-1)/2 inverted);
     // their centroids in barycentric coordinates.
     int num = 0, num_seen = 0;

@@ -60,7 +60,7 @@ struct ViewCamera {
 };
 
 struct VisibilityOptions {
-  double border_px = 4.0;     // a projection this close to an edge is out
+  double border_px = 4.0;  // a projection this close to an edge is out
   double min_depth_m = 0.1;
   double max_depth_m = 12.0;  // the depth sensor's useful range
   double top_clearance_m = 0.05;

@@ -30,7 +30,8 @@ TEST(TreeHeightTest, MaximumOverATiltedGround) {
   // Points at heights in [0.5, 2.0) above the plane, and one at exactly 2.3.
   for (int i = 0; i < 5000; ++i) {
     const double h = 0.5 + 0.75 * (u(rng) + 1);
-    points.push_back(ground.point + u(rng) * e1 + u(rng) * e2 + std::min(h, 1.9999) * n);
+    points.push_back(ground.point + u(rng) * e1 + u(rng) * e2 +
+                     std::min(h, 1.9999) * n);
   }
   const Eigen::Vector3d top = ground.point + 0.3 * e1 - 0.2 * e2 + 2.3 * n;
   points.push_back(top);
@@ -122,7 +123,8 @@ TEST(TreeHeightTest, ObservedShareAndTopVisibility) {
     const double z = 1.0 - (i + 0.5) * 2.0 / num;
     const double r = std::sqrt(1.0 - z * z);
     sphere.push_back(center + 0.5 * Eigen::Vector3d(r * std::cos(golden * i),
-                                                    r * std::sin(golden * i), z));
+                                                    r * std::sin(golden * i),
+                                                    z));
   }
   const AlphaShape shape(sphere);
   const TriangleMesh hull = shape.ConvexHullMesh();
@@ -133,8 +135,9 @@ TEST(TreeHeightTest, ObservedShareAndTopVisibility) {
   world_from_cam.col(1) = -Eigen::Vector3d::UnitZ();
   world_from_cam.col(2) = Eigen::Vector3d::UnitY();
   const Eigen::Vector3d cam_center(0, -4, 1.5);
-  cam.cam_from_world = Rigid3d(world_from_cam.transpose(),
-                               Eigen::Vector3d(-world_from_cam.transpose() * cam_center));
+  cam.cam_from_world =
+      Rigid3d(world_from_cam.transpose(),
+              Eigen::Vector3d(-world_from_cam.transpose() * cam_center));
   cam.fx = cam.fy = 300;
   cam.cx = 319.5;
   cam.cy = 239.5;
@@ -150,14 +153,18 @@ TEST(TreeHeightTest, ObservedShareAndTopVisibility) {
   // A camera close under the crown whose image ends below the top.
   ViewCamera low = cam;
   const Eigen::Vector3d low_center(0, -1.0, 0.8);
-  low.cam_from_world = Rigid3d(world_from_cam.transpose(),
-                               Eigen::Vector3d(-world_from_cam.transpose() * low_center));
+  low.cam_from_world =
+      Rigid3d(world_from_cam.transpose(),
+              Eigen::Vector3d(-world_from_cam.transpose() * low_center));
   low.fy = low.fx = 600;
   const VisibilityPredicate low_visible = FrustumVisibility({low}, options);
-  EXPECT_FALSE(TopObserved(top, Eigen::Vector3d::UnitZ(), low_visible, options));
+  EXPECT_FALSE(
+      TopObserved(top, Eigen::Vector3d::UnitZ(), low_visible, options));
   // Flags rule.
-  EXPECT_TRUE(TopObservedFromBorderFlags({1.0, 2.0, 2.01}, {true, false, false}));
-  EXPECT_FALSE(TopObservedFromBorderFlags({1.0, 2.0, 2.01}, {false, true, false}));
+  EXPECT_TRUE(
+      TopObservedFromBorderFlags({1.0, 2.0, 2.01}, {true, false, false}));
+  EXPECT_FALSE(
+      TopObservedFromBorderFlags({1.0, 2.0, 2.01}, {false, true, false}));
   VisibilityOptions bad;
   bad.max_depth_m = 0.01;
   EXPECT_THROW(bad.Check(), std::invalid_argument);

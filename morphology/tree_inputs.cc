@@ -43,8 +43,8 @@ std::vector<TreeInput> ParseTreeInputs(const std::string& json_text,
     std::string ctx = "trees[" + std::to_string(i) + "]";
     RequireInput(t.is_object(), path, ctx + ": not an object");
     TreeInput in;
-    in.seed.id = json_util::String(json_util::Member(t, "id", path, ctx + ".id"),
-                                   path, ctx + ".id");
+    in.seed.id = json_util::String(
+        json_util::Member(t, "id", path, ctx + ".id"), path, ctx + ".id");
     RequireInput(!in.seed.id.empty() &&
                      in.seed.id.find_first_of(" \t\n/\\") == std::string::npos,
                  path, ctx + ".id: empty or has spaces or slashes");
@@ -75,9 +75,11 @@ std::vector<TreeInput> ParseTreeInputs(const std::string& json_text,
       plane.normal = UnitVector(
           json_util::Member(g, "normal", path, ctx + ".ground.normal"), path,
           ctx + ".ground.normal");
-      if (plane.normal.dot(in.seed.trunk_axis) < 0) plane.normal = -plane.normal;
-      RequireInput(std::abs(plane.normal.dot(in.seed.trunk_axis)) > 0.5, path,
-                   ctx + ".ground.normal: more than 60 degrees from the trunk axis");
+      if (plane.normal.dot(in.seed.trunk_axis) < 0)
+        plane.normal = -plane.normal;
+      RequireInput(
+          std::abs(plane.normal.dot(in.seed.trunk_axis)) > 0.5, path,
+          ctx + ".ground.normal: more than 60 degrees from the trunk axis");
       in.seed.ground = plane;
     }
     if (t.contains("pole") && !t["pole"].is_null()) {
@@ -87,13 +89,15 @@ std::vector<TreeInput> ParseTreeInputs(const std::string& json_text,
       pole.point = json_util::Vector3(
           json_util::Member(p, "point", path, ctx + ".pole.point"), path,
           ctx + ".pole.point");
-      if (p.contains("axis")) pole.axis = UnitVector(p["axis"], path, ctx + ".pole.axis");
+      if (p.contains("axis"))
+        pole.axis = UnitVector(p["axis"], path, ctx + ".pole.axis");
       const auto r = Positive(p, "radius_m", path, ctx + ".pole");
       RequireInput(r.has_value(), path, ctx + ".pole.radius_m: required");
       pole.radius_m = *r;
       in.seed.pole = pole;
     }
-    if (t.contains("canopy_base_height_m") && !t["canopy_base_height_m"].is_null()) {
+    if (t.contains("canopy_base_height_m") &&
+        !t["canopy_base_height_m"].is_null()) {
       in.canopy_base_height_m = json_util::Number(
           t["canopy_base_height_m"], path, ctx + ".canopy_base_height_m");
       RequireInput(*in.canopy_base_height_m >= 0, path,
@@ -120,8 +124,10 @@ std::string TreeInputsToJson(const std::vector<TreeInput>& trees) {
     trunk["axis"] = json_util::ToJson(t.seed.trunk_axis);
     if (t.seed.trunk_radius_m) trunk["radius_m"] = *t.seed.trunk_radius_m;
     if (t.trunk_diameter_m) trunk["diameter_m"] = *t.trunk_diameter_m;
-    if (t.trunk_diameter_front_m) trunk["diameter_front_m"] = *t.trunk_diameter_front_m;
-    if (t.trunk_diameter_back_m) trunk["diameter_back_m"] = *t.trunk_diameter_back_m;
+    if (t.trunk_diameter_front_m)
+      trunk["diameter_front_m"] = *t.trunk_diameter_front_m;
+    if (t.trunk_diameter_back_m)
+      trunk["diameter_back_m"] = *t.trunk_diameter_back_m;
     j["trunk"] = trunk;
     if (t.seed.ground) {
       j["ground"] = {{"point", json_util::ToJson(t.seed.ground->point)},
@@ -132,7 +138,8 @@ std::string TreeInputsToJson(const std::vector<TreeInput>& trees) {
                    {"axis", json_util::ToJson(t.seed.pole->axis)},
                    {"radius_m", t.seed.pole->radius_m}};
     }
-    if (t.canopy_base_height_m) j["canopy_base_height_m"] = *t.canopy_base_height_m;
+    if (t.canopy_base_height_m)
+      j["canopy_base_height_m"] = *t.canopy_base_height_m;
     list.push_back(j);
   }
   root["trees"] = list;

@@ -46,11 +46,13 @@ TEST(TreeInputsTest, BadFilesAreRejectedNamingFileAndField) {
       {"notrees.json", R"({"frame": "merged"})"},
       {"empty.json", R"({"trees": []})"},
       {"noid.json", R"({"trees": [{"trunk": {"point": [0,0,0]}}]})"},
-      {"space.json", R"({"trees": [{"id": "T 1", "trunk": {"point": [0,0,0]}}]})"},
+      {"space.json",
+       R"({"trees": [{"id": "T 1", "trunk": {"point": [0,0,0]}}]})"},
       {"dup.json", R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0]}},
                                  {"id": "A", "trunk": {"point": [1,0,0]}}]})"},
       {"notrunk.json", R"({"trees": [{"id": "A"}]})"},
-      {"badpoint.json", R"({"trees": [{"id": "A", "trunk": {"point": [0,0]}}]})"},
+      {"badpoint.json",
+       R"({"trees": [{"id": "A", "trunk": {"point": [0,0]}}]})"},
       {"zeroaxis.json",
        R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0], "axis": [0,0,0]}}]})"},
       {"negradius.json",
@@ -68,7 +70,8 @@ TEST(TreeInputsTest, BadFilesAreRejectedNamingFileAndField) {
       ReadTreeInputs(dir / name);
       ADD_FAILURE() << name << " accepted";
     } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos)
+          << e.what();
     }
   }
   EXPECT_THROW(ReadTreeInputs(dir / "missing.json"), InputError);

@@ -69,8 +69,8 @@ std::vector<ImageAnnotations> ReadLabelMeDirectory(const std::string& dir) {
   }
   std::vector<std::string> files;
   for (const auto& entry : fs::directory_iterator(dir, ec)) {
-    if (entry.is_regular_file() && Lower(entry.path().extension().string()) ==
-                                       ".json") {
+    if (entry.is_regular_file() &&
+        Lower(entry.path().extension().string()) == ".json") {
       files.push_back(entry.path().string());
     }
   }
@@ -97,19 +97,17 @@ std::vector<ImageAnnotations> ReadCocoAnnotations(const std::string& path) {
   const Json& images = json_util::Member(j, "images", path, "");
   const Json& annotations = json_util::Member(j, "annotations", path, "");
   const Json& categories = json_util::Member(j, "categories", path, "");
-  if (!images.is_array() || !annotations.is_array() ||
-      !categories.is_array()) {
-    throw InputError(path,
-                     "images, annotations and categories must be arrays");
+  if (!images.is_array() || !annotations.is_array() || !categories.is_array()) {
+    throw InputError(path, "images, annotations and categories must be arrays");
   }
   std::map<int64_t, AnnotationKind> category_kind;
   for (size_t i = 0; i < categories.size(); ++i) {
     const std::string ctx = "categories[" + std::to_string(i) + "]";
     const int id = json_util::Integer(
         json_util::Member(categories[i], "id", path, ctx), path, ctx + ".id");
-    const std::string name = Lower(json_util::String(
-        json_util::Member(categories[i], "name", path, ctx), path,
-        ctx + ".name"));
+    const std::string name = Lower(
+        json_util::String(json_util::Member(categories[i], "name", path, ctx),
+                          path, ctx + ".name"));
     category_kind[id] = name == "trunk"    ? AnnotationKind::kTrunk
                         : name == "ground" ? AnnotationKind::kGround
                                            : AnnotationKind::kOther;
@@ -126,9 +124,9 @@ std::vector<ImageAnnotations> ReadCocoAnnotations(const std::string& path) {
     const int id = json_util::Integer(json_util::Member(im, "id", path, ctx),
                                       path, ctx + ".id");
     CocoImage ci;
-    const std::string file_name = json_util::String(
-        json_util::Member(im, "file_name", path, ctx), path,
-        ctx + ".file_name");
+    const std::string file_name =
+        json_util::String(json_util::Member(im, "file_name", path, ctx), path,
+                          ctx + ".file_name");
     ci.annotations.image_width = json_util::Integer(
         json_util::Member(im, "width", path, ctx), path, ctx + ".width");
     ci.annotations.image_height = json_util::Integer(
@@ -151,8 +149,8 @@ std::vector<ImageAnnotations> ReadCocoAnnotations(const std::string& path) {
       ci.annotations.image_ref = stem.substr(0, sep);
     }
     if (!by_id.emplace(id, std::move(ci)).second) {
-      throw InputError(path, ctx + ": duplicate image id " +
-                                 std::to_string(id));
+      throw InputError(path,
+                       ctx + ": duplicate image id " + std::to_string(id));
     }
     order.push_back(id);
   }
@@ -162,30 +160,31 @@ std::vector<ImageAnnotations> ReadCocoAnnotations(const std::string& path) {
     if (a.is_object() && a.contains("id") && a["id"].is_number_integer()) {
       where += " (id " + std::to_string(a["id"].get<int64_t>()) + ")";
     }
-    const int image_id = json_util::Integer(
-        json_util::Member(a, "image_id", path, where), path,
-        where + ".image_id");
-    const int category_id = json_util::Integer(
-        json_util::Member(a, "category_id", path, where), path,
-        where + ".category_id");
+    const int image_id =
+        json_util::Integer(json_util::Member(a, "image_id", path, where), path,
+                           where + ".image_id");
+    const int category_id =
+        json_util::Integer(json_util::Member(a, "category_id", path, where),
+                           path, where + ".category_id");
     const auto image_it = by_id.find(image_id);
     if (image_it == by_id.end()) {
-      throw InputError(path, where + ": unknown image_id " +
-                                 std::to_string(image_id));
+      throw InputError(
+          path, where + ": unknown image_id " + std::to_string(image_id));
     }
     CocoImage& image = image_it->second;
     where += " of image \"" + image.annotations.image_ref + "\"";
     const auto cat_it = category_kind.find(category_id);
     if (cat_it == category_kind.end()) {
-      throw InputError(path, where + ": unknown category_id " +
-                                 std::to_string(category_id));
+      throw InputError(
+          path, where + ": unknown category_id " + std::to_string(category_id));
     }
     if (cat_it->second == AnnotationKind::kOther) continue;
     LabelMeShape shape;
     shape.kind = cat_it->second;
     // Tree id.
     std::optional<std::string> tree_id;
-    if (a.contains("attributes")) tree_id = TreeIdMember(a["attributes"], "tree_id");
+    if (a.contains("attributes"))
+      tree_id = TreeIdMember(a["attributes"], "tree_id");
     if (!tree_id) tree_id = TreeIdMember(a, "tree_id");
     if (!tree_id) tree_id = image.tree_id;
     if (!tree_id) {
@@ -204,24 +203,28 @@ std::vector<ImageAnnotations> ReadCocoAnnotations(const std::string& path) {
     const Json empty = Json::array();
     const Json& seg = a.contains("segmentation") ? a["segmentation"] : empty;
     if (seg.is_object()) {
-      throw InputError(path, where + ": RLE masks are not supported, use a "
-                                     "polygon");
+      throw InputError(path, where +
+                                 ": RLE masks are not supported, use a "
+                                 "polygon");
     }
     if (!seg.is_array()) {
-      throw InputError(path, where + ": segmentation must be a list of "
-                                     "polygons");
+      throw InputError(path, where +
+                                 ": segmentation must be a list of "
+                                 "polygons");
     }
     std::vector<Eigen::Vector2d> coco_points;
     if (!seg.empty()) {
       if (seg.size() != 1 || !seg[0].is_array()) {
-        throw InputError(path, where + ": segmentation must be exactly one "
-                                       "polygon, got " +
+        throw InputError(path, where +
+                                   ": segmentation must be exactly one "
+                                   "polygon, got " +
                                    std::to_string(seg.size()));
       }
       const Json& poly = seg[0];
       if (poly.size() % 2 != 0) {
-        throw InputError(path, where + ": polygon has an odd number of "
-                                       "coordinates");
+        throw InputError(path, where +
+                                   ": polygon has an odd number of "
+                                   "coordinates");
       }
       for (size_t k = 0; k + 1 < poly.size(); k += 2) {
         coco_points.emplace_back(json_util::Number(poly[k], path, where),
@@ -229,8 +232,9 @@ std::vector<ImageAnnotations> ReadCocoAnnotations(const std::string& path) {
       }
       shape.shape_type = "polygon";
       if (coco_points.size() < 3) {
-        throw InputError(path, where + ": a polygon needs at least 3 points, "
-                                       "got " +
+        throw InputError(path, where +
+                                   ": a polygon needs at least 3 points, "
+                                   "got " +
                                    std::to_string(coco_points.size()));
       }
     } else if (shape.kind == AnnotationKind::kGround && a.contains("bbox")) {
@@ -255,8 +259,7 @@ std::vector<ImageAnnotations> ReadCocoAnnotations(const std::string& path) {
         throw InputError(
             path, where + ": point " + std::to_string(k) + " (" +
                       std::to_string(coco_points[k].x()) + ", " +
-                      std::to_string(coco_points[k].y()) +
-                      ") is outside the " +
+                      std::to_string(coco_points[k].y()) + ") is outside the " +
                       std::to_string(image.annotations.image_width) + "x" +
                       std::to_string(image.annotations.image_height) +
                       " image");
@@ -444,8 +447,8 @@ ExportReport ExportAnnotations(const Database& db, const std::string& dir) {
       const DatabaseImage& image = images.at(a.image_name);
       const auto cam = cameras.find(image.camera_id);
       if (cam == cameras.end()) {
-        throw InputError(db.path(), "image \"" + a.image_name +
-                                        "\" has no camera");
+        throw InputError(db.path(),
+                         "image \"" + a.image_name + "\" has no camera");
       }
       file.image_width = static_cast<int>(cam->second.width);
       file.image_height = static_cast<int>(cam->second.height);

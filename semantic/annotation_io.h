@@ -35,8 +35,8 @@ namespace treemorph {
 
 // The annotations of one image as read from a source, before matching.
 struct ImageAnnotations {
-  std::string image_ref;   // imagePath / file_name as written (or the stem)
-  std::string source;      // annotation file (COCO: "file.json#image <id>")
+  std::string image_ref;  // imagePath / file_name as written (or the stem)
+  std::string source;     // annotation file (COCO: "file.json#image <id>")
   int image_width = 0;
   int image_height = 0;
   std::vector<LabelMeShape> shapes;  // trunk / ground / other
@@ -81,8 +81,8 @@ std::string MatchImageName(const std::vector<std::string>& database_names,
                            const std::string& ref, const std::string& source);
 
 struct ImportReport {
-  int num_files = 0;       // image entries read
-  int num_images = 0;      // images whose annotations were replaced
+  int num_files = 0;   // image entries read
+  int num_images = 0;  // images whose annotations were replaced
   int num_trunk = 0;
   int num_ground = 0;
   int num_other_ignored = 0;  // shapes with other labels
@@ -92,8 +92,8 @@ struct ImportReport {
 // the image's camera, duplicates) and replaces the annotations of every
 // image named, in one transaction. Two entries naming the same image are an
 // error. Throws InputError naming the annotation file and shape.
-ImportReport ImportAnnotations(Database& db,
-                               const std::vector<ImageAnnotations>& annotations);
+ImportReport ImportAnnotations(
+    Database& db, const std::vector<ImageAnnotations>& annotations);
 
 struct ExportReport {
   int num_files = 0;

@@ -40,9 +40,9 @@ std::string LabelMeJson(const std::string& image_path,
          ", \"imageHeight\": " + std::to_string(h) + "}";
 }
 
-std::string Polygon(const std::string& label,
-                    const std::string& points = "[[100, 100], [140, 100], "
-                                                "[140, 300], [100, 300]]") {
+std::string Polygon(const std::string& label, const std::string& points =
+                                                  "[[100, 100], [140, 100], "
+                                                  "[140, 300], [100, 300]]") {
   return "{\"label\": \"" + label + "\", \"points\": " + points +
          ", \"group_id\": null, \"shape_type\": \"polygon\", \"flags\": {}}";
 }
@@ -70,15 +70,17 @@ TEST(AnnotationIo, LabelMeImportTwiceGivesNoDuplicates) {
   test::TempDir dir;
   const std::string db_path = MakeDatabase(dir);
   Write(dir / "ann/000001.json",
-        LabelMeJson("../color/000001.png",
-                    Polygon("trunk:T-01") + "," +
-                        Polygon("ground:T-01", "[[0, 400], [639, 400], [639, 479]]")));
+        LabelMeJson(
+            "../color/000001.png",
+            Polygon("trunk:T-01") + "," +
+                Polygon("ground:T-01", "[[0, 400], [639, 400], [639, 479]]")));
   Write(dir / "ann/000003.json",
         LabelMeJson("../color/000003.png",
                     Polygon("trunk:T-02") + "," + Polygon("leaf")));
   for (int round = 0; round < 2; ++round) {
     Database db(db_path, DatabaseMode::kReadWrite);
-    const ImportReport r = ImportAnnotations(db, ReadLabelMeDirectory(dir / "ann"));
+    const ImportReport r =
+        ImportAnnotations(db, ReadLabelMeDirectory(dir / "ann"));
     EXPECT_EQ(r.num_files, 2);
     EXPECT_EQ(r.num_images, 2);
     EXPECT_EQ(r.num_trunk, 2);
@@ -90,7 +92,8 @@ TEST(AnnotationIo, LabelMeImportTwiceGivesNoDuplicates) {
     EXPECT_EQ(ReadAnnotations(db).size(), 3u);
   }
   // Re-import of a changed file replaces that image's shapes.
-  Write(dir / "ann2/000001.json", LabelMeJson("000001.png", Polygon("trunk:T-09")));
+  Write(dir / "ann2/000001.json",
+        LabelMeJson("000001.png", Polygon("trunk:T-09")));
   Database db(db_path, DatabaseMode::kReadWrite);
   ImportAnnotations(db, ReadAnnotationSource(dir / "ann2"));
   const auto one = ReadAnnotationsForImage(db, "000001.png");
@@ -102,13 +105,15 @@ TEST(AnnotationIo, LabelMeImportTwiceGivesNoDuplicates) {
 TEST(AnnotationIo, UnknownImageIsRejectedWithFileAndShape) {
   test::TempDir dir;
   const std::string db_path = MakeDatabase(dir);
-  Write(dir / "ann/000001.json", LabelMeJson("000001.png", Polygon("trunk:T-01")));
-  Write(dir / "ann/000777.json", LabelMeJson("../color/000777.png",
-                                             Polygon("trunk:T-07")));
+  Write(dir / "ann/000001.json",
+        LabelMeJson("000001.png", Polygon("trunk:T-01")));
+  Write(dir / "ann/000777.json",
+        LabelMeJson("../color/000777.png", Polygon("trunk:T-07")));
   Database db(db_path, DatabaseMode::kReadWrite);
   ExpectInputError(
       [&] { ImportAnnotations(db, ReadLabelMeDirectory(dir / "ann")); },
-      {"000777.json", "shape 0", "trunk:T-07", "000777.png", "not in the database"});
+      {"000777.json", "shape 0", "trunk:T-07", "000777.png",
+       "not in the database"});
   // One transaction: the valid file was not imported either.
   EXPECT_EQ(CountAnnotations(db).trunk, 0);
 }
@@ -122,7 +127,8 @@ TEST(AnnotationIo, InvalidShapesAreRejectedWithFileAndShape) {
   const std::vector<Case> cases = {
       {Polygon("trunk:T-01", "[[100, 100], [700, 100], [140, 300]]"),
        {"shape 0", "trunk:T-01", "outside"}},
-      {Polygon("leaf") + "," + Polygon("trunk:T-01", "[[100, 100], [140, 300]]"),
+      {Polygon("leaf") + "," +
+           Polygon("trunk:T-01", "[[100, 100], [140, 300]]"),
        {"shape 1", "trunk:T-01"}},
       {Polygon("trunk:T 01"), {"shape 0", "invalid tree id"}},
       {Polygon("ground:"), {"shape 0", "empty tree id"}},
@@ -156,15 +162,17 @@ TEST(AnnotationIo, ExportImportRoundTrip) {
   test::TempDir dir;
   const std::string db_path = MakeDatabase(dir);
   Write(dir / "ann/a.json",
-        LabelMeJson("000002.png",
-                    Polygon("trunk:T-01", "[[10.25, 20.5], [30, 20], [30, 90.75]]") +
-                        "," +
-                        "{\"label\": \"trunk:T-01\", \"points\": [[1, 2], [3, 4], "
-                        "[5, 9]], \"shape_type\": \"polygon\", \"flags\": "
-                        "{\"proposal\": true}}," +
-                        "{\"label\": \"ground:T-01\", \"points\": [[0, 300], "
-                        "[639, 479]], \"shape_type\": \"rectangle\"}"));
-  Write(dir / "ann/b.json", LabelMeJson("../color/000004.png", Polygon("trunk:X_3")));
+        LabelMeJson(
+            "000002.png",
+            Polygon("trunk:T-01", "[[10.25, 20.5], [30, 20], [30, 90.75]]") +
+                "," +
+                "{\"label\": \"trunk:T-01\", \"points\": [[1, 2], [3, 4], "
+                "[5, 9]], \"shape_type\": \"polygon\", \"flags\": "
+                "{\"proposal\": true}}," +
+                "{\"label\": \"ground:T-01\", \"points\": [[0, 300], "
+                "[639, 479]], \"shape_type\": \"rectangle\"}"));
+  Write(dir / "ann/b.json",
+        LabelMeJson("../color/000004.png", Polygon("trunk:X_3")));
   std::vector<StoredAnnotation> first;
   {
     Database db(db_path, DatabaseMode::kReadWrite);
@@ -229,7 +237,8 @@ TEST(AnnotationIo, CocoImport) {
       "[[10, 10, 20, 10, 20, 50]]}");
   Write(dir / "coco.json", coco);
   Database db(db_path, DatabaseMode::kReadWrite);
-  const ImportReport r = ImportAnnotations(db, ReadAnnotationSource(dir / "coco.json"));
+  const ImportReport r =
+      ImportAnnotations(db, ReadAnnotationSource(dir / "coco.json"));
   EXPECT_EQ(r.num_images, 3);
   EXPECT_EQ(r.num_trunk, 2);
   EXPECT_EQ(r.num_ground, 1);

@@ -71,19 +71,31 @@ std::vector<Eigen::Vector2d> ClipPolygonToImage(
   for (int edge = 0; edge < 4 && !out.empty(); ++edge) {
     auto inside = [&](const Eigen::Vector2d& p) {
       switch (edge) {
-        case 0: return p.x() >= lo_x;
-        case 1: return p.x() <= hi_x;
-        case 2: return p.y() >= lo_y;
-        default: return p.y() <= hi_y;
+        case 0:
+          return p.x() >= lo_x;
+        case 1:
+          return p.x() <= hi_x;
+        case 2:
+          return p.y() >= lo_y;
+        default:
+          return p.y() <= hi_y;
       }
     };
     auto cut = [&](const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
       double t;
       switch (edge) {
-        case 0: t = (lo_x - a.x()) / (b.x() - a.x()); break;
-        case 1: t = (hi_x - a.x()) / (b.x() - a.x()); break;
-        case 2: t = (lo_y - a.y()) / (b.y() - a.y()); break;
-        default: t = (hi_y - a.y()) / (b.y() - a.y()); break;
+        case 0:
+          t = (lo_x - a.x()) / (b.x() - a.x());
+          break;
+        case 1:
+          t = (hi_x - a.x()) / (b.x() - a.x());
+          break;
+        case 2:
+          t = (lo_y - a.y()) / (b.y() - a.y());
+          break;
+        default:
+          t = (hi_y - a.y()) / (b.y() - a.y());
+          break;
       }
       Eigen::Vector2d p = a + t * (b - a);
       // Exactly on the boundary despite rounding.
@@ -234,7 +246,8 @@ cv::Mat DrawProposalOverlay(const cv::Mat& color_bgr, const cv::Mat& depth_m,
         const bool on =
             std::abs(z - p.projected_depth_m) <= p.on_trunk_tolerance_m;
         cv::Vec3b& px = out.at<cv::Vec3b>(v, u);
-        const cv::Vec3b tint = on ? cv::Vec3b(0, 255, 0) : cv::Vec3b(255, 0, 255);
+        const cv::Vec3b tint =
+            on ? cv::Vec3b(0, 255, 0) : cv::Vec3b(255, 0, 255);
         for (int c = 0; c < 3; ++c) {
           px[c] = static_cast<uint8_t>((px[c] + tint[c]) / 2);
         }
@@ -245,8 +258,9 @@ cv::Mat DrawProposalOverlay(const cv::Mat& color_bgr, const cv::Mat& depth_m,
     const std::vector<std::vector<cv::Point>> polys = {ToCvPolygon(p.polygon)};
     cv::polylines(out, polys, true, colour, 2, cv::LINE_AA, 8);
     if (!p.polygon.empty()) {
-      const cv::Point anchor(static_cast<int>(p.polygon[0].x()),
-                             std::max(12, static_cast<int>(p.polygon[0].y()) - 4));
+      const cv::Point anchor(
+          static_cast<int>(p.polygon[0].x()),
+          std::max(12, static_cast<int>(p.polygon[0].y()) - 4));
       cv::putText(out, p.tree_id + (p.flagged ? " CHECK: " + p.reason : ""),
                   anchor, cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1,
                   cv::LINE_AA);

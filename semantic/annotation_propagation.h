@@ -59,9 +59,9 @@ struct TrunkProposal {
   int num_pixels = 0;                    // pixels inside the polygon
   int num_valid_pixels = 0;              // ... with depth
   int num_on_trunk = 0;
-  double projected_depth_m = 0;          // z_proj
-  double on_trunk_tolerance_m = 0;       // spread + on_trunk_tolerance_m
-  double median_depth_m = 0;             // median z of the valid pixels
+  double projected_depth_m = 0;     // z_proj
+  double on_trunk_tolerance_m = 0;  // spread + on_trunk_tolerance_m
+  double median_depth_m = 0;        // median z of the valid pixels
   double off_trunk_fraction = 0;
   bool flagged = false;
   std::string reason;  // "ok", "no_depth", "median_offset", "off_trunk"

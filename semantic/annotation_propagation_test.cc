@@ -23,7 +23,8 @@ struct Sequence {
 // 2.5 m away, six cameras moving 2 cm apart along x.
 Sequence MakeSequence() {
   Sequence s;
-  s.scene.planes.push_back({Eigen::Vector3d(0, 0, 2.5), Eigen::Vector3d(0, 0, -1)});
+  s.scene.planes.push_back(
+      {Eigen::Vector3d(0, 0, 2.5), Eigen::Vector3d(0, 0, -1)});
   s.scene.cylinders.push_back(
       {Eigen::Vector3d(0, 0, 1.0), Eigen::Vector3d::UnitY(), 0.05});
   for (int i = 0; i < 6; ++i) {
@@ -192,8 +193,8 @@ TEST(AnnotationPropagation, OverlayMarksTheRegion) {
   Eigen::Vector2d c = Eigen::Vector2d::Zero();
   for (const auto& q : p.polygon) c += q;
   c /= p.polygon.size();
-  const cv::Vec3b px = overlay.at<cv::Vec3b>(static_cast<int>(c.y()),
-                                             static_cast<int>(c.x()));
+  const cv::Vec3b px =
+      overlay.at<cv::Vec3b>(static_cast<int>(c.y()), static_cast<int>(c.x()));
   EXPECT_EQ(px, cv::Vec3b(0, 127, 0));
 }
 

@@ -13,15 +13,14 @@ namespace treemorph {
 namespace {
 
 double Seconds(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() -
-                                       start)
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
       .count();
 }
 
 void Require(bool ok, const char* field, const std::string& what) {
   if (!ok) {
-    throw std::invalid_argument(std::string("DepthRefinementOptions.") +
-                                field + " must be " + what);
+    throw std::invalid_argument(std::string("DepthRefinementOptions.") + field +
+                                " must be " + what);
   }
 }
 
@@ -213,29 +212,30 @@ size_t RemoveFloatingPixels(const CameraRays& rays, double radius_m,
     i = j;
   }
   std::vector<char> floating(points.size(), 0);
-  ParallelFor(static_cast<int>(points.size()), num_threads,
-              [&](int, int begin, int end) {
-    for (int i = begin; i < end; ++i) {
-      const Eigen::Vector3f& x = points[i].x;
-      const int64_t cx = static_cast<int64_t>(std::floor(x.x() * inv_r));
-      const int64_t cy = static_cast<int64_t>(std::floor(x.y() * inv_r));
-      const int64_t cz = static_cast<int64_t>(std::floor(x.z() * inv_r));
-      int count = 0;
-      for (int dz = -1; dz <= 1 && count < min_neighbors; ++dz) {
-        for (int dy = -1; dy <= 1 && count < min_neighbors; ++dy) {
-          for (int dx = -1; dx <= 1 && count < min_neighbors; ++dx) {
-            const auto it = cells.find(cell_key(cx + dx, cy + dy, cz + dz));
-            if (it == cells.end()) continue;
-            for (int j = it->second.first;
-                 j < it->second.second && count < min_neighbors; ++j) {
-              if (j != i && (points[j].x - x).squaredNorm() <= r2) ++count;
+  ParallelFor(
+      static_cast<int>(points.size()), num_threads,
+      [&](int, int begin, int end) {
+        for (int i = begin; i < end; ++i) {
+          const Eigen::Vector3f& x = points[i].x;
+          const int64_t cx = static_cast<int64_t>(std::floor(x.x() * inv_r));
+          const int64_t cy = static_cast<int64_t>(std::floor(x.y() * inv_r));
+          const int64_t cz = static_cast<int64_t>(std::floor(x.z() * inv_r));
+          int count = 0;
+          for (int dz = -1; dz <= 1 && count < min_neighbors; ++dz) {
+            for (int dy = -1; dy <= 1 && count < min_neighbors; ++dy) {
+              for (int dx = -1; dx <= 1 && count < min_neighbors; ++dx) {
+                const auto it = cells.find(cell_key(cx + dx, cy + dy, cz + dz));
+                if (it == cells.end()) continue;
+                for (int j = it->second.first;
+                     j < it->second.second && count < min_neighbors; ++j) {
+                  if (j != i && (points[j].x - x).squaredNorm() <= r2) ++count;
+                }
+              }
             }
           }
+          floating[i] = count < min_neighbors;
         }
-      }
-      floating[i] = count < min_neighbors;
-    }
-  });
+      });
   size_t removed = 0;
   float* data = depth_m->ptr<float>();
   for (size_t i = 0; i < points.size(); ++i) {
@@ -265,9 +265,9 @@ const cv::Mat& DepthSequenceRefiner::Depth(size_t index) {
   cv::Mat depth = load_depth_(index);
   if (depth.type() != CV_32F || depth.cols != rays_.width() ||
       depth.rows != rays_.height()) {
-    throw std::invalid_argument(
-        "DepthSequenceRefiner: depth of frame " + std::to_string(index) +
-        " is not CV_32F of the colour camera's size");
+    throw std::invalid_argument("DepthSequenceRefiner: depth of frame " +
+                                std::to_string(index) +
+                                " is not CV_32F of the colour camera's size");
   }
   return cache_.emplace(index, std::move(depth)).first->second;
 }

@@ -85,15 +85,15 @@ struct DepthRefinementOptions {
 
 // Counts of one refined frame (pixels).
 struct DepthRefinementReport {
-  size_t num_valid_input = 0;        // raw pixels with a measurement
-  size_t num_unchecked_range = 0;    // outside the TSDF depth range, kept
+  size_t num_valid_input = 0;           // raw pixels with a measurement
+  size_t num_unchecked_range = 0;       // outside the TSDF depth range, kept
   size_t num_removed_inconsistent = 0;  // |raw - fused| > threshold
   size_t num_removed_no_surface = 0;    // no fused surface on the ray
   size_t num_removed_floating = 0;      // floating-pixel filter
   size_t num_valid_output = 0;
   int num_fused_frames = 0;
-  double fusion_seconds = 0;   // TSDF integration + ray casting
-  double filter_seconds = 0;   // comparison + floating filter
+  double fusion_seconds = 0;  // TSDF integration + ray casting
+  double filter_seconds = 0;  // comparison + floating filter
 
   size_t num_removed() const {
     return num_removed_inconsistent + num_removed_no_surface +

@@ -6,7 +6,6 @@
 #include <cmath>
 #include <random>
 #include <vector>
-#include <opencv2/imgcodecs.hpp>
 
 #include "semantic/synthetic_depth_test_util.h"
 
@@ -112,7 +111,8 @@ TEST(RemoveFloatingPixels, RemovesIsolatedPointsOnly) {
   }
   // A pair of adjacent points (each has 1 neighbour < 5): removed.
   depth.at<float>(200, 40) = depth.at<float>(200, 41) = 0.6f;
-  expected_removed.at<uint8_t>(200, 40) = expected_removed.at<uint8_t>(200, 41) = 1;
+  expected_removed.at<uint8_t>(200, 40) =
+      expected_removed.at<uint8_t>(200, 41) = 1;
   // A 4x4 blob at 0.6 m: every point has >= 8 neighbours within 2 cm: kept.
   depth(cv::Rect(100, 200, 4, 4)).setTo(0.6f);
   const cv::Mat before = depth.clone();
@@ -132,15 +132,23 @@ TEST(RemoveFloatingPixels, RemovesIsolatedPointsOnly) {
                std::invalid_argument);
 }
 
+struct FlyingStats {
+  size_t fly = 0, fly_removed = 0, trunk = 0, trunk_removed = 0, bg = 0,
+         bg_removed = 0;
+  size_t fly_removed_by_floating_alone = 0;
+};
+
 // The refinement on a synthetic trunk (vertical cylinder, r = 5 cm, 1 m
 // away) in front of a far plane (2.2 m), 12 frames moving along the row,
 // stereo noise (sigma_d = 0.05 px: 1.6 mm at the trunk, 8 mm at the plane)
 // and mixed pixels on the far side of every trunk silhouette in every frame.
-// Ground truth tells which pixels are flying.
-TEST(DepthRefinement, RemovesFlyingPixelsAtTrunkEdges) {
+// Ground truth tells which pixels are flying. Refines `target`.
+FlyingStats RunFlyingPixelScene(int target, float fixed_alpha,
+                                DepthRefinementReport* report) {
   const CameraIntrinsics camera = test::TestCamera();
   AnalyticScene scene;
-  scene.planes.push_back({Eigen::Vector3d(0, 0, 2.2), Eigen::Vector3d(0, 0, -1)});
+  scene.planes.push_back(
+      {Eigen::Vector3d(0, 0, 2.2), Eigen::Vector3d(0, 0, -1)});
   scene.cylinders.push_back(
       {Eigen::Vector3d(0.0, 0, 1.0), Eigen::Vector3d::UnitY(), 0.05});
   const int kCylinderId = 1;
@@ -157,91 +165,82 @@ TEST(DepthRefinement, RemovesFlyingPixelsAtTrunkEdges) {
   std::vector<cv::Mat> depths(n), ids(n), flying(n);
   for (int i = 0; i < n; ++i) {
     scene.Render(camera, poses[i], &depths[i], &ids[i]);
-    flying[i] = test::AddFlyingPixels(0.3, &rng, &depths[i]);
+    flying[i] = test::AddFlyingPixels(0.3, &rng, &depths[i], fixed_alpha);
     for (int v = 0; v < depths[i].rows; ++v) {
       for (int u = 0; u < depths[i].cols; ++u) {
         float& z = depths[i].at<float>(v, u);
-        std::normal_distribution<float> g(0.0f, static_cast<float>(noise.SigmaZ(z)));
+        std::normal_distribution<float> g(0.0f,
+                                          static_cast<float>(noise.SigmaZ(z)));
         z += g(rng);
       }
     }
   }
   DepthRefinementOptions options;
-  if (getenv("CARVE")) options.tsdf.carving_weight = atof(getenv("CARVE"));
-  if (getenv("TRUNC")) options.tsdf.truncation_voxels = atof(getenv("TRUNC"));
   DepthSequenceRefiner refiner(camera, noise, options, poses,
                                [&](size_t i) { return depths[i].clone(); });
+  const cv::Mat refined = refiner.RefineFrame(target, report);
+  cv::Mat floating_only = depths[target].clone();
+  RemoveFloatingPixels(refiner.rays(), options.floating_radius_m,
+                       options.floating_min_neighbors, &floating_only);
+  FlyingStats s;
+  for (int v = 0; v < refined.rows; ++v) {
+    for (int u = 0; u < refined.cols; ++u) {
+      const bool removed = refined.at<float>(v, u) == 0;
+      if (flying[target].at<uint8_t>(v, u)) {
+        ++s.fly;
+        s.fly_removed += removed;
+        s.fly_removed_by_floating_alone += floating_only.at<float>(v, u) == 0;
+      } else if (ids[target].at<int>(v, u) == kCylinderId) {
+        ++s.trunk;
+        s.trunk_removed += removed;
+      } else {
+        ++s.bg;
+        s.bg_removed += removed;
+      }
+    }
+  }
+  std::printf(
+      "frame %d (alpha %s): flying %zu removed %zu (%.1f%%, floating filter "
+      "alone %zu); trunk %zu removed %zu (%.2f%%); background %zu removed "
+      "%zu (%.2f%%)\n"
+      "  filters: inconsistent %zu, no surface %zu, floating %zu, unchecked "
+      "%zu; fusion %.2f s, filters %.2f s (wall)\n",
+      target, fixed_alpha > 0 ? "fixed" : "random", s.fly, s.fly_removed,
+      100.0 * s.fly_removed / s.fly, s.fly_removed_by_floating_alone, s.trunk,
+      s.trunk_removed, 100.0 * s.trunk_removed / s.trunk, s.bg, s.bg_removed,
+      100.0 * s.bg_removed / s.bg, report->num_removed_inconsistent,
+      report->num_removed_no_surface, report->num_removed_floating,
+      report->num_unchecked_range, report->fusion_seconds,
+      report->filter_seconds);
+  return s;
+}
+
+TEST(DepthRefinement, RemovesFlyingPixelsAtTrunkEdges) {
   for (const int target : {5, 0}) {  // middle and end of the sequence
     DepthRefinementReport report;
-    const cv::Mat refined = refiner.RefineFrame(target, &report);
-    if (getenv("DUMP")) {
-      cv::Mat vis(refined.size(), CV_8UC3, cv::Scalar(0,0,0));
-      for (int v = 0; v < refined.rows; ++v) for (int u = 0; u < refined.cols; ++u) {
-        const bool removed = refined.at<float>(v, u) == 0;
-        if (!removed) continue;
-        vis.at<cv::Vec3b>(v,u) = flying[target].at<uint8_t>(v, u) ? cv::Vec3b(0,255,0) : ids[target].at<int>(v,u)==1 ? cv::Vec3b(0,0,255) : cv::Vec3b(255,0,0);
-      }
-      cv::imwrite("/tmp/refine_dump_" + std::to_string(target) + ".png", vis);
-    }
-    size_t fly = 0, fly_removed = 0, trunk = 0, trunk_removed = 0, bg = 0,
-           bg_removed = 0;
-    for (int v = 0; v < refined.rows; ++v) {
-      for (int u = 0; u < refined.cols; ++u) {
-        const bool removed = refined.at<float>(v, u) == 0;
-        if (flying[target].at<uint8_t>(v, u)) {
-          ++fly;
-          fly_removed += removed;
-        } else if (ids[target].at<int>(v, u) == kCylinderId) {
-          ++trunk;
-          trunk_removed += removed;
-        } else {
-          ++bg;
-          bg_removed += removed;
-        }
-      }
-    }
-    std::printf(
-        "frame %d: flying %zu removed %zu (%.1f%%); trunk %zu removed %zu "
-        "(%.2f%%); background %zu removed %zu (%.2f%%)\n"
-        "  filters: inconsistent %zu, no surface %zu, floating %zu, unchecked "
-        "%zu; fusion %.2f s, filters %.2f s\n",
-        target, fly, fly_removed, 100.0 * fly_removed / fly, trunk,
-        trunk_removed, 100.0 * trunk_removed / trunk, bg, bg_removed,
-        100.0 * bg_removed / bg, report.num_removed_inconsistent,
-        report.num_removed_no_surface, report.num_removed_floating,
-        report.num_unchecked_range, report.fusion_seconds,
-        report.filter_seconds);
-    EXPECT_GT(fly, 500u);
-    EXPECT_GT(fly_removed, 0.9 * fly);
-    EXPECT_LT(trunk_removed, 0.05 * trunk);
-    EXPECT_LT(bg_removed, 0.05 * bg);
+    const FlyingStats s = RunFlyingPixelScene(target, -1.0f, &report);
+    EXPECT_GT(s.fly, 500u);
+    EXPECT_GT(s.fly_removed, 0.9 * s.fly);
+    EXPECT_LT(s.trunk_removed, 0.05 * s.trunk);
+    EXPECT_LT(s.bg_removed, 0.05 * s.bg);
     EXPECT_EQ(report.num_fused_frames, 10);
     EXPECT_EQ(report.num_valid_input - report.num_removed(),
               report.num_valid_output);
   }
 }
 
-// Without the fusion, the floating filter alone keeps most edge pixels
-// (they have neighbours along the silhouette): the fusion is what removes
-// them. Guards against a test that passes on the floating filter alone.
-TEST(DepthRefinement, FloatingFilterAloneDoesNotExplainTheRemoval) {
-  const CameraIntrinsics camera = test::TestCamera();
-  const CameraRays rays(camera);
-  AnalyticScene scene;
-  scene.planes.push_back({Eigen::Vector3d(0, 0, 2.2), Eigen::Vector3d(0, 0, -1)});
-  scene.cylinders.push_back(
-      {Eigen::Vector3d(0.0, 0, 1.0), Eigen::Vector3d::UnitY(), 0.05});
-  std::mt19937 rng(11);
-  cv::Mat depth;
-  scene.Render(camera, Rigid3d(), &depth);
-  const cv::Mat flying = test::AddFlyingPixels(0.3, &rng, &depth);
-  const cv::Mat before = depth.clone();
-  RemoveFloatingPixels(rays, 0.02, 5, &depth);
-  const int num_flying = cv::countNonZero(flying);
-  const int removed = cv::countNonZero(flying & (depth == 0));
-  std::printf("floating filter alone: %d of %d flying pixels removed\n",
-              removed, num_flying);
-  EXPECT_LT(removed, 0.9 * num_flying);
+// A coherent band of mixed pixels (one alpha along the whole silhouette):
+// each flying pixel has neighbours along the edge, so the floating filter
+// alone keeps most of them; the fusion removes them.
+TEST(DepthRefinement, FusionRemovesCoherentMixedPixelsTheFloatingFilterKeeps) {
+  DepthRefinementReport report;
+  const FlyingStats s = RunFlyingPixelScene(5, 0.5f, &report);
+  EXPECT_GT(s.fly, 500u);
+  EXPECT_LT(s.fly_removed_by_floating_alone, 0.5 * s.fly);
+  EXPECT_GT(s.fly_removed, 0.9 * s.fly);
+  EXPECT_LT(s.trunk_removed, 0.05 * s.trunk);
+  EXPECT_GT(report.num_removed_inconsistent + report.num_removed_no_surface,
+            0.9 * s.fly);
 }
 
 }  // namespace

@@ -21,8 +21,8 @@ inline CameraIntrinsics TestCamera(int width = 640, int height = 480) {
   c.model = CameraModelId::kPinhole;
   c.width = width;
   c.height = height;
-  c.params = {615.0 * width / 640.0, 615.0 * width / 640.0,
-              (width - 1) / 2.0, (height - 1) / 2.0};
+  c.params = {615.0 * width / 640.0, 615.0 * width / 640.0, (width - 1) / 2.0,
+              (height - 1) / 2.0};
   return c;
 }
 
@@ -96,7 +96,8 @@ struct AnalyticScene {
   void Render(const CameraIntrinsics& camera, const Rigid3d& world_from_camera,
               cv::Mat* depth, cv::Mat* ids = nullptr) const {
     *depth = cv::Mat(camera.height, camera.width, CV_32F, cv::Scalar(0));
-    if (ids) *ids = cv::Mat(camera.height, camera.width, CV_32S, cv::Scalar(-1));
+    if (ids)
+      *ids = cv::Mat(camera.height, camera.width, CV_32S, cv::Scalar(-1));
     const Eigen::Matrix3d R = world_from_camera.RotationMatrix();
     const Eigen::Vector3d o = world_from_camera.translation;
     const double fx = camera.FocalX(), fy = camera.FocalY();
@@ -104,8 +105,8 @@ struct AnalyticScene {
     for (int v = 0; v < camera.height; ++v) {
       for (int u = 0; u < camera.width; ++u) {
         // Camera ray with z = 1, so the parameter s is the depth z.
-        const Eigen::Vector3d d = R * Eigen::Vector3d((u - cx) / fx,
-                                                      (v - cy) / fy, 1.0);
+        const Eigen::Vector3d d =
+            R * Eigen::Vector3d((u - cx) / fx, (v - cy) / fy, 1.0);
         double s;
         int id;
         if (Intersect(o, d, &s, &id)) {
@@ -120,9 +121,8 @@ struct AnalyticScene {
 // Camera looking along world +z (x right, y down), at position c, turned by
 // yaw_rad about the world y axis.
 inline Rigid3d CameraAt(const Eigen::Vector3d& c, double yaw_rad = 0.0) {
-  return Rigid3d(Eigen::Matrix3d(Eigen::AngleAxisd(yaw_rad,
-                                                   Eigen::Vector3d::UnitY())),
-                 c);
+  return Rigid3d(
+      Eigen::Matrix3d(Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitY())), c);
 }
 
 // Adds N(0, sigma) noise to every valid pixel.
@@ -139,10 +139,12 @@ inline void AddDepthNoise(double sigma, std::mt19937* rng, cv::Mat* depth) {
 // Mixed ("flying") pixels at depth edges: every pixel of the far side of a
 // jump larger than min_jump_m (8-neighbourhood) gets the depth
 // alpha * near + (1 - alpha) * far with alpha uniform in [0.2, 0.8], so it
-// lies at least 20% of the jump off both surfaces. Returns the mask
-// (CV_8U, 255 = flying) of the pixels changed.
+// lies at least 20% of the jump off both surfaces; with fixed_alpha in
+// (0, 1) every flying pixel uses that alpha (a coherent band of mixed
+// pixels, as along a straight edge, where each has neighbours in 3D).
+// Returns the mask (CV_8U, 255 = flying) of the pixels changed.
 inline cv::Mat AddFlyingPixels(double min_jump_m, std::mt19937* rng,
-                               cv::Mat* depth) {
+                               cv::Mat* depth, float fixed_alpha = -1.0f) {
   const cv::Mat exact = depth->clone();
   cv::Mat mask(depth->size(), CV_8U, cv::Scalar(0));
   std::uniform_real_distribution<float> alpha(0.2f, 0.8f);
@@ -158,7 +160,7 @@ inline cv::Mat AddFlyingPixels(double min_jump_m, std::mt19937* rng,
         }
       }
       if (z - near > min_jump_m) {
-        const float a = alpha(*rng);
+        const float a = fixed_alpha > 0 ? fixed_alpha : alpha(*rng);
         depth->at<float>(v, u) = a * near + (1 - a) * z;
         mask.at<uint8_t>(v, u) = 255;
       }

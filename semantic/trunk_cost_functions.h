@@ -50,6 +50,13 @@ struct CylinderPointDistanceCost {
   template <typename T>
   bool operator()(const T* axis, const T* offset, const T* radius,
                   T* residual) const {
+    return Evaluate(axis, offset, radius, T(0), residual);
+  }
+
+  // The same with the point moved by dx along the camera x axis.
+  template <typename T>
+  bool Evaluate(const T* axis, const T* offset, const T* radius, const T& dx,
+                T* residual) const {
     T o[3];
     CylinderOriginFromOffset(origin0_, e1_, e2_, offset, o);
     const T norm = ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] +
@@ -57,6 +64,7 @@ struct CylinderPointDistanceCost {
     const T a[3] = {axis[0] / norm, axis[1] / norm, axis[2] / norm};
     T d[3];
     for (int i = 0; i < 3; ++i) d[i] = T(point_(i)) - o[i];
+    d[0] += dx;
     const T s = d[0] * a[0] + d[1] * a[1] + d[2] * a[2];
     T q2 = T(0);
     for (int i = 0; i < 3; ++i) {
@@ -83,6 +91,43 @@ struct CylinderPointDistanceCost {
  private:
   Eigen::Vector3d point_, origin0_, e1_, e2_;
   double weight_;
+};
+
+// e_d of a depth point whose registration to the colour image is off by
+// `shift[0]` pixels along the image rows: the point is moved to
+// X + z shift / fx (1, 0, 0) before its distance to the cylinder is taken.
+// The shift is a nuisance parameter of the 2D-constrained fit (RGB-D
+// cameras register depth to colour only to a few pixels); it is observable
+// only together with the boundary lines.
+struct CylinderShiftedPointDistanceCost {
+  CylinderShiftedPointDistanceCost(const Eigen::Vector3d& point, double fx,
+                                   const Eigen::Vector3d& origin0,
+                                   const Eigen::Vector3d& e1,
+                                   const Eigen::Vector3d& e2, double weight)
+      : point_(point), fx_(fx), inner_(point, origin0, e1, e2, weight) {}
+
+  template <typename T>
+  bool operator()(const T* axis, const T* offset, const T* radius,
+                  const T* shift, T* residual) const {
+    const T dx = shift[0] * T(point_.z() / fx_);
+    return inner_.Evaluate(axis, offset, radius, dx, residual);
+  }
+
+  static ceres::CostFunction* Create(const Eigen::Vector3d& point, double fx,
+                                     const Eigen::Vector3d& origin0,
+                                     const Eigen::Vector3d& e1,
+                                     const Eigen::Vector3d& e2,
+                                     double weight) {
+    return new ceres::AutoDiffCostFunction<CylinderShiftedPointDistanceCost,
+                                           1, 3, 2, 1, 1>(
+        new CylinderShiftedPointDistanceCost(point, fx, origin0, e1, e2,
+                                             weight));
+  }
+
+ private:
+  Eigen::Vector3d point_;
+  double fx_;
+  CylinderPointDistanceCost inner_;
 };
 
 // The two contour generators of a cylinder seen from the camera centre (the

@@ -91,6 +91,7 @@ void TrunkEdgeOptions::Check() const {
   Require(canny_low >= 0.0 && canny_high >= canny_low, "canny_high",
           "must be >= canny_low >= 0");
   Require(search_px >= 1, "search_px", "must be >= 1");
+  Require(proximity_sigma_px > 0.0, "proximity_sigma_px", "must be > 0");
   Require(max_gradient_angle_deg > 0.0 && max_gradient_angle_deg <= 90.0,
           "max_gradient_angle_deg", "must be in (0, 90]");
   Require(line_inlier_px > 0.0, "line_inlier_px", "must be > 0");
@@ -100,7 +101,7 @@ void TrunkEdgeOptions::Check() const {
   Require(skip_end_rows >= 0, "skip_end_rows", "must be >= 0");
 }
 
-cv::Mat PolygonMask(const std::vector<Eigen::Vector2d>& polygon,
+cv::Mat TrunkPolygonMask(const std::vector<Eigen::Vector2d>& polygon,
                     cv::Size size) {
   cv::Mat mask = cv::Mat::zeros(size, CV_8U);
   if (polygon.size() < 3) return mask;
@@ -166,7 +167,7 @@ TrunkBoundaryLines DetectTrunkBoundaryLines(
   cv::Sobel(gray, dy, CV_16S, 0, 1, 3);
   cv::Canny(dx, dy, edges, options.canny_low, options.canny_high, true);
 
-  const cv::Mat mask = PolygonMask(polygon, gray.size());
+  const cv::Mat mask = TrunkPolygonMask(polygon, gray.size());
   int row_min = -1, row_max = -1;
   for (int v = 0; v < mask.rows; ++v) {
     if (cv::countNonZero(mask.row(v)) > 0) {
@@ -209,7 +210,14 @@ TrunkBoundaryLines DetectTrunkBoundaryLines(
         const double denom = gm - 2.0 * g + gp;
         double offset = denom < 0.0 ? 0.5 * (gm - gp) / denom : 0.0;
         offset = std::clamp(offset, -0.5, 0.5);
-        EdgeSample s{Eigen::Vector2d(u + offset, v), g, v};
+        // Prefer edges near the annotated silhouette: the annotation is
+        // the user's (or the tool's) trunk outline, a strong background
+        // edge a few pixels away must not win over it.
+        const double dist = (u + offset) - centre;
+        const double prox = std::exp(-0.5 * dist * dist /
+                                     (options.proximity_sigma_px *
+                                      options.proximity_sigma_px));
+        EdgeSample s{Eigen::Vector2d(u + offset, v), g * prox, v};
         (side == 0 ? left : right).push_back(s);
       }
     }

@@ -24,7 +24,10 @@ struct TrunkEdgeOptions {
   double canny_high = 50.0;
   // Edges are searched within this many pixels of the polygon's silhouette
   // on each image row (covers annotation slack).
-  int search_px = 8;
+  int search_px = 10;
+  // Edge pixels are weighted by exp(-d^2 / 2 s^2), d = distance from the
+  // polygon's silhouette on the row, s = this (pixels).
+  double proximity_sigma_px = 3.0;
   // Only edges whose gradient is within this angle of the row direction
   // (i.e. near-vertical edges, as a standing trunk's) count (degrees).
   double max_gradient_angle_deg = 40.0;
@@ -33,7 +36,7 @@ struct TrunkEdgeOptions {
   int ransac_iterations = 400;
   // A boundary needs inlier edges on at least this fraction of the
   // polygon's rows.
-  double min_row_fraction = 0.4;
+  double min_row_fraction = 0.3;
   // Rows this close to the polygon's top or bottom are skipped (their
   // silhouette is the horizontal cut, not the trunk side).
   int skip_end_rows = 2;
@@ -60,7 +63,7 @@ struct TrunkBoundaryLines {
 
 // Filled mask (CV_8U, 255 inside) of a polygon in OpenCV pixel coordinates.
 // A pixel is inside when its centre is (sub-pixel rasterisation).
-cv::Mat PolygonMask(const std::vector<Eigen::Vector2d>& polygon,
+cv::Mat TrunkPolygonMask(const std::vector<Eigen::Vector2d>& polygon,
                     cv::Size size);
 
 // Total least squares line through points: minimises the sum of squared

@@ -103,11 +103,11 @@ TEST(TrunkEdgesTest, PolygonMaskUsesPixelCentres) {
   // Square with corners at pixel centres 10..19: 10 x 10 pixels (boundary
   // pixels count as inside for fillPoly).
   const cv::Mat m =
-      PolygonMask({{10, 10}, {19, 10}, {19, 19}, {10, 19}}, cv::Size(40, 40));
+      TrunkPolygonMask({{10, 10}, {19, 10}, {19, 19}, {10, 19}}, cv::Size(40, 40));
   EXPECT_EQ(cv::countNonZero(m), 100);
   EXPECT_EQ(m.at<uint8_t>(10, 10), 255);
   EXPECT_EQ(m.at<uint8_t>(9, 10), 0);
-  EXPECT_EQ(cv::countNonZero(PolygonMask({{1, 1}, {2, 2}}, cv::Size(5, 5))), 0);
+  EXPECT_EQ(cv::countNonZero(TrunkPolygonMask({{1, 1}, {2, 2}}, cv::Size(5, 5))), 0);
 }
 
 TEST(TrunkEdgesTest, RejectsBadInputAndOptions) {

@@ -81,9 +81,12 @@ struct Eq4Problem {
   double sqrt_lambda;  // 1 / sigma_l
   double min_radius, max_radius;
   int max_iterations;
+  bool estimate_shift = false;
+  double fx = 1.0;
 };
 
-bool SolveEq4(const Eq4Problem& p, Cylinder* cylinder, double* final_cost) {
+bool SolveEq4(const Eq4Problem& p, Cylinder* cylinder, double* shift_px,
+              double* final_cost, int* num_used) {
   Eigen::Vector3d e1, e2;
   OrthonormalBasis(cylinder->axis, &e1, &e2);
   const Eigen::Vector3d origin0 = cylinder->point;
@@ -92,14 +95,27 @@ bool SolveEq4(const Eq4Problem& p, Cylinder* cylinder, double* final_cost) {
   double radius = std::clamp(cylinder->radius, p.min_radius, p.max_radius);
   ceres::Problem problem;
   int used = 0;
+  double shift = *shift_px;
+  const Eigen::Vector3d ex = Eigen::Vector3d::UnitX();
   for (const auto& x : *p.points) {
-    if (std::abs(cylinder->SignedDistance(x)) > p.gate_m) continue;
-    problem.AddResidualBlock(
-        CylinderPointDistanceCost::Create(x, origin0, e1, e2, p.point_weight),
-        new ceres::HuberLoss(p.huber_m * p.point_weight), axis, offset,
-        &radius);
+    const Eigen::Vector3d xs = x + ex * (shift * x.z() / p.fx);
+    if (std::abs(cylinder->SignedDistance(xs)) > p.gate_m) continue;
+    if (p.estimate_shift) {
+      problem.AddResidualBlock(
+          CylinderShiftedPointDistanceCost::Create(x, p.fx, origin0, e1, e2,
+                                                   p.point_weight),
+          new ceres::HuberLoss(p.huber_m * p.point_weight), axis, offset,
+          &radius, &shift);
+    } else {
+      problem.AddResidualBlock(
+          CylinderPointDistanceCost::Create(x, origin0, e1, e2,
+                                            p.point_weight),
+          new ceres::HuberLoss(p.huber_m * p.point_weight), axis, offset,
+          &radius);
+    }
     ++used;
   }
+  *num_used = used;
   if (used < 5) return false;
   if (p.use_lines) {
     problem.AddResidualBlock(CylinderBoundaryLineCost::Create(
@@ -123,6 +139,7 @@ bool SolveEq4(const Eq4Problem& p, Cylinder* cylinder, double* final_cost) {
   cylinder->axis = Eigen::Vector3d(axis[0], axis[1], axis[2]).normalized();
   cylinder->point = origin0 + offset[0] * e1 + offset[1] * e2;
   cylinder->radius = radius;
+  *shift_px = shift;
   *final_cost = summary.final_cost;
   return true;
 }
@@ -156,9 +173,12 @@ void TrunkFitOptions::Check() const {
   Require(normal_half_window_px >= 1, "normal_half_window_px", "must be >= 1");
   Require(normal_max_jump_sigmas > 0.0, "normal_max_jump_sigmas",
           "must be > 0");
-  Require(depth_correlation_px >= 1.0, "depth_correlation_px", "must be >= 1");
+  Require(depth_effective_samples > 0.0, "depth_effective_samples",
+          "must be > 0");
   Require(edge_sigma_px > 0.0, "edge_sigma_px", "must be > 0");
-  Require(ransac_line_gate_px > 0.0, "ransac_line_gate_px", "must be > 0");
+  Require(ransac_line_gate_px >= 0.0, "ransac_line_gate_px", "must be >= 0");
+  Require(edge_margin_fraction >= 0.0 && edge_margin_fraction < 0.5,
+          "edge_margin_fraction", "must be in [0, 0.5)");
   Require(min_points >= 9, "min_points", "must be >= 9");
   Require(max_num_iterations >= 1, "max_num_iterations", "must be >= 1");
   ransac.Check();
@@ -185,7 +205,7 @@ void ExtractTrunkPoints(const TrunkFrameInput& input,
   }
   points->clear();
   pixels->clear();
-  const cv::Mat mask = PolygonMask(input.polygon, depth.size());
+  const cv::Mat mask = TrunkPolygonMask(input.polygon, depth.size());
   for (int v = 0; v < depth.rows; ++v) {
     const uint8_t* m = mask.ptr<uint8_t>(v);
     const float* z = depth.ptr<float>(v);
@@ -323,6 +343,29 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
                        " trunk boundary line";
       return result;
     }
+    {
+      int vmin = pixels.front().y(), vmax = pixels.front().y();
+      for (const auto& px : pixels) {
+        vmin = std::min(vmin, px.y());
+        vmax = std::max(vmax, px.y());
+      }
+      const int vm = (vmin + vmax) / 2;
+      const cv::Mat mask = TrunkPolygonMask(input.polygon, input.depth_m.size());
+      int xs = -1, xe = -1;
+      for (int u = 0; u < mask.cols; ++u) {
+        if (mask.at<uint8_t>(vm, u)) {
+          if (xs < 0) xs = u;
+          xe = u;
+        }
+      }
+      result.polygon_left_px = xs;
+      result.polygon_right_px = xe;
+      auto x_at = [&](const Eigen::Vector3d& l) {
+        return -(l(1) * vm + l(2)) / l(0);
+      };
+      result.line_left_px = x_at(result.lines.left.line);
+      result.line_right_px = x_at(result.lines.right.line);
+    }
     Eigen::Vector2d inside = Eigen::Vector2d::Zero();
     for (const auto& px : pixels) inside += px.cast<double>();
     inside /= static_cast<double>(pixels.size());
@@ -335,7 +378,7 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
   CylinderRansacOptions ransac = options.ransac;
   ransac.inlier_threshold_m = threshold;
   CylinderHypothesisGate gate = nullptr;
-  if (options.use_2d_constraints) {
+  if (options.use_2d_constraints && options.ransac_line_gate_px > 0.0) {
     const double max_angle = options.ransac_line_gate_px / focal;
     gate = [&](const Cylinder& c) {
       Eigen::Vector3d np, nm;
@@ -357,7 +400,7 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
 
   Eq4Problem problem;
   problem.points = &points;
-  problem.point_weight = 1.0 / (sigma_d * options.depth_correlation_px);
+  problem.point_weight = 1.0 / sigma_d;  // scaled below by sqrt(n_eff / N)
   problem.huber_m = 2.0 * sigma_d;
   problem.gate_m = 2.0 * threshold;
   problem.use_lines = options.use_2d_constraints;
@@ -367,19 +410,45 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
   problem.min_radius = ransac.min_radius_m;
   problem.max_radius = ransac.max_radius_m;
   problem.max_iterations = options.max_num_iterations;
+  problem.estimate_shift =
+      options.use_2d_constraints && options.estimate_registration_shift;
+  problem.fx = focal;
+  // With 2D constraints the flanks near the boundary lines are left out.
+  std::vector<Eigen::Vector3d> refine_points;
+  if (options.use_2d_constraints && options.edge_margin_fraction > 0.0) {
+    const Eigen::Vector3d& la = result.lines.left.line;
+    const Eigen::Vector3d& lb = result.lines.right.line;
+    for (size_t i = 0; i < points.size(); ++i) {
+      const Eigen::Vector3d h(pixels[i].x(), pixels[i].y(), 1.0);
+      const double da = std::abs(la.dot(h)), db = std::abs(lb.dot(h));
+      const double width = da + db;
+      if (std::min(da, db) >= options.edge_margin_fraction * width) {
+        refine_points.push_back(points[i]);
+      }
+    }
+    problem.points = &refine_points;
+  }
+  problem.point_weight *= std::sqrt(
+      options.depth_effective_samples /
+      std::max<double>(1.0, static_cast<double>(problem.points->size())));
   Cylinder cyl = rr.cylinder;
+  double shift_px = 0.0;
   // Two rounds: the second re-selects the points near the refined surface.
   for (int round = 0; round < 2; ++round) {
-    if (!SolveEq4(problem, &cyl, &result.final_cost)) {
+    if (!SolveEq4(problem, &cyl, &shift_px, &result.final_cost,
+                  &result.num_refined_points)) {
       result.status = TrunkFitStatus::kRefineFailed;
       result.message = "Ceres refinement failed";
       result.cylinder = cyl;
       return result;
     }
   }
+  result.registration_shift_px = shift_px;
   std::vector<Eigen::Vector3d> inliers;
   double sum2 = 0.0;
-  for (const auto& x : points) {
+  for (const auto& x0 : points) {
+    const Eigen::Vector3d x =
+        x0 + Eigen::Vector3d::UnitX() * (shift_px * x0.z() / focal);
     const double e = cyl.SignedDistance(x);
     if (std::abs(e) < threshold) {
       inliers.push_back(x);

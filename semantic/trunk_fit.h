@@ -14,11 +14,10 @@
 // 3. Ceres refinement of Eq. (4):
 //      sum_p rho((e_d(X_p) / sigma_d)^2) / A
 //        + sum_{a,b} |l_hat_cyl - l_hat_obs|^2 / sigma_l^2,
-//    i.e. lambda = sigma_d^2 A / sigma_l^2 in the paper's form, where
-//    sigma_d is the depth noise at the trunk's distance, A =
-//    depth_correlation_px^2 the number of depth pixels that share one
-//    stereo measurement (neighbouring depth pixels come from overlapping
-//    matching windows and are not independent), and sigma_l =
+//    with A = N / n_eff, i.e. lambda = sigma_d^2 A / sigma_l^2 in the
+//    paper's form, where sigma_d is the depth noise at the trunk's
+//    distance, N the number of depth points, n_eff their effective number
+//    of independent measurements (depth_effective_samples), and sigma_l =
 //    edge_sigma_px / f the angular precision of a boundary line (unit
 //    interpretation-plane normals, trunk_cost_functions.h).
 //
@@ -80,14 +79,33 @@ struct TrunkFitOptions {
   // jump (in sigmas) beyond which a neighbour belongs to another surface.
   int normal_half_window_px = 4;
   double normal_max_jump_sigmas = 10.0;
-  // Side of the stereo matching footprint (pixels): A = this^2 depth pixels
-  // per independent measurement (see above).
-  double depth_correlation_px = 5.0;
+  // Effective number of independent depth measurements in the whole trunk
+  // cloud. Depth errors of an RGB-D camera on a trunk are dominated by
+  // errors shared by neighbouring pixels (overlapping stereo matching
+  // windows and post-filters, depth-colour misregistration, foreground
+  // fattening at the silhouette, multipath on bark), not by per-pixel
+  // noise, so N pixels are weighted as n_eff measurements: each point
+  // residual gets weight sqrt(n_eff / N) / sigma_d. With 2D constraints the
+  // lines then fix the silhouette (axis direction, tangency) and the depth
+  // essentially the range, as a silhouette-plus-range cylinder model should;
+  // without them the weight cancels out.
+  double depth_effective_samples = 4.0;
   // Edge localisation noise (pixels) giving sigma_l = edge_sigma_px / f.
   double edge_sigma_px = 1.0;
+  // With 2D constraints, depth pixels closer to a boundary line than this
+  // fraction of the trunk's image width are left out of the refinement:
+  // near the silhouette the stereo matching window straddles trunk and
+  // background (foreground fattening, flying pixels) and the surface is
+  // seen at grazing incidence (beyond ~37 degrees at 0.2); the lines carry
+  // the silhouette instead.
+  double edge_margin_fraction = 0.2;
+  // With 2D constraints, estimate the depth-to-colour registration offset
+  // along the image rows (pixels) as a nuisance parameter (off by default:
+  // with only the central depth pixels it trades off against the radius).
+  bool estimate_registration_shift = false;
   // A RANSAC hypothesis must project within this angle (expressed in
-  // pixels at the focal length) of both boundary lines.
-  double ransac_line_gate_px = 15.0;
+  // pixels at the focal length) of both boundary lines; 0 = no gate.
+  double ransac_line_gate_px = 0.0;
   int min_points = 50;
   int max_num_iterations = 100;
   CylinderRansacOptions ransac;  // radius limits, iterations, seed
@@ -115,6 +133,12 @@ struct TrunkFitResult {
   double left_line_residual_px = -1.0;
   double right_line_residual_px = -1.0;
   double final_cost = 0.0;
+  int num_refined_points = 0;         // depth points in the refinement
+  // Diagnostics at the polygon's middle row: x of the polygon's left and
+  // right silhouette and of the two boundary lines (pixels).
+  double polygon_left_px = 0.0, polygon_right_px = 0.0;
+  double line_left_px = 0.0, line_right_px = 0.0;
+  double registration_shift_px = 0.0; // estimated depth-colour offset
 };
 
 // Trunk points of a frame (step 1): camera-frame points and their pixels.

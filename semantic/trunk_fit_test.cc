@@ -304,8 +304,8 @@ TEST(TrunkFitTest, RejectsInvalidInput) {
   o.depth_sigma_at_1m_m = 0;
   expect_field(o, "depth_sigma_at_1m_m");
   o = {};
-  o.depth_correlation_px = 0.5;
-  expect_field(o, "depth_correlation_px");
+  o.depth_effective_samples = 0;
+  expect_field(o, "depth_effective_samples");
   o = {};
   o.edge_sigma_px = 0;
   expect_field(o, "edge_sigma_px");

@@ -23,7 +23,7 @@ std::optional<double> PlainTrunkDiameter(
     const cv::Mat& depth_m, const CameraIntrinsics& camera,
     const std::vector<Eigen::Vector2d>& polygon,
     std::optional<std::pair<int, int>> band_rows) {
-  const cv::Mat mask = PolygonMask(polygon, depth_m.size());
+  const cv::Mat mask = TrunkPolygonMask(polygon, depth_m.size());
   int r0 = -1, r1 = -1;
   for (int v = 0; v < mask.rows; ++v) {
     if (cv::countNonZero(mask.row(v)) > 0) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <thread>
@@ -94,9 +95,10 @@ TsdfVolume::BlockKey TsdfVolume::Key(int bx, int by, int bz) {
 }
 
 Eigen::Vector3i TsdfVolume::KeyToIndex(BlockKey key) {
-  return Eigen::Vector3i(static_cast<int>(((key >> 42) & kKeyMask) - kKeyOffset),
-                         static_cast<int>(((key >> 21) & kKeyMask) - kKeyOffset),
-                         static_cast<int>((key & kKeyMask) - kKeyOffset));
+  return Eigen::Vector3i(
+      static_cast<int>(((key >> 42) & kKeyMask) - kKeyOffset),
+      static_cast<int>(((key >> 21) & kKeyMask) - kKeyOffset),
+      static_cast<int>((key & kKeyMask) - kKeyOffset));
 }
 
 const TsdfVolume::Block* TsdfVolume::FindBlock(BlockKey key) const {
@@ -158,8 +160,8 @@ void TsdfVolume::Allocate(const cv::Mat& depth_m, const CameraRays& rays,
       if (v % stride != 0 && v != height - 1) continue;
       const float* row = depth_m.ptr<float>(v);
       for (int u = 0; u < width; u += (u + stride < width || u == width - 1)
-                                           ? stride
-                                           : width - 1 - u) {
+                                          ? stride
+                                          : width - 1 - u) {
         const float d = row[u];
         if (!(d >= min_d && d <= max_d)) {
           if (u == width - 1) break;
@@ -170,9 +172,8 @@ void TsdfVolume::Allocate(const cv::Mat& depth_m, const CameraRays& rays,
         const float len = dir.norm();
         // Band [d - trunc, d + trunc] along the ray, in z units.
         const float dz = trunc / len;
-        const int num_samples =
-            std::max(2, static_cast<int>(std::ceil(2 * trunc /
-                                                   (0.5f * block_len))) + 1);
+        const int num_samples = std::max(
+            2, static_cast<int>(std::ceil(2 * trunc / (0.5f * block_len))) + 1);
         for (int s = 0; s < num_samples; ++s) {
           const float z = d - dz + 2 * dz * s / (num_samples - 1);
           if (z <= 0) continue;
@@ -228,67 +229,69 @@ void TsdfVolume::Update(const cv::Mat& depth_m, const CameraRays& rays,
     block_ptrs.push_back(block.get());
     block_keys.push_back(key);
   }
-  ParallelFor(static_cast<int>(block_ptrs.size()), options_.num_threads,
-              [&](int, int b_begin, int b_end) {
-    for (int b = b_begin; b < b_end; ++b) {
-      const Eigen::Vector3i bi = KeyToIndex(block_keys[b]);
-      const Eigen::Vector3d origin = bi.cast<double>() * block_len;
-      const Eigen::Vector3d centre_cam =
-          R * (origin + Eigen::Vector3d::Constant(0.5 * block_len)) + t;
-      // Frustum culling of the whole block.
-      if (centre_cam.z() + half_diag < min_d ||
-          centre_cam.z() - half_diag > max_d + trunc) {
-        continue;
-      }
-      if (centre_cam.z() > half_diag) {
-        Eigen::Vector2d c_uv;
-        if (rays.Project(centre_cam, &c_uv)) {
-          const double margin =
-              f_max * half_diag / (centre_cam.z() - half_diag) + 2;
-          if (c_uv.x() < -margin || c_uv.y() < -margin ||
-              c_uv.x() > width - 1 + margin || c_uv.y() > height - 1 + margin) {
+  ParallelFor(
+      static_cast<int>(block_ptrs.size()), options_.num_threads,
+      [&](int, int b_begin, int b_end) {
+        for (int b = b_begin; b < b_end; ++b) {
+          const Eigen::Vector3i bi = KeyToIndex(block_keys[b]);
+          const Eigen::Vector3d origin = bi.cast<double>() * block_len;
+          const Eigen::Vector3d centre_cam =
+              R * (origin + Eigen::Vector3d::Constant(0.5 * block_len)) + t;
+          // Frustum culling of the whole block.
+          if (centre_cam.z() + half_diag < min_d ||
+              centre_cam.z() - half_diag > max_d + trunc) {
             continue;
           }
-        }
-      }
-      Block* block = block_ptrs[b];
-      for (int lz = 0; lz < kB; ++lz) {
-        for (int ly = 0; ly < kB; ++ly) {
-          for (int lx = 0; lx < kB; ++lx) {
-            const Eigen::Vector3d x_world =
-                origin + Eigen::Vector3d((lx + 0.5) * vs, (ly + 0.5) * vs,
-                                         (lz + 0.5) * vs);
-            const Eigen::Vector3d x_cam = R * x_world + t;
-            if (x_cam.z() <= 0) continue;
-            Eigen::Vector2d uv;
-            if (!rays.Project(x_cam, &uv)) continue;
-            const int u = static_cast<int>(std::lround(uv.x()));
-            const int v = static_cast<int>(std::lround(uv.y()));
-            if (u < 0 || v < 0 || u >= width || v >= height) continue;
-            const float d = depth_m.at<float>(v, u);
-            if (!(d >= min_d && d <= max_d)) continue;
-            const double sdf = d - x_cam.z();
-            if (sdf < -trunc) continue;
-            const int i = (lz * kB + ly) * kB + lx;
-            float value;
-            float w;
-            if (sdf > trunc) {
-              if (carve_w <= 0) continue;
-              value = 1.0f;
-              w = carve_w;
-            } else {
-              value = static_cast<float>(sdf / trunc);
-              w = 1.0f;
+          if (centre_cam.z() > half_diag) {
+            Eigen::Vector2d c_uv;
+            if (rays.Project(centre_cam, &c_uv)) {
+              const double margin =
+                  f_max * half_diag / (centre_cam.z() - half_diag) + 2;
+              if (c_uv.x() < -margin || c_uv.y() < -margin ||
+                  c_uv.x() > width - 1 + margin ||
+                  c_uv.y() > height - 1 + margin) {
+                continue;
+              }
             }
-            float& wv = block->weight[i];
-            float& tv = block->tsdf[i];
-            tv = (tv * wv + value * w) / (wv + w);
-            wv = std::min(wv + w, max_w);
+          }
+          Block* block = block_ptrs[b];
+          for (int lz = 0; lz < kB; ++lz) {
+            for (int ly = 0; ly < kB; ++ly) {
+              for (int lx = 0; lx < kB; ++lx) {
+                const Eigen::Vector3d x_world =
+                    origin + Eigen::Vector3d((lx + 0.5) * vs, (ly + 0.5) * vs,
+                                             (lz + 0.5) * vs);
+                const Eigen::Vector3d x_cam = R * x_world + t;
+                if (x_cam.z() <= 0) continue;
+                Eigen::Vector2d uv;
+                if (!rays.Project(x_cam, &uv)) continue;
+                const int u = static_cast<int>(std::lround(uv.x()));
+                const int v = static_cast<int>(std::lround(uv.y()));
+                if (u < 0 || v < 0 || u >= width || v >= height) continue;
+                const float d = depth_m.at<float>(v, u);
+                if (!(d >= min_d && d <= max_d)) continue;
+                const double sdf = d - x_cam.z();
+                if (sdf < -trunc) continue;
+                const int i = (lz * kB + ly) * kB + lx;
+                float value;
+                float w;
+                if (sdf > trunc) {
+                  if (carve_w <= 0) continue;
+                  value = 1.0f;
+                  w = carve_w;
+                } else {
+                  value = static_cast<float>(sdf / trunc);
+                  w = 1.0f;
+                }
+                float& wv = block->weight[i];
+                float& tv = block->tsdf[i];
+                tv = (tv * wv + value * w) / (wv + w);
+                wv = std::min(wv + w, max_w);
+              }
+            }
           }
         }
-      }
-    }
-  });
+      });
 }
 
 void TsdfVolume::Integrate(const cv::Mat& depth_m, const CameraRays& rays,
@@ -314,24 +317,30 @@ bool TsdfVolume::Interpolate(const Eigen::Vector3d& x_world,
   return InterpolateCached(x_world, tsdf, &cache, &cache_key);
 }
 
-bool TsdfVolume::InterpolateCached(const Eigen::Vector3d& x_world,
-                                   float* tsdf, const Block** cache,
+bool TsdfVolume::InterpolateCached(const Eigen::Vector3d& x_world, float* tsdf,
+                                   const Block** cache,
                                    BlockKey* cache_key) const {
-  const Eigen::Vector3d g = x_world / options_.voxel_size_m -
-                            Eigen::Vector3d::Constant(0.5);
+  const Eigen::Vector3d g =
+      x_world / options_.voxel_size_m - Eigen::Vector3d::Constant(0.5);
   const Eigen::Vector3d g0 = g.array().floor();
   const Eigen::Vector3i i0 = g0.cast<int>();
   const Eigen::Vector3d f = g - g0;
-  double sum = 0;
+  // Trilinear weights renormalised over the observed voxels (at the edge
+  // of the observed region, e.g. the border of every frustum, some of the
+  // eight are unobserved); at least a quarter of the weight must be
+  // observed.
+  double sum = 0, weight = 0;
   for (int c = 0; c < 8; ++c) {
     const Eigen::Vector3i d((c & 1), (c >> 1) & 1, (c >> 2) & 1);
     float value;
-    if (!Voxel(i0 + d, &value, cache, cache_key)) return false;
-    const double w = (d.x() ? f.x() : 1 - f.x()) *
-                     (d.y() ? f.y() : 1 - f.y()) * (d.z() ? f.z() : 1 - f.z());
+    if (!Voxel(i0 + d, &value, cache, cache_key)) continue;
+    const double w = (d.x() ? f.x() : 1 - f.x()) * (d.y() ? f.y() : 1 - f.y()) *
+                     (d.z() ? f.z() : 1 - f.z());
     sum += w * value;
+    weight += w;
   }
-  *tsdf = static_cast<float>(sum);
+  if (weight < 0.25) return false;
+  *tsdf = static_cast<float>(sum / weight);
   return true;
 }
 
@@ -373,9 +382,16 @@ cv::Mat TsdfVolume::RayCast(const CameraRays& rays,
             cache_key = key;
           }
           if (cache == nullptr) {
-            // Empty space: half a block at a time.
+            // Unallocated block: jump to where the ray leaves it.
             have_prev = false;
-            z += 0.5 * block_len / len;
+            double exit = std::numeric_limits<double>::infinity();
+            for (int a = 0; a < 3; ++a) {
+              if (std::abs(dir[a]) < 1e-12) continue;
+              const double b = std::floor(x[a] * inv_block) * block_len;
+              const double bound = dir[a] > 0 ? b + block_len : b;
+              exit = std::min(exit, (bound - x[a]) / dir[a]);
+            }
+            z += std::max(exit, 0.0) + 1e-3 * vs / len;
             continue;
           }
           float f;
@@ -385,8 +401,7 @@ cv::Mat TsdfVolume::RayCast(const CameraRays& rays,
             continue;
           }
           if (have_prev && f_prev > 0 && f <= 0) {
-            const double z_hit =
-                z_prev + (z - z_prev) * f_prev / (f_prev - f);
+            const double z_hit = z_prev + (z - z_prev) * f_prev / (f_prev - f);
             row[u] = static_cast<float>(z_hit);
             break;
           }

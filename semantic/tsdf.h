@@ -27,7 +27,8 @@
 // Ray casting marches along each pixel's ray from min_depth_m to
 // max_depth_m, skipping unallocated blocks, and returns the depth z (along
 // the optical axis, as the depth maps) of the first +/- zero crossing of the
-// trilinearly interpolated TSDF; 0 when the ray meets no surface.
+// trilinearly interpolated TSDF (Interpolate); 0 when the ray meets no
+// surface.
 //
 // Cameras are CameraIntrinsics in the OpenCV pixel convention (rig.json),
 // any COLMAP model (undistorted rays are precomputed per pixel).
@@ -125,8 +126,9 @@ class TsdfVolume {
   cv::Mat RayCast(const CameraRays& rays,
                   const Rigid3d& world_from_camera) const;
 
-  // Trilinear TSDF (in [-1, 1]) at a world point; false when one of the
-  // eight voxels is unobserved.
+  // Trilinear TSDF (in [-1, 1]) at a world point, with the weights
+  // renormalised over the observed voxels of the eight; false when less than
+  // a quarter of the trilinear weight is observed.
   bool Interpolate(const Eigen::Vector3d& x_world, float* tsdf) const;
 
   size_t num_blocks() const { return blocks_.size(); }
@@ -147,8 +149,8 @@ class TsdfVolume {
   bool InterpolateCached(const Eigen::Vector3d& x_world, float* tsdf,
                          const Block** cache, BlockKey* cache_key) const;
   // Value of voxel (ix, iy, iz) (global voxel index); false when unobserved.
-  bool Voxel(const Eigen::Vector3i& index, float* tsdf,
-             const Block** cache, BlockKey* cache_key) const;
+  bool Voxel(const Eigen::Vector3i& index, float* tsdf, const Block** cache,
+             BlockKey* cache_key) const;
 
   TsdfOptions options_;
   std::unordered_map<BlockKey, std::unique_ptr<Block>> blocks_;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <random>
 #include <vector>
 
@@ -32,8 +33,8 @@ std::vector<Rigid3d> SequencePoses(int n) {
   std::vector<Rigid3d> poses;
   for (int i = 0; i < n; ++i) {
     const double x = -0.1 + 0.2 * i / std::max(1, n - 1);
-    poses.push_back(CameraAt(Eigen::Vector3d(x, 0.01 * (i % 3), 0),
-                             0.02 * std::sin(i)));
+    poses.push_back(
+        CameraAt(Eigen::Vector3d(x, 0.01 * (i % 3), 0), 0.02 * std::sin(i)));
   }
   return poses;
 }
@@ -118,12 +119,12 @@ TEST(TsdfVolume, RejectsDepthOfWrongSizeOrType) {
   const CameraIntrinsics camera = test::TestCamera(64, 48);
   const CameraRays rays(camera);
   TsdfVolume volume{TsdfOptions()};
-  EXPECT_THROW(volume.Integrate(cv::Mat(48, 63, CV_32F, cv::Scalar(1)), rays,
-                                Rigid3d()),
-               std::invalid_argument);
-  EXPECT_THROW(volume.Integrate(cv::Mat(48, 64, CV_16U, cv::Scalar(1)), rays,
-                                Rigid3d()),
-               std::invalid_argument);
+  EXPECT_THROW(
+      volume.Integrate(cv::Mat(48, 63, CV_32F, cv::Scalar(1)), rays, Rigid3d()),
+      std::invalid_argument);
+  EXPECT_THROW(
+      volume.Integrate(cv::Mat(48, 64, CV_16U, cv::Scalar(1)), rays, Rigid3d()),
+      std::invalid_argument);
 }
 
 // One exact fronto-parallel plane: the ray cast is exact up to the
@@ -132,7 +133,8 @@ TEST(TsdfVolume, ExactPlaneRayCastsToThePlane) {
   const CameraIntrinsics camera = test::TestCamera(160, 120);
   const CameraRays rays(camera);
   AnalyticScene scene;
-  scene.planes.push_back({Eigen::Vector3d(0, 0, 1.234), Eigen::Vector3d(0, 0, -1)});
+  scene.planes.push_back(
+      {Eigen::Vector3d(0, 0, 1.234), Eigen::Vector3d(0, 0, -1)});
   cv::Mat depth;
   scene.Render(camera, Rigid3d(), &depth);
   TsdfVolume volume{TsdfOptions()};
@@ -172,9 +174,10 @@ TEST(TsdfVolume, NoisyFramesRayCastToTheTrueSurface) {
   cv::Mat truth;
   scene.Render(camera, query, &truth);
   const Errors e = Compare(cast, truth);
-  std::printf("TSDF noisy scene: mean |err| %.2f mm, p95 %.2f mm, coverage %.3f, "
-              "blocks %zu\n",
-              1e3 * e.mean_abs, 1e3 * e.p95, e.coverage, volume.num_blocks());
+  std::printf(
+      "TSDF noisy scene: mean |err| %.2f mm, p95 %.2f mm, coverage %.3f, "
+      "blocks %zu\n",
+      1e3 * e.mean_abs, 1e3 * e.p95, e.coverage, volume.num_blocks());
   const double vs = options.voxel_size_m;
   const double fused_sigma = sigma / std::sqrt(10.0);
   EXPECT_GT(e.coverage, 0.97);
@@ -188,7 +191,8 @@ TEST(TsdfVolume, FreeSpaceCarvingRemovesASurfaceSeenByOneFrame) {
   const CameraIntrinsics camera = test::TestCamera(320, 240);
   const CameraRays rays(camera);
   AnalyticScene scene;
-  scene.planes.push_back({Eigen::Vector3d(0, 0, 2.0), Eigen::Vector3d(0, 0, -1)});
+  scene.planes.push_back(
+      {Eigen::Vector3d(0, 0, 2.0), Eigen::Vector3d(0, 0, -1)});
   const std::vector<Rigid3d> poses = SequencePoses(10);
   std::vector<cv::Mat> depths(poses.size());
   std::vector<TsdfFrame> frames;
@@ -232,17 +236,24 @@ TEST(TsdfVolume, TenFramesVgaTiming) {
   TsdfOptions options;
   options.num_threads = 2;
   const auto start = std::chrono::steady_clock::now();
+  const std::clock_t cpu_start = std::clock();
   TsdfVolume volume(options);
   volume.IntegrateFrames(frames, rays);
   const cv::Mat cast = volume.RayCast(rays, poses[5]);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
-  std::printf("TSDF 10 frames 640x480 + ray cast: %.3f s (%zu blocks)\n",
-              seconds, volume.num_blocks());
+  const double cpu_seconds =
+      static_cast<double>(std::clock() - cpu_start) / CLOCKS_PER_SEC;
+  // On a shared machine the wall time includes waiting for a core; the CPU
+  // time (both threads) is the cost.
+  std::printf(
+      "TSDF 10 frames 640x480 + ray cast: %.3f s wall, %.3f s CPU "
+      "(%zu blocks)\n",
+      seconds, cpu_seconds, volume.num_blocks());
   EXPECT_GT(cv::countNonZero(cast > 0), 0.9 * cast.total());
-  // Target ~1 s; generous bound for a loaded shared machine.
-  EXPECT_LT(seconds, 5.0);
+  // Target ~1 s per frame on 2 cores, i.e. ~2 s CPU; bound with margin.
+  EXPECT_LT(cpu_seconds, 4.0);
 }
 
 }  // namespace

@@ -173,8 +173,10 @@ bool GroundRectangle(const PinholeView& v, const Tree& t, int side_sign,
   const Vec3 ey = nrm.cross(ex) * side_sign;  // towards the camera side
   Eigen::AlignedBox2d box;
   box.setEmpty();
-  const double a = 0.3 + 0.15 * u(*rng), b0 = 0.1 + 0.05 * u(*rng),
-               b1 = 0.45 + 0.2 * u(*rng);
+  // Around the trunk base, mostly on the camera's side (the part a person
+  // sees and marks; the rectangle may include the trunk).
+  const double a = 0.3 + 0.15 * u(*rng), b0 = -0.45 + 0.15 * u(*rng),
+               b1 = 0.25 + 0.2 * u(*rng);
   for (int i = 0; i <= 4; ++i) {
     for (int j = 0; j <= 4; ++j) {
       const Vec3 p = t.base + (-a + 2 * a * i / 4) * ex + (b0 + (b1 - b0) * j / 4) * ey;
@@ -510,9 +512,12 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
       poles.push_back({{"bottom", Vec(p.bottom)}, {"axis", Vec(p.axis)},
                        {"diameter_m", 2 * p.radius}, {"length_m", p.length}});
     }
+    // The thread count does not change a byte of the output: leave it out.
+    Json config_json = Json::parse(ConfigToJson(config));
+    config_json.erase("threads");
     Json top = {{"synth",
                  {{"generator", "treemorph synth"},
-                  {"config", Json::parse(ConfigToJson(config))},
+                  {"config", config_json},
                   {"passes", frames_info},
                   {"depth_noise", "sigma_z = z^2 * sensor.disparity_sigma_px / (ir.fx * stereo_baseline_m)"},
                   {"poles", poles}}}};

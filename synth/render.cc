@@ -199,8 +199,8 @@ Vec3f GroundAlbedo(const Vec3f& p) {
   float f1;
   uint32_t id;
   Worley2(x * 22.0f, y * 22.0f, 16, &f1, &id);
-  if (Unit(id) < 0.35f && f1 < 0.28f) {
-    const float g = 0.22f + 0.25f * Unit(id * 7919u);
+  if (Unit(id) < 0.2f && f1 < 0.28f) {
+    const float g = 0.14f + 0.14f * Unit(id * 7919u);
     c = Mix(c, Vec3f(g, g * 0.95f, g * 0.88f), Smooth(0.28f, 0.2f, f1));
   }
   // Fallen leaves.
@@ -556,26 +556,23 @@ RenderResult RenderFrame(const Scene& scene, const PinholeView& view,
   // Deferred shading.
   r.radiance.assign(n, Vec3f::Zero());
   const Eigen::Matrix3d world_from_cam_r = view.world_from_camera.RotationMatrix();
-  const Vec3 world_from_cam_t = view.world_from_camera.translation;
   const Eigen::Vector2f far_center = scene.far_center.cast<float>();
   const int rows_per_job = 8;
   const int jobs = (r.height + rows_per_job - 1) / rows_per_job;
-  ParallelFor(jobs, threads, [&](int job) {
-    for (int y = job * rows_per_job; y < std::min(r.height, (job + 1) * rows_per_job); ++y) {
-      for (int x = 0; x < r.width; ++x) {
+  // A pixel whose samples all see the same mesh is shaded once (its first
+  // sample) and the value copied: geometry edges keep full supersampling.
+  auto shade = [&](int x, int y) -> Vec3f {
         const size_t i = static_cast<size_t>(y) * r.width + x;
         const Vec3 ray_c((x - cx) / fx, (y - cy) / fy, 1.0);
         const Vec3 ray_w = (world_from_cam_r * ray_c).normalized();
         if (r.mesh[i] < 0) {
-          r.radiance[i] = SkyRadiance(ray_w, lighting);
-          continue;
+          return SkyRadiance(ray_w, lighting);
         }
         const Mesh& m = scene.meshes[r.mesh[i]];
         const Eigen::Vector3i& t = m.triangles[tri[i]];
         const float w1 = b1[i], w2 = b2[i], w0 = 1 - w1 - w2;
         const Vec3f rest = w0 * m.positions[t[0]] + w1 * m.positions[t[1]] +
                            w2 * m.positions[t[2]];
-        const Vec3 pc = ray_c * r.depth[i];
         Vec3 normal;
         if (!m.normals.empty()) {
           normal = (w0 * m.normals[t[0]] + w1 * m.normals[t[1]] +
@@ -642,7 +639,28 @@ RenderResult RenderFrame(const Scene& scene, const PinholeView& view,
           const float haze = Clamp01(static_cast<float>(r.depth[i] / 400.0));
           c = Mix(c, lighting.sky_horizon, haze);
         }
-        r.radiance[i] = c;
+        return c;
+  };
+  const int pixel_rows = view.height;
+  const int pixel_jobs = (pixel_rows + rows_per_job - 1) / rows_per_job;
+  (void)jobs;
+  ParallelFor(pixel_jobs, threads, [&](int job) {
+    for (int py = job * rows_per_job; py < std::min(pixel_rows, (job + 1) * rows_per_job); ++py) {
+      for (int px = 0; px < view.width; ++px) {
+        const int32_t m0 = r.mesh[r.Index(px * S, py * S)];
+        bool uniform = m0 >= 0;
+        for (int j = 0; j < S && uniform; ++j)
+          for (int i = 0; i < S && uniform; ++i)
+            uniform = r.mesh[r.Index(px * S + i, py * S + j)] == m0;
+        if (uniform) {
+          const Vec3f c = shade(px * S, py * S);
+          for (int j = 0; j < S; ++j)
+            for (int i = 0; i < S; ++i) r.radiance[r.Index(px * S + i, py * S + j)] = c;
+        } else {
+          for (int j = 0; j < S; ++j)
+            for (int i = 0; i < S; ++i)
+              r.radiance[r.Index(px * S + i, py * S + j)] = shade(px * S + i, py * S + j);
+        }
       }
     }
   });

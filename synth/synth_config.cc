@@ -190,7 +190,7 @@ SynthConfig PresetConfig(const std::string& name) {
   if (name == "default") return c;
   if (name == "tiny") {
     c.scene.num_trees = 4;
-    c.scene.leaf_density_per_m3 = 1300;
+    c.scene.leaf_density_per_m3 = 4000;
     c.scene.weed_density_per_m2 = 80;
     c.capture.width = 320;
     c.capture.height = 240;

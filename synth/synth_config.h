@@ -68,7 +68,7 @@ struct SceneConfig {
   int canopy_blobs_max = 6;
   double canopy_half_width_x_m = 0.45; // typical half extent along the row
   double canopy_half_width_y_m = 0.40; // typical half extent across the row
-  double leaf_density_per_m3 = 1600.0;
+  double leaf_density_per_m3 = 5000.0;
   double leaf_length_m = 0.075;
   double canopy_gap_fraction = 0.30;   // share of the canopy left as holes
   int branches_min = 5;

@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <set>
+
 #include "colmap_ext/error.h"
 
 namespace treemorph::synth {
@@ -138,7 +141,9 @@ TEST(SynthConfig, EveryFieldHasAUniqueFlag) {
   std::set<std::string> flags, names;
   for (const ConfigField& f : fields) {
     EXPECT_TRUE(names.insert(f.name).second) << f.name;
-    if (!f.flag.empty()) EXPECT_TRUE(flags.insert(f.flag).second) << f.flag;
+    if (!f.flag.empty()) {
+      EXPECT_TRUE(flags.insert(f.flag).second) << f.flag;
+    }
     EXPECT_EQ((f.d != nullptr) + (f.i != nullptr) + (f.b != nullptr) +
                   (f.s != nullptr),
               1)

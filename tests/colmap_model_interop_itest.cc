@@ -344,6 +344,27 @@ TEST(ColmapModelInterop, ModelAnalyzerAgreesWithOurStats) {
   }
 }
 
+TEST(ColmapModelInterop, EmptyModel) {
+  SKIP_WITHOUT_COLMAP();
+  TempDir dir;
+  const Reconstruction empty;
+  WriteBinaryModel(dir / "bin", empty);
+  WriteTextModel(dir / "txt", empty);
+  for (const char* model : {"bin", "txt"}) {
+    SCOPED_TRACE(model);
+    const auto r =
+        RunCommand(Colmap("model_analyzer --path " + ShellQuote(dir / model)));
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    ExpectPrintedStats(r.output, ComputeModelStats(empty));
+    EXPECT_EQ(Field(r.output, "Points"), 0);
+    ColmapConvert(dir / model, dir / (std::string(model) + "_out"), "TXT");
+    const Reconstruction back =
+        ReadTextModel(dir / (std::string(model) + "_out"));
+    EXPECT_TRUE(back.cameras.empty() && back.images.empty() &&
+                back.points3D.empty());
+  }
+}
+
 TEST(ModelCommands, ModelInfoPrintsKnownNumbers) {
   TempDir dir;
   Reconstruction rec;

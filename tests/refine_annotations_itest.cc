@@ -48,7 +48,8 @@ SyntheticRow MakeRow(const test::TempDir& dir) {
   rig.stereo_baseline_m = 0.05;
   WriteRig(r.row + "/rig.json", rig);
   test::AnalyticScene scene;
-  scene.planes.push_back({Eigen::Vector3d(0, 0, 2.2), Eigen::Vector3d(0, 0, -1)});
+  scene.planes.push_back(
+      {Eigen::Vector3d(0, 0, 2.2), Eigen::Vector3d(0, 0, -1)});
   scene.cylinders.push_back(
       {Eigen::Vector3d(0, 0, 1.0), Eigen::Vector3d::UnitY(), 0.05});
   Reconstruction model;
@@ -96,7 +97,8 @@ SyntheticRow MakeRow(const test::TempDir& dir) {
   std::ofstream(r.row + "/front/annotations/000000.json")
       << "{\"shapes\": [{\"label\": \"trunk:T-01\", \"points\": [[" << uc - 10
       << ", 100], [" << uc + 10 << ", 100], [" << uc + 10 << ", 140], ["
-      << uc - 10 << ", 140]], \"shape_type\": \"polygon\"}], \"imagePath\": "
+      << uc - 10
+      << ", 140]], \"shape_type\": \"polygon\"}], \"imagePath\": "
          "\"../color/000000.png\", \"imageWidth\": 320, \"imageHeight\": 240}";
   return r;
 }
@@ -113,11 +115,11 @@ TEST(RefineDepthCommand, WritesRefinedFramesAndRefusesTheRawFolder) {
   const SyntheticRow r = MakeRow(dir);
   const std::string raw3 = ReadFileToString(r.row + "/front/depth/000003.png");
   int code = 0;
-  std::string out = Run("refine_depth --row_path " + test::ShellQuote(r.row) +
-                            " --side front --input_path " +
-                            test::ShellQuote(r.model) + " --output_path " +
-                            test::ShellQuote(r.row + "/front/depth/"),
-                        &code);
+  std::string out =
+      Run("refine_depth --row_path " + test::ShellQuote(r.row) +
+              " --side front --input_path " + test::ShellQuote(r.model) +
+              " --output_path " + test::ShellQuote(r.row + "/front/depth/"),
+          &code);
   EXPECT_NE(code, 0) << out;
   EXPECT_NE(out.find("refusing"), std::string::npos) << out;
 
@@ -151,15 +153,14 @@ TEST(AnnotationCommands, PropagateImportExport) {
   std::string out =
       Run("propagate_annotations --row_path " + test::ShellQuote(r.row) +
               " --side front --input_path " + test::ShellQuote(r.model) +
-              " --output_path " + test::ShellQuote(prop) +
-              " --num_following 3",
+              " --output_path " + test::ShellQuote(prop) + " --num_following 3",
           &code);
   ASSERT_EQ(code, 0) << out;
   EXPECT_NE(out.find("Proposals: 3 in 3 frames"), std::string::npos) << out;
-  EXPECT_NE(out.find("Flagged for re-annotation: 0"), std::string::npos)
-      << out;
+  EXPECT_NE(out.find("Flagged for re-annotation: 0"), std::string::npos) << out;
   for (int i = 1; i <= 3; ++i) {
-    const LabelMeFile f = ReadLabelMe(prop + "/annotations/" + Stem(i) + ".json");
+    const LabelMeFile f =
+        ReadLabelMe(prop + "/annotations/" + Stem(i) + ".json");
     ASSERT_EQ(f.shapes.size(), 1u);
     EXPECT_TRUE(f.shapes[0].is_proposal);
     EXPECT_EQ(f.shapes[0].tree_id, "T-01");
@@ -186,14 +187,15 @@ TEST(AnnotationCommands, PropagateImportExport) {
     }
   }
   for (int round = 0; round < 2; ++round) {
-    out = Run("import_annotations --database_path " + test::ShellQuote(db_path) +
-                  " --annotations " +
+    out = Run("import_annotations --database_path " +
+                  test::ShellQuote(db_path) + " --annotations " +
                   test::ShellQuote(r.row + "/front/annotations"),
               &code);
     ASSERT_EQ(code, 0) << out;
-    out = Run("import_annotations --database_path " + test::ShellQuote(db_path) +
-                  " --annotations " + test::ShellQuote(prop + "/annotations"),
-              &code);
+    out =
+        Run("import_annotations --database_path " + test::ShellQuote(db_path) +
+                " --annotations " + test::ShellQuote(prop + "/annotations"),
+            &code);
     ASSERT_EQ(code, 0) << out;
     EXPECT_NE(out.find("Database now holds: 4 trunk, 0 ground"),
               std::string::npos)
