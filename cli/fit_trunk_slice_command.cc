@@ -86,8 +86,9 @@ int RunFitTrunkSlice(int argc, char** argv) {
     nlohmann::json all = nlohmann::json::array();
     double sum_abs = 0.0, sum_signed = 0.0;
     int measured = 0;
-    std::printf("| tree_id | points | dbh_m | estimate_m | error_mm | status |\n"
-                "|---|---|---|---|---|---|\n");
+    std::printf(
+        "| tree_id | points | dbh_m | estimate_m | error_mm | status |\n"
+        "|---|---|---|---|---|---|\n");
     for (const LidarSlice& s : slices) {
       const PcdCloud cloud = ReadPcd(s.pcd_path);
       const TrunkSliceResult r = FitTrunkSlice(cloud.points, opt);
@@ -109,9 +110,9 @@ int RunFitTrunkSlice(int argc, char** argv) {
       }
     }
     if (measured > 0) {
-      std::printf("\nmeasured %d/%zu, MAE %.1f mm, mean signed error %+.1f mm\n",
-                  measured, slices.size(), sum_abs / measured,
-                  sum_signed / measured);
+      std::printf(
+          "\nmeasured %d/%zu, MAE %.1f mm, mean signed error %+.1f mm\n",
+          measured, slices.size(), sum_abs / measured, sum_signed / measured);
     }
     if (!output.empty()) WriteStringAtomically(output, all.dump(2) + "\n");
     return 0;

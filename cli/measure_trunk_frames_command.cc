@@ -56,15 +56,16 @@ int RunMeasureTrunkFrames(int argc, char** argv) {
     const TrunkFrameSet set = TrunkFrameSet::Load(frames_dir);
     std::printf("measure_trunk_frames: %zu frames in %s\n", set.frames().size(),
                 frames_dir.c_str());
-    const auto measurements = MeasureTrunkFrames(
-        set, fit, [&](const TrunkFrameMeasurement& m) {
+    const auto measurements =
+        MeasureTrunkFrames(set, fit, [&](const TrunkFrameMeasurement& m) {
           if (!verbose) return;
           auto fmt = [](const TrunkFitResult& r) {
             char buf[64];
             if (r.status == TrunkFitStatus::kOk) {
               std::snprintf(buf, sizeof(buf), "%.1f", 1000 * r.diameter_m());
             } else {
-              std::snprintf(buf, sizeof(buf), "%s", TrunkFitStatusName(r.status));
+              std::snprintf(buf, sizeof(buf), "%s",
+                            TrunkFitStatusName(r.status));
             }
             return std::string(buf);
           };

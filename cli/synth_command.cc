@@ -52,12 +52,15 @@ int RunSynth(int argc, char** argv) {
                     "synth/README.md.");
     options.AddRequired("output", &output, "row folder to write");
     options.Add("preset", &preset, "tiny | default | row30");
-    options.Add("config", &config_path, "JSON config file (fields as written by --write_config)");
+    options.Add("config", &config_path,
+                "JSON config file (fields as written by --write_config)");
     options.Add("noise", &noise, "none | low | default | high");
     options.Add("view", &view, "horizontal | tilted (low pass)");
-    options.Add("overwrite", &overwrite, "replace an existing non-empty folder");
-    options.Add("write_config", &write_config,
-                "also write the effective config JSON to this file (outside the row)");
+    options.Add("overwrite", &overwrite,
+                "replace an existing non-empty folder");
+    options.Add(
+        "write_config", &write_config,
+        "also write the effective config JSON to this file (outside the row)");
     for (const synth::ConfigField& f : synth::ConfigFields(&config)) {
       if (f.flag.empty()) continue;
       const std::string help = "config field " + f.name;
@@ -88,8 +91,7 @@ int RunSynth(int argc, char** argv) {
 
 }  // namespace
 
-TREEMORPH_REGISTER_COMMAND("synth",
-                           "write a synthetic orchard row with exact ground truth",
-                           RunSynth);
+TREEMORPH_REGISTER_COMMAND(
+    "synth", "write a synthetic orchard row with exact ground truth", RunSynth);
 
 }  // namespace treemorph::cli

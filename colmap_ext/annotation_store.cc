@@ -29,16 +29,6 @@ const char* const kCurrentTables[] = {
     "ON treemorph_annotations(image_id)",
 };
 
-// Same rule as labelme.h's IsValidTreeId: 1-64 printable characters, no
-// whitespace (kept here so the store does not depend on the LabelMe parser).
-bool IsStorableTreeId(const std::string& id) {
-  if (id.empty() || id.size() > 64) return false;
-  for (unsigned char c : id) {
-    if (c <= 0x20 || c == 0x7f) return false;
-  }
-  return true;
-}
-
 const char* KindName(AnnotationKind kind) {
   return kind == AnnotationKind::kTrunk ? "trunk" : "ground";
 }
@@ -199,7 +189,7 @@ int ReplaceAnnotationsForImage(Database& db, const std::string& image_name,
     const LabelMeShape& shape = shapes[i];
     if (shape.kind == AnnotationKind::kOther) continue;
     const std::string where = ShapeWhere(image_name, shape, i);
-    RequireInput(IsStorableTreeId(shape.tree_id), db.path(),
+    RequireInput(IsValidTreeId(shape.tree_id), db.path(),
                  where + ": invalid tree id '" + shape.tree_id + "'");
     RequireInput(!shape.shape_type.empty(), db.path(),
                  where + ": empty shape_type");

@@ -78,13 +78,16 @@ struct InitialTransformOptions {
 
   // Robust consensus (step 2). Initial inlier thresholds of a hypothesis.
   bool robust = true;
-  double inlier_distance_m = 0.05;  // trunk axis distance / ground offset
-  double inlier_angle_deg = 10.0;   // trunk axis / ground normal angle
-  int max_hypotheses = 2000;        // beyond: random minimal sets (seeded)
+  // Distances are generous on purpose: accumulated drift leaves cm-level
+  // (up to ~0.15 m on a long row) residuals that semantic BA must fix, while
+  // a swapped tree id is off by a tree spacing (~1 m).
+  double inlier_distance_m = 0.1;  // trunk axis distance / ground offset
+  double inlier_angle_deg = 10.0;  // trunk axis / ground normal angle
+  int max_hypotheses = 2000;       // beyond: random minimal sets (seeded)
   uint64_t seed = 1;
   // Final threshold (step 5): max(min_outlier_*, factor * sigma).
   double outlier_sigma_factor = 5.0;
-  double min_outlier_distance_m = 0.02;
+  double min_outlier_distance_m = 0.25;
   double min_outlier_angle_deg = 3.0;
 
   int max_num_iterations = 100;  // LM

@@ -258,12 +258,18 @@ TEST(SemanticBa, DISABLED_ThirtyTreeRowTiming) {
   const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
   const auto t1 = std::chrono::steady_clock::now();
   SemanticBundleAdjustmentOptions opt = Quiet();
-  opt.max_num_iterations = 200;
+  opt.max_num_iterations = 300;
+  if (const char* h = std::getenv("SBA_HUBER"))
+    opt.huber_semantic_m = std::atof(h);
+  if (const char* f = std::getenv("SBA_FTOL"))
+    opt.function_tolerance = std::atof(f);
+  if (const char* l = std::getenv("SBA_LAMBDA")) opt.lambda_s = std::atof(l);
   const auto r = SemanticBundleAdjust(s.rig, in, opt);
   const auto t2 = std::chrono::steady_clock::now();
   std::cout << "30 trees: initial transform "
             << std::chrono::duration<double>(t1 - t0).count() << " s ("
-            << initial.report.num_hypotheses << " hypotheses), semantic BA "
+            << initial.report.num_hypotheses << " hypotheses, "
+            << initial.rejected.size() << " rejected), semantic BA "
             << std::chrono::duration<double>(t2 - t1).count() << " s\n"
             << r.report.ToString() << "\nmisalignment mean "
             << Summarize(r.alignment_initial).mean_m * 1000 << " -> "

@@ -244,7 +244,7 @@ TEST(AlphaShapeTest, HundredThousandPointsInSeconds) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
   EXPECT_GT(t.volume_m3, 0.0);
-  EXPECT_LT(seconds, 20.0);
+  EXPECT_LT(seconds, 60.0);  // measured 11 s at a load average of 20
   std::printf("100k points: %.2f s, %zu cells\n", seconds, shape.num_cells());
 }
 

@@ -24,9 +24,9 @@ std::optional<Cylinder> CylinderFromNinePoints(
   Eigen::MatrixXd m(points.size(), 10);
   for (size_t i = 0; i < points.size(); ++i) {
     const Eigen::Vector3d q = (points[i] - mean) / scale;
-    m.row(i) << q.x() * q.x(), q.y() * q.y(), q.z() * q.z(),
-        2 * q.x() * q.y(), 2 * q.x() * q.z(), 2 * q.y() * q.z(), 2 * q.x(),
-        2 * q.y(), 2 * q.z(), 1.0;
+    m.row(i) << q.x() * q.x(), q.y() * q.y(), q.z() * q.z(), 2 * q.x() * q.y(),
+        2 * q.x() * q.z(), 2 * q.y() * q.z(), 2 * q.x(), 2 * q.y(), 2 * q.z(),
+        1.0;
   }
   Eigen::VectorXd c;
   if (points.size() == 9) {
@@ -46,9 +46,8 @@ std::optional<Cylinder> CylinderFromNinePoints(
   // Order by |eigenvalue|: the smallest belongs to the axis.
   int idx[3] = {0, 1, 2};
   const Eigen::Vector3d ev = eig.eigenvalues();
-  std::sort(idx, idx + 3, [&](int i, int j) {
-    return std::abs(ev(i)) < std::abs(ev(j));
-  });
+  std::sort(idx, idx + 3,
+            [&](int i, int j) { return std::abs(ev(i)) < std::abs(ev(j)); });
   const double l0 = ev(idx[0]), l1 = ev(idx[1]), l2 = ev(idx[2]);
   if (l1 * l2 <= 0.0) return std::nullopt;  // not an elliptic cylinder
   if (std::abs(l2) > max_eigen_ratio * std::abs(l1)) return std::nullopt;
@@ -56,7 +55,8 @@ std::optional<Cylinder> CylinderFromNinePoints(
   const double s = 0.5 * (l1 + l2);
   const Eigen::Vector3d axis = eig.eigenvectors().col(idx[0]).normalized();
   // Project to the nearest cylinder quadric: A = s (I - a a^T).
-  const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - axis * axis.transpose();
+  const Eigen::Matrix3d p =
+      Eigen::Matrix3d::Identity() - axis * axis.transpose();
   // b = -s P x0 for an axis point x0 (taken perpendicular to the axis).
   const Eigen::Vector3d x0 = -(p * b) / s;
   // d = s (x0^T P x0 - r^2).
@@ -79,7 +79,8 @@ std::optional<Cylinder> CylinderFromTwoOrientedPoints(
   if (!(s > std::sin(min_normal_angle_rad))) return std::nullopt;
   axis /= s;
   // Work in the plane perpendicular to the axis: normals projected there.
-  const Eigen::Matrix3d p = Eigen::Matrix3d::Identity() - axis * axis.transpose();
+  const Eigen::Matrix3d p =
+      Eigen::Matrix3d::Identity() - axis * axis.transpose();
   const Eigen::Vector3d m1 = (p * u1).normalized(), m2 = (p * u2).normalized();
   const Eigen::Vector3d q1 = p * p1, q2 = p * p2;
   // q1 - t1 m1 = q2 - t2 m2 (least squares in the plane).

@@ -37,10 +37,10 @@ void CylinderRansacOptions::Check() const {
           "CylinderRansacOptions.max_iterations", "must be >= min_iterations");
   Require(confidence > 0.0 && confidence < 1.0,
           "CylinderRansacOptions.confidence", "must be in (0, 1)");
-  Require(min_sample_normal_angle_deg >= 0.0 &&
-              min_sample_normal_angle_deg < 90.0,
-          "CylinderRansacOptions.min_sample_normal_angle_deg",
-          "must be in [0, 90)");
+  Require(
+      min_sample_normal_angle_deg >= 0.0 && min_sample_normal_angle_deg < 90.0,
+      "CylinderRansacOptions.min_sample_normal_angle_deg",
+      "must be in [0, 90)");
 }
 
 void CylinderRefineOptions::Check() const {
@@ -116,7 +116,8 @@ CylinderRansacResult RansacCylinder(const std::vector<Eigen::Vector3d>& points,
   std::mt19937 rng(options.seed);
   std::uniform_int_distribution<int> pick(
       0, static_cast<int>(candidates.size()) - 1);
-  const double min_sample_angle = options.min_sample_normal_angle_deg * kDegToRad;
+  const double min_sample_angle =
+      options.min_sample_normal_angle_deg * kDegToRad;
 
   double best_cost = std::numeric_limits<double>::infinity();
   int best_inliers = 0;

@@ -44,7 +44,8 @@ TEST(CylinderTest, NinePointsExactOnRandomCylinders) {
   for (int trial = 0; trial < 100; ++trial) {
     const Cylinder truth = RandomCylinder(&rng);
     std::vector<Eigen::Vector3d> pts;
-    for (int i = 0; i < 9; ++i) pts.push_back(SurfacePoint(truth, phi(rng), s(rng)).p);
+    for (int i = 0; i < 9; ++i)
+      pts.push_back(SurfacePoint(truth, phi(rng), s(rng)).p);
     const auto est = CylinderFromNinePoints(pts);
     ASSERT_TRUE(est.has_value()) << "trial " << trial;
     EXPECT_NEAR(std::abs(est->axis.dot(truth.axis)), 1.0, 1e-8);
@@ -59,7 +60,8 @@ TEST(CylinderTest, NinePointsLeastSquaresWithMorePoints) {
   std::uniform_real_distribution<double> s(-0.3, 0.3);
   const Cylinder truth = RandomCylinder(&rng);
   std::vector<Eigen::Vector3d> pts;
-  for (int i = 0; i < 40; ++i) pts.push_back(SurfacePoint(truth, phi(rng), s(rng)).p);
+  for (int i = 0; i < 40; ++i)
+    pts.push_back(SurfacePoint(truth, phi(rng), s(rng)).p);
   const auto est = CylinderFromNinePoints(pts);
   ASSERT_TRUE(est.has_value());
   EXPECT_NEAR(est->radius, truth.radius, 1e-7);
@@ -73,7 +75,9 @@ TEST(CylinderTest, TwoOrientedPointsExactOnRandomCylinders) {
     const Cylinder truth = RandomCylinder(&rng);
     const double a = phi(rng);
     const Sample x1 = SurfacePoint(truth, a, s(rng));
-    const Sample x2 = SurfacePoint(truth, a + 0.3 + phi(rng) * 0.8, s(rng));
+    // Normals 0.3-2.8 rad apart (antiparallel normals are degenerate).
+    const Sample x2 =
+        SurfacePoint(truth, a + 0.3 + phi(rng) / (2 * M_PI) * 2.5, s(rng));
     // Inward normals work as well as outward ones.
     const Eigen::Vector3d n2 = trial % 2 ? -x2.n : x2.n;
     const Eigen::Vector3d n1 = trial % 2 ? -x1.n : x1.n;
@@ -115,10 +119,12 @@ TEST(CylinderTest, DegenerateSamplesAreRejected) {
 // must be at least as robust (the reason it is the default).
 TEST(CylinderTest, SolverRobustness) {
   std::mt19937 rng(21);
-  std::uniform_real_distribution<double> phi(-70.0 * M_PI / 180, 70.0 * M_PI / 180);
+  std::uniform_real_distribution<double> phi(-70.0 * M_PI / 180,
+                                             70.0 * M_PI / 180);
   std::uniform_real_distribution<double> s(-0.05, 0.05);
   std::normal_distribution<double> noise(0.0, 0.0015);
-  std::normal_distribution<double> nnoise(0.0, 4.0 * M_PI / 180.0 / std::sqrt(2.0));
+  std::normal_distribution<double> nnoise(0.0,
+                                          4.0 * M_PI / 180.0 / std::sqrt(2.0));
   Cylinder truth;
   truth.point = Eigen::Vector3d(0, 0, 0.73);
   truth.axis = Eigen::Vector3d(0, -1, 0.1).normalized();
@@ -145,9 +151,10 @@ TEST(CylinderTest, SolverRobustness) {
     const Sample a = noisy(phi(rng)), b = noisy(phi(rng));
     two_ok += ok(CylinderFromTwoOrientedPoints(a.p, a.n, b.p, b.n)) ? 1 : 0;
   }
-  std::printf("[ robustness ] good samples: nine-point %.1f%%, two oriented "
-              "points %.1f%%\n",
-              100.0 * nine_ok / trials, 100.0 * two_ok / trials);
+  std::printf(
+      "[ robustness ] good samples: nine-point %.1f%%, two oriented "
+      "points %.1f%%\n",
+      100.0 * nine_ok / trials, 100.0 * two_ok / trials);
   EXPECT_GE(two_ok, nine_ok);
   EXPECT_GT(two_ok, trials / 10);
 }

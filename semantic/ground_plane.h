@@ -20,7 +20,7 @@ namespace treemorph {
 
 struct GroundPlaneOptions {
   double inlier_threshold_m = 0.02;
-  bool use_axis_prior = true;       // condition (1)
+  bool use_axis_prior = true;  // condition (1)
   double max_axis_angle_deg = 25.0;
   bool use_boundary_condition = true;  // condition (2)
   double boundary_threshold_m = 0.05;  // t_s

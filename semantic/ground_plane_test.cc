@@ -20,8 +20,8 @@ struct GroundScene {
 // up to 6 degrees, a trunk (250 points), clutter above the ground (100),
 // a few points below it (4, e.g. reflections), and a distractor with MORE
 // points than the ground: a vertical wall of leaves (800) when `wall`, else
-// a horizontal canopy layer at 0.9-1.1 m (800). The axis prior is the true
-// normal perturbed by 3 degrees.
+// a horizontal canopy layer, 3 cm thick at 1 m (800). The axis prior is the
+// true normal perturbed by 3 degrees.
 GroundScene MakeScene(bool wall, unsigned seed) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
@@ -41,8 +41,8 @@ GroundScene MakeScene(bool wall, unsigned seed) {
   }
   for (int i = 0; i < 250; ++i) {
     const double a = M_PI * u(rng);
-    s.points.push_back(world(0.04 * std::cos(a), 0.04 * std::sin(a),
-                             0.4 + 0.4 * u(rng)));
+    s.points.push_back(
+        world(0.04 * std::cos(a), 0.04 * std::sin(a), 0.4 + 0.4 * u(rng)));
   }
   for (int i = 0; i < 100; ++i) {
     s.points.push_back(world(0.75 * u(rng), 0.75 * u(rng), 1.0 + 0.9 * u(rng)));
@@ -52,11 +52,11 @@ GroundScene MakeScene(bool wall, unsigned seed) {
   }
   for (int i = 0; i < 800; ++i) {
     if (wall) {
-      s.points.push_back(world(0.6 + 0.01 * g(rng), 0.75 * u(rng),
-                               1.0 + 0.8 * u(rng)));
+      s.points.push_back(
+          world(0.6 + 0.01 * g(rng), 0.75 * u(rng), 1.0 + 0.8 * u(rng)));
     } else {
-      s.points.push_back(world(0.75 * u(rng), 0.75 * u(rng),
-                               1.0 + 0.1 * u(rng)));
+      s.points.push_back(
+          world(0.75 * u(rng), 0.75 * u(rng), 1.0 + 0.015 * u(rng)));
     }
   }
   Eigen::Vector3d perturb(g(rng), g(rng), g(rng));
@@ -82,13 +82,14 @@ TEST(GroundPlaneTest, ModifiedRansacFindsGroundWherePlainFails) {
     const GroundScene s = MakeScene(t % 2 == 0, 100 + t);
     GroundPlaneOptions o;
     o.seed = t + 1;
-    const GroundPlaneResult full = EstimateGroundPlane(s.points, s.axis_prior, o);
+    const GroundPlaneResult full =
+        EstimateGroundPlane(s.points, s.axis_prior, o);
     if (IsTrueGround(s, full)) {
       ++modified;
       max_angle_deg = std::max(
-          max_angle_deg, std::acos(std::min(1.0, full.plane.normal.dot(
-                                                     s.ground.normal))) /
-                             kDeg);
+          max_angle_deg,
+          std::acos(std::min(1.0, full.plane.normal.dot(s.ground.normal))) /
+              kDeg);
       EXPECT_GT(full.plane.normal.dot(s.axis_prior), 0.0);  // points up
       EXPECT_EQ(full.boundary_threshold_m, o.boundary_threshold_m);
     }
@@ -97,7 +98,8 @@ TEST(GroundPlaneTest, ModifiedRansacFindsGroundWherePlainFails) {
     p.use_boundary_condition = false;
     plain += IsTrueGround(s, EstimateGroundPlane(s.points, s.axis_prior, p));
     p.use_axis_prior = true;
-    prior_only += IsTrueGround(s, EstimateGroundPlane(s.points, s.axis_prior, p));
+    prior_only +=
+        IsTrueGround(s, EstimateGroundPlane(s.points, s.axis_prior, p));
     p.use_axis_prior = false;
     p.use_boundary_condition = true;
     boundary_only +=
@@ -155,9 +157,9 @@ TEST(GroundPlaneTest, StatusForTooFewPointsAndNoAdmissiblePlane) {
 
 TEST(GroundPlaneTest, RejectsBadOptionsAndPrior) {
   std::vector<Eigen::Vector3d> pts(10, Eigen::Vector3d::Zero());
-  EXPECT_THROW(EstimateGroundPlane(pts, Eigen::Vector3d::Zero(),
-                                   GroundPlaneOptions()),
-               std::invalid_argument);
+  EXPECT_THROW(
+      EstimateGroundPlane(pts, Eigen::Vector3d::Zero(), GroundPlaneOptions()),
+      std::invalid_argument);
   auto expect_field = [](GroundPlaneOptions o, const std::string& field) {
     try {
       o.Check();

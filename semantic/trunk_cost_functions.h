@@ -59,8 +59,8 @@ struct CylinderPointDistanceCost {
                 T* residual) const {
     T o[3];
     CylinderOriginFromOffset(origin0_, e1_, e2_, offset, o);
-    const T norm = ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] +
-                               axis[2] * axis[2]);
+    const T norm =
+        ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
     const T a[3] = {axis[0] / norm, axis[1] / norm, axis[2] / norm};
     T d[3];
     for (int i = 0; i < 3; ++i) d[i] = T(point_(i)) - o[i];
@@ -116,10 +116,9 @@ struct CylinderShiftedPointDistanceCost {
   static ceres::CostFunction* Create(const Eigen::Vector3d& point, double fx,
                                      const Eigen::Vector3d& origin0,
                                      const Eigen::Vector3d& e1,
-                                     const Eigen::Vector3d& e2,
-                                     double weight) {
-    return new ceres::AutoDiffCostFunction<CylinderShiftedPointDistanceCost,
-                                           1, 3, 2, 1, 1>(
+                                     const Eigen::Vector3d& e2, double weight) {
+    return new ceres::AutoDiffCostFunction<CylinderShiftedPointDistanceCost, 1,
+                                           3, 2, 1, 1>(
         new CylinderShiftedPointDistanceCost(point, fx, origin0, e1, e2,
                                              weight));
   }
@@ -174,8 +173,8 @@ bool CylinderBoundaryPlanes(const T* axis_unit, const T* origin,
 struct CylinderBoundaryLineCost {
   CylinderBoundaryLineCost(const Eigen::Vector3d& observed_plane_normal,
                            const Eigen::Vector3d& origin0,
-                           const Eigen::Vector3d& e1,
-                           const Eigen::Vector3d& e2, double sqrt_lambda)
+                           const Eigen::Vector3d& e1, const Eigen::Vector3d& e2,
+                           double sqrt_lambda)
       : observed_(observed_plane_normal.normalized()),
         origin0_(origin0),
         e1_(e1),
@@ -187,8 +186,8 @@ struct CylinderBoundaryLineCost {
                   T* residual) const {
     T o[3];
     CylinderOriginFromOffset(origin0_, e1_, e2_, offset, o);
-    const T norm = ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] +
-                               axis[2] * axis[2]);
+    const T norm =
+        ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
     const T a[3] = {axis[0] / norm, axis[1] / norm, axis[2] / norm};
     T np[3], nm[3];
     if (!CylinderBoundaryPlanes(a, o, radius[0], np, nm)) return false;

@@ -43,7 +43,8 @@ TEST(TrunkCostFunctionsTest, PointCostZeroAtTruthAndSignedDistance) {
   for (double a = 0; a < 6.28; a += 0.5) {
     const Eigen::Vector3d n = std::cos(a) * e1 + std::sin(a) * e2;
     for (double delta : {0.0, 0.004, -0.003}) {
-      const Eigen::Vector3d x = c.point + 0.05 * c.axis + (c.radius + delta) * n;
+      const Eigen::Vector3d x =
+          c.point + 0.05 * c.axis + (c.radius + delta) * n;
       CylinderPointDistanceCost cost(x, p.origin0, p.e1, p.e2, 2.0);
       double r;
       ASSERT_TRUE(cost(p.axis, p.offset, &p.radius, &r));
@@ -162,7 +163,9 @@ TEST(TrunkCostFunctionsTest, ProjectedBoundariesMatchRenderedSilhouette) {
       }
     }
     if (first <= 0 || last >= cam.width - 1) continue;
-    auto x_at = [&](const Eigen::Vector3d& l) { return -(l(1) * v + l(2)) / l(0); };
+    auto x_at = [&](const Eigen::Vector3d& l) {
+      return -(l(1) * v + l(2)) / l(0);
+    };
     const double xa = std::min(x_at(lp), x_at(lm));
     const double xb = std::max(x_at(lp), x_at(lm));
     EXPECT_GE(xa, first - 1.0) << "row " << v;

@@ -12,7 +12,8 @@ namespace treemorph {
 namespace {
 
 void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok) throw std::invalid_argument("TrunkEdgeOptions." + field + " " + what);
+  if (!ok)
+    throw std::invalid_argument("TrunkEdgeOptions." + field + " " + what);
 }
 
 struct EdgeSample {
@@ -74,13 +75,12 @@ TrunkBoundaryLine FitBoundary(const std::vector<EdgeSample>& samples,
   out.rms_px = rms;
   const int r0 = *rows.begin(), r1 = *rows.rbegin();
   auto x_at = [&](double y) {
-    return std::abs(line(0)) > 1e-12 ? -(line(1) * y + line(2)) / line(0)
-                                     : 0.0;
+    return std::abs(line(0)) > 1e-12 ? -(line(1) * y + line(2)) / line(0) : 0.0;
   };
   out.top = Eigen::Vector2d(x_at(r0), r0);
   out.bottom = Eigen::Vector2d(x_at(r1), r1);
-  out.found = out.num_rows >=
-              std::max(2.0, options.min_row_fraction * num_rows);
+  out.found =
+      out.num_rows >= std::max(2.0, options.min_row_fraction * num_rows);
   return out;
 }
 
@@ -96,13 +96,13 @@ void TrunkEdgeOptions::Check() const {
           "max_gradient_angle_deg", "must be in (0, 90]");
   Require(line_inlier_px > 0.0, "line_inlier_px", "must be > 0");
   Require(ransac_iterations >= 1, "ransac_iterations", "must be >= 1");
-  Require(min_row_fraction > 0.0 && min_row_fraction <= 1.0,
-          "min_row_fraction", "must be in (0, 1]");
+  Require(min_row_fraction > 0.0 && min_row_fraction <= 1.0, "min_row_fraction",
+          "must be in (0, 1]");
   Require(skip_end_rows >= 0, "skip_end_rows", "must be >= 0");
 }
 
 cv::Mat TrunkPolygonMask(const std::vector<Eigen::Vector2d>& polygon,
-                    cv::Size size) {
+                         cv::Size size) {
   cv::Mat mask = cv::Mat::zeros(size, CV_8U);
   if (polygon.size() < 3) return mask;
   // cv::fillPoly treats integer coordinates as pixel centres; sub-pixel
@@ -214,9 +214,9 @@ TrunkBoundaryLines DetectTrunkBoundaryLines(
         // the user's (or the tool's) trunk outline, a strong background
         // edge a few pixels away must not win over it.
         const double dist = (u + offset) - centre;
-        const double prox = std::exp(-0.5 * dist * dist /
-                                     (options.proximity_sigma_px *
-                                      options.proximity_sigma_px));
+        const double prox =
+            std::exp(-0.5 * dist * dist /
+                     (options.proximity_sigma_px * options.proximity_sigma_px));
         EdgeSample s{Eigen::Vector2d(u + offset, v), g * prox, v};
         (side == 0 ? left : right).push_back(s);
       }

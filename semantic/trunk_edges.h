@@ -64,7 +64,7 @@ struct TrunkBoundaryLines {
 // Filled mask (CV_8U, 255 inside) of a polygon in OpenCV pixel coordinates.
 // A pixel is inside when its centre is (sub-pixel rasterisation).
 cv::Mat TrunkPolygonMask(const std::vector<Eigen::Vector2d>& polygon,
-                    cv::Size size);
+                         cv::Size size);
 
 // Total least squares line through points: minimises the sum of squared
 // orthogonal distances. Returns (a, b, c), a^2 + b^2 = 1; `rms` receives the

@@ -17,7 +17,8 @@ TEST(TrunkEdgesTest, TotalLeastSquaresExactAndOrthogonal) {
   double rms = -1;
   const Eigen::Vector3d l = FitLineTotalLeastSquares(pts, &rms);
   EXPECT_NEAR(std::hypot(l(0), l(1)), 1.0, 1e-12);
-  for (const auto& p : pts) EXPECT_NEAR(l(0) * p.x() + l(1) * p.y() + l(2), 0, 1e-9);
+  for (const auto& p : pts)
+    EXPECT_NEAR(l(0) * p.x() + l(1) * p.y() + l(2), 0, 1e-9);
   EXPECT_NEAR(rms, 0.0, 1e-9);
   // Symmetric orthogonal offsets of +-1: the line stays, rms = 1.
   std::vector<Eigen::Vector2d> two;
@@ -25,7 +26,8 @@ TEST(TrunkEdgesTest, TotalLeastSquaresExactAndOrthogonal) {
     two.emplace_back(10 + (y % 2 ? 1 : -1), y);
   }
   const Eigen::Vector3d l2 = FitLineTotalLeastSquares(two, &rms);
-  EXPECT_NEAR(-l2(2) / l2(0), 10.0, 0.06);
+  // At the centre row (the alternation tilts the line slightly).
+  EXPECT_NEAR(-(l2(1) * 9.5 + l2(2)) / l2(0), 10.0, 0.06);
   EXPECT_NEAR(rms, 1.0, 0.05);
   EXPECT_THROW(FitLineTotalLeastSquares({Eigen::Vector2d(1, 1)}),
                std::invalid_argument);
@@ -44,8 +46,8 @@ TEST(TrunkEdgesTest, DetectsBoundaryLinesOnSyntheticImage) {
   // Background texture: random dark blobs (leaves).
   std::uniform_int_distribution<int> ux(0, w - 1), uy(0, h - 1), ur(2, 8);
   for (int i = 0; i < 300; ++i) {
-    cv::circle(img, cv::Point(ux(rng), uy(rng)), ur(rng), cv::Scalar(40, 110, 60),
-               cv::FILLED);
+    cv::circle(img, cv::Point(ux(rng), uy(rng)), ur(rng),
+               cv::Scalar(40, 110, 60), cv::FILLED);
   }
   // True edges: x = x0 + slope * y. Drawn with cv::fillPoly at 8x the
   // resolution and averaged down (INTER_AREA), which anti-aliases the edges
@@ -61,7 +63,8 @@ TEST(TrunkEdgesTest, DetectsBoundaryLinesOnSyntheticImage) {
   cv::resize(img, big, cv::Size(w * kScale, h * kScale), 0, 0,
              cv::INTER_NEAREST);
   std::vector<cv::Point> trunk = {fp(l0 - 20 * ls, -20), fp(r0 - 20 * rs, -20),
-                                  fp(r0 + 500 * rs, 500), fp(l0 + 500 * ls, 500)};
+                                  fp(r0 + 500 * rs, 500),
+                                  fp(l0 + 500 * ls, 500)};
   cv::fillPoly(big, std::vector<std::vector<cv::Point>>{trunk},
                cv::Scalar(70, 80, 110), cv::LINE_8, kShift);
   cv::resize(big, img, cv::Size(w, h), 0, 0, cv::INTER_AREA);
@@ -72,9 +75,10 @@ TEST(TrunkEdgesTest, DetectsBoundaryLinesOnSyntheticImage) {
   img16 += noise;
   img16.convertTo(img, CV_8UC3);
 
-  std::vector<Eigen::Vector2d> polygon = {
-      {l0 + 100 * ls - 3, 100}, {r0 + 100 * rs + 3, 100},
-      {r0 + 380 * rs + 3, 380}, {l0 + 380 * ls - 3, 380}};
+  std::vector<Eigen::Vector2d> polygon = {{l0 + 100 * ls - 3, 100},
+                                          {r0 + 100 * rs + 3, 100},
+                                          {r0 + 380 * rs + 3, 380},
+                                          {l0 + 380 * ls - 3, 380}};
   const TrunkBoundaryLines lines =
       DetectTrunkBoundaryLines(img, polygon, TrunkEdgeOptions());
   ASSERT_TRUE(lines.found());
@@ -102,12 +106,13 @@ TEST(TrunkEdgesTest, UniformImageHasNoEdges) {
 TEST(TrunkEdgesTest, PolygonMaskUsesPixelCentres) {
   // Square with corners at pixel centres 10..19: 10 x 10 pixels (boundary
   // pixels count as inside for fillPoly).
-  const cv::Mat m =
-      TrunkPolygonMask({{10, 10}, {19, 10}, {19, 19}, {10, 19}}, cv::Size(40, 40));
+  const cv::Mat m = TrunkPolygonMask({{10, 10}, {19, 10}, {19, 19}, {10, 19}},
+                                     cv::Size(40, 40));
   EXPECT_EQ(cv::countNonZero(m), 100);
   EXPECT_EQ(m.at<uint8_t>(10, 10), 255);
   EXPECT_EQ(m.at<uint8_t>(9, 10), 0);
-  EXPECT_EQ(cv::countNonZero(TrunkPolygonMask({{1, 1}, {2, 2}}, cv::Size(5, 5))), 0);
+  EXPECT_EQ(
+      cv::countNonZero(TrunkPolygonMask({{1, 1}, {2, 2}}, cv::Size(5, 5))), 0);
 }
 
 TEST(TrunkEdgesTest, RejectsBadInputAndOptions) {

@@ -28,7 +28,8 @@ bool InsidePolygon(const std::vector<Eigen::Vector2d>& poly,
     const Eigen::Vector2d& a = poly[i];
     const Eigen::Vector2d& b = poly[j];
     if ((a.y() > p.y()) != (b.y() > p.y())) {
-      const double x = a.x() + (p.y() - a.y()) * (b.x() - a.x()) / (b.y() - a.y());
+      const double x =
+          a.x() + (p.y() - a.y()) * (b.x() - a.x()) / (b.y() - a.y());
       if (p.x() < x) inside = !inside;
     }
   }
@@ -101,15 +102,13 @@ bool SolveEq4(const Eq4Problem& p, Cylinder* cylinder, double* shift_px,
     const Eigen::Vector3d xs = x + ex * (shift * x.z() / p.fx);
     if (std::abs(cylinder->SignedDistance(xs)) > p.gate_m) continue;
     if (p.estimate_shift) {
-      problem.AddResidualBlock(
-          CylinderShiftedPointDistanceCost::Create(x, p.fx, origin0, e1, e2,
-                                                   p.point_weight),
-          new ceres::HuberLoss(p.huber_m * p.point_weight), axis, offset,
-          &radius, &shift);
+      problem.AddResidualBlock(CylinderShiftedPointDistanceCost::Create(
+                                   x, p.fx, origin0, e1, e2, p.point_weight),
+                               new ceres::HuberLoss(p.huber_m * p.point_weight),
+                               axis, offset, &radius, &shift);
     } else {
       problem.AddResidualBlock(
-          CylinderPointDistanceCost::Create(x, origin0, e1, e2,
-                                            p.point_weight),
+          CylinderPointDistanceCost::Create(x, origin0, e1, e2, p.point_weight),
           new ceres::HuberLoss(p.huber_m * p.point_weight), axis, offset,
           &radius);
     }
@@ -118,12 +117,12 @@ bool SolveEq4(const Eq4Problem& p, Cylinder* cylinder, double* shift_px,
   *num_used = used;
   if (used < 5) return false;
   if (p.use_lines) {
-    problem.AddResidualBlock(CylinderBoundaryLineCost::Create(
-                                 p.n_a, origin0, e1, e2, p.sqrt_lambda),
-                             nullptr, axis, offset, &radius);
-    problem.AddResidualBlock(CylinderBoundaryLineCost::Create(
-                                 p.n_b, origin0, e1, e2, p.sqrt_lambda),
-                             nullptr, axis, offset, &radius);
+    problem.AddResidualBlock(
+        CylinderBoundaryLineCost::Create(p.n_a, origin0, e1, e2, p.sqrt_lambda),
+        nullptr, axis, offset, &radius);
+    problem.AddResidualBlock(
+        CylinderBoundaryLineCost::Create(p.n_b, origin0, e1, e2, p.sqrt_lambda),
+        nullptr, axis, offset, &radius);
   }
   problem.SetManifold(axis, new ceres::SphereManifold<3>());
   problem.SetParameterLowerBound(&radius, 0, p.min_radius);
@@ -245,8 +244,8 @@ std::vector<Eigen::Vector3d> EstimateDepthNormals(
     int count = 0;
     for (int v = std::max(0, v0 - h); v <= std::min(depth_m.rows - 1, v0 + h);
          ++v) {
-      for (int u = std::max(0, u0 - h);
-           u <= std::min(depth_m.cols - 1, u0 + h); ++u) {
+      for (int u = std::max(0, u0 - h); u <= std::min(depth_m.cols - 1, u0 + h);
+           ++u) {
         const double z = depth_m.at<float>(v, u);
         if (!(z > 0.0) || std::abs(z - z0) > max_jump_m) continue;
         const Eigen::Vector3d x =
@@ -290,8 +289,8 @@ Eigen::Vector3d InterpretationPlaneNormal(const CameraIntrinsics& camera,
   const Eigen::Vector2d x1 = camera.CameraFromImage(p1);
   const Eigen::Vector2d x2 = camera.CameraFromImage(p2);
   const Eigen::Vector2d xi = camera.CameraFromImage(inside);
-  Eigen::Vector3d n =
-      Eigen::Vector3d(x1.x(), x1.y(), 1.0).cross(Eigen::Vector3d(x2.x(), x2.y(), 1.0));
+  Eigen::Vector3d n = Eigen::Vector3d(x1.x(), x1.y(), 1.0)
+                          .cross(Eigen::Vector3d(x2.x(), x2.y(), 1.0));
   n.normalize();
   if (n.dot(Eigen::Vector3d(xi.x(), xi.y(), 1.0)) < 0.0) n = -n;
   return n;
@@ -326,10 +325,9 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
                                   options.depth_sigma_at_1m_m * z_med * z_med);
   result.depth_sigma_m = sigma_d;
   const double threshold = options.inlier_sigmas * sigma_d;
-  const std::vector<Eigen::Vector3d> normals =
-      EstimateDepthNormals(input.depth_m, input.camera, pixels,
-                           options.normal_half_window_px,
-                           options.normal_max_jump_sigmas * sigma_d);
+  const std::vector<Eigen::Vector3d> normals = EstimateDepthNormals(
+      input.depth_m, input.camera, pixels, options.normal_half_window_px,
+      options.normal_max_jump_sigmas * sigma_d);
 
   const double focal = input.camera.FocalX();
   Eigen::Vector3d n_a = Eigen::Vector3d::Zero(), n_b = Eigen::Vector3d::Zero();
@@ -350,7 +348,8 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
         vmax = std::max(vmax, px.y());
       }
       const int vm = (vmin + vmax) / 2;
-      const cv::Mat mask = TrunkPolygonMask(input.polygon, input.depth_m.size());
+      const cv::Mat mask =
+          TrunkPolygonMask(input.polygon, input.depth_m.size());
       int xs = -1, xe = -1;
       for (int u = 0; u < mask.cols; ++u) {
         if (mask.at<uint8_t>(vm, u)) {

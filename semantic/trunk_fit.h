@@ -38,11 +38,11 @@ namespace treemorph {
 
 enum class TrunkFitStatus {
   kOk,
-  kTooFewPoints,     // too few valid depth pixels in the polygon
-  kNoEdges,          // 2D constraints asked for, boundary lines not found
-  kRansacFailed,     // no admissible cylinder / too few inliers
-  kRadiusOutOfRange, // the refined radius ended at a limit
-  kRefineFailed,     // Ceres returned no usable solution
+  kTooFewPoints,      // too few valid depth pixels in the polygon
+  kNoEdges,           // 2D constraints asked for, boundary lines not found
+  kRansacFailed,      // no admissible cylinder / too few inliers
+  kRadiusOutOfRange,  // the refined radius ended at a limit
+  kRefineFailed,      // Ceres returned no usable solution
 };
 const char* TrunkFitStatusName(TrunkFitStatus status);  // "ok", "no_edges"...
 
@@ -54,10 +54,10 @@ struct TrunkNeighborMask {
 };
 
 struct TrunkFrameInput {
-  CameraIntrinsics camera;   // colour camera (OpenCV convention)
-  cv::Mat depth_m;           // CV_32F metres, registered to colour, 0 = none
-  cv::Mat color;             // CV_8UC3 BGR; only needed for 2D constraints
-  std::vector<Eigen::Vector2d> polygon;  // trunk polygon, pixels
+  CameraIntrinsics camera;  // colour camera (OpenCV convention)
+  cv::Mat depth_m;          // CV_32F metres, registered to colour, 0 = none
+  cv::Mat color;            // CV_8UC3 BGR; only needed for 2D constraints
+  std::vector<Eigen::Vector2d> polygon;      // trunk polygon, pixels
   std::vector<TrunkNeighborMask> neighbors;  // c-1, c+1 (optional)
 };
 
@@ -115,15 +115,15 @@ struct TrunkFitOptions {
 
 struct TrunkFitResult {
   TrunkFitStatus status = TrunkFitStatus::kTooFewPoints;
-  std::string message;     // detail for the status
+  std::string message;  // detail for the status
   bool used_2d_constraints = false;
-  Cylinder cylinder;       // camera frame c; point = inlier centroid's foot
+  Cylinder cylinder;  // camera frame c; point = inlier centroid's foot
   double diameter_m() const { return 2.0 * cylinder.radius; }
   // Height extent: inlier bounding box along the axis, relative to point.
   double axial_min_m = 0.0, axial_max_m = 0.0;
   double height_m() const { return axial_max_m - axial_min_m; }
-  int num_points = 0;      // trunk points after masking
-  int num_inliers = 0;     // within the inlier threshold after refinement
+  int num_points = 0;   // trunk points after masking
+  int num_inliers = 0;  // within the inlier threshold after refinement
   int ransac_iterations = 0;
   double rms_distance_m = 0.0;  // over the inliers
   double depth_sigma_m = 0.0;   // sigma_d used
@@ -133,12 +133,12 @@ struct TrunkFitResult {
   double left_line_residual_px = -1.0;
   double right_line_residual_px = -1.0;
   double final_cost = 0.0;
-  int num_refined_points = 0;         // depth points in the refinement
+  int num_refined_points = 0;  // depth points in the refinement
   // Diagnostics at the polygon's middle row: x of the polygon's left and
   // right silhouette and of the two boundary lines (pixels).
   double polygon_left_px = 0.0, polygon_right_px = 0.0;
   double line_left_px = 0.0, line_right_px = 0.0;
-  double registration_shift_px = 0.0; // estimated depth-colour offset
+  double registration_shift_px = 0.0;  // estimated depth-colour offset
 };
 
 // Trunk points of a frame (step 1): camera-frame points and their pixels.

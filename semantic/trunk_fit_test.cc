@@ -97,8 +97,8 @@ SyntheticFrame RenderTrunk(const Cylinder& truth, double fattening_px,
   }
   // Fattening and flying pixels from the distance to the trunk.
   cv::Mat not_trunk = 255 - trunk_mask, dist, labels;
-  cv::distanceTransformWithLabels(not_trunk, dist, labels, cv::DIST_L2, 5,
-                                  cv::DIST_LABEL_PIXEL);
+  cv::distanceTransform(not_trunk, dist, labels, cv::DIST_L2, 5,
+                        cv::DIST_LABEL_PIXEL);
   std::vector<cv::Point> label_pixel(cam.width * cam.height + 1);
   for (int v = 0; v < cam.height; ++v) {
     for (int u = 0; u < cam.width; ++u) {
@@ -126,7 +126,8 @@ SyntheticFrame RenderTrunk(const Cylinder& truth, double fattening_px,
     for (int u = 0; u < cam.width; ++u) {
       float& z = out.at<float>(v, u);
       const double sigma = 0.001 * std::pow(z / 0.75, 2.0);
-      z = static_cast<float>(std::round((z + sigma * g(rng)) * 1000.0) / 1000.0);
+      z = static_cast<float>(std::round((z + sigma * g(rng)) * 1000.0) /
+                             1000.0);
     }
   }
   SyntheticFrame f;
@@ -158,7 +159,8 @@ Cylinder TruthCylinder() {
 }
 
 double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::acos(std::min(1.0, std::abs(a.normalized().dot(b.normalized())))) *
+  return std::acos(
+             std::min(1.0, std::abs(a.normalized().dot(b.normalized())))) *
          180.0 / M_PI;
 }
 
@@ -178,10 +180,10 @@ TEST(TrunkFitTest, SyntheticFrameWithAndWithout2dConstraints) {
   ASSERT_EQ(depth_only.status, TrunkFitStatus::kOk) << depth_only.message;
   const double e_full = 1000 * (full.diameter_m() - 2 * truth.radius);
   const double e_depth = 1000 * (depth_only.diameter_m() - 2 * truth.radius);
-  std::printf("[ synthetic ] diameter error: with 2D constraints %+.2f mm, "
-              "depth only %+.2f mm (truth 60 mm; lines %.2f / %.2f px)\n",
-              e_full, e_depth, full.left_line_residual_px,
-              full.right_line_residual_px);
+  std::printf(
+      "[ synthetic ] diameter error: with 2D constraints %+.2f mm, "
+      "depth only %+.2f mm (truth 60 mm; lines %.2f / %.2f px)\n",
+      e_full, e_depth, full.left_line_residual_px, full.right_line_residual_px);
   EXPECT_LT(std::abs(e_full), 1.0);
   EXPECT_GT(e_depth, 0.0);
   EXPECT_GT(std::abs(e_depth), std::abs(e_full));
@@ -236,7 +238,7 @@ TEST(TrunkFitTest, FailuresReturnStatus) {
   TrunkFitOptions opt;
   // No depth in the polygon.
   SyntheticFrame empty = f;
-  empty.input.depth_m = cv::Mat::zeros(480, 640, CV_32F);
+  empty.input.depth_m = cv::Mat(480, 640, CV_32F, cv::Scalar(0));
   TrunkFitResult r = FitTrunkFrame(empty.input, opt);
   EXPECT_EQ(r.status, TrunkFitStatus::kTooFewPoints);
   EXPECT_STREQ(TrunkFitStatusName(r.status), "too_few_points");
@@ -276,10 +278,10 @@ TEST(TrunkFitTest, RejectsInvalidInput) {
   in.depth_m = cv::Mat();
   expect_message(in, "empty depth");
   in = f.input;
-  in.depth_m = cv::Mat::zeros(480, 640, CV_16U);
+  in.depth_m = cv::Mat(480, 640, CV_16U, cv::Scalar(0));
   expect_message(in, "CV_32F");
   in = f.input;
-  in.depth_m = cv::Mat::zeros(240, 320, CV_32F);
+  in.depth_m = cv::Mat(240, 320, CV_32F, cv::Scalar(0));
   expect_message(in, "size");
   in = f.input;
   in.color = cv::Mat();
@@ -352,7 +354,8 @@ TEST(TrunkFrameMeasureTest, BandRowsAndPlainEstimate) {
 TEST(TrunkFitTest, RealOrchardFramesAgainstCaliper) {
   const auto real = test::RealDataDir();
   if (!real) GTEST_SKIP() << "no ../shared/data/real (real data not present)";
-  const TrunkFrameSet set = TrunkFrameSet::Load(*real + "/orchard-trunks-row96");
+  const TrunkFrameSet set =
+      TrunkFrameSet::Load(*real + "/orchard-trunks-row96");
   const TrunkFitOptions opt;
   double sum = 0;
   int n = 0;

@@ -137,8 +137,8 @@ DiameterErrorStats ComputeDiameterErrors(
   s.mean_signed_mm = signed_sum / abs_err.size();
   std::sort(abs_err.begin(), abs_err.end());
   const size_t n = abs_err.size();
-  s.median_abs_mm = n % 2 ? abs_err[n / 2]
-                          : 0.5 * (abs_err[n / 2 - 1] + abs_err[n / 2]);
+  s.median_abs_mm =
+      n % 2 ? abs_err[n / 2] : 0.5 * (abs_err[n / 2 - 1] + abs_err[n / 2]);
   s.max_abs_mm = abs_err.back();
   return s;
 }

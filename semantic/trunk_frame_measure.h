@@ -30,8 +30,8 @@ std::optional<double> PlainTrunkDiameter(
     std::optional<std::pair<int, int>> band_rows);
 
 struct TrunkFrameMeasurement {
-  std::string frame;    // stem
-  std::string tree_id;  // from the trunk polygon
+  std::string frame;          // stem
+  std::string tree_id;        // from the trunk polygon
   TrunkFitResult full;        // with 2D constraints
   TrunkFitResult depth_only;  // without
   std::optional<double> plain_m;

@@ -8,7 +8,8 @@ namespace treemorph {
 void TrunkSliceOptions::Check() const {
   ransac.Check();
   if (!(normal_radius_m > 0.0)) {
-    throw std::invalid_argument("TrunkSliceOptions.normal_radius_m must be > 0");
+    throw std::invalid_argument(
+        "TrunkSliceOptions.normal_radius_m must be > 0");
   }
   if (min_points < 9) {
     throw std::invalid_argument("TrunkSliceOptions.min_points must be >= 9");
@@ -37,8 +38,8 @@ TrunkSliceResult FitTrunkSlice(const std::vector<Eigen::Vector3d>& points,
   refine.min_radius_m = options.ransac.min_radius_m;
   refine.max_radius_m = options.ransac.max_radius_m;
   if (refine.max_distance_m > 0.0) {
-    refine.max_distance_m =
-        std::max(refine.max_distance_m, 2.0 * options.ransac.inlier_threshold_m);
+    refine.max_distance_m = std::max(refine.max_distance_m,
+                                     2.0 * options.ransac.inlier_threshold_m);
   }
   CylinderRefineReport report;
   Cylinder cyl = RefineCylinder(points, rr.cylinder, refine, &report);

@@ -60,7 +60,8 @@ ConvexHull ComputeConvexHull(const std::vector<Eigen::Vector3d>& points) {
             });
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   for (const Eigen::Vector3d& v : hull.vertices) centroid += v;
-  if (!hull.vertices.empty()) centroid /= static_cast<double>(hull.vertices.size());
+  if (!hull.vertices.empty())
+    centroid /= static_cast<double>(hull.vertices.size());
   double volume = 0;
   for (const Eigen::Vector3i& t : hull.facets) {
     const Eigen::Vector3d a = hull.vertices[t[0]] - centroid;

@@ -37,10 +37,14 @@ Json Vec(const Vec3& v) { return Json::array({v.x(), v.y(), v.z()}); }
 
 const char* PassName(PassKind k) {
   switch (k) {
-    case PassKind::kLow: return "low";
-    case PassKind::kTransition: return "transition";
-    case PassKind::kHigh: return "high";
-    case PassKind::kTurn: return "turn";
+    case PassKind::kLow:
+      return "low";
+    case PassKind::kTransition:
+      return "transition";
+    case PassKind::kHigh:
+      return "high";
+    case PassKind::kTurn:
+      return "turn";
   }
   return "low";
 }
@@ -56,11 +60,13 @@ struct TrunkView {
 bool Project(const PinholeView& v, const Vec3& x, Eigen::Vector2d* uv) {
   const Vec3 c = v.world_from_camera.Inverse() * x;
   if (c.z() <= 0.05) return false;
-  *uv = Eigen::Vector2d(v.fx * c.x() / c.z() + v.cx, v.fy * c.y() / c.z() + v.cy);
+  *uv =
+      Eigen::Vector2d(v.fx * c.x() / c.z() + v.cx, v.fy * c.y() / c.z() + v.cy);
   return true;
 }
 
-bool InsideConvex(const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& p) {
+bool InsideConvex(const std::vector<Eigen::Vector2d>& poly,
+                  const Eigen::Vector2d& p) {
   int sign = 0;
   for (size_t i = 0; i < poly.size(); ++i) {
     const Eigen::Vector2d a = poly[i], b = poly[(i + 1) % poly.size()];
@@ -83,18 +89,19 @@ bool BandQuad(const PinholeView& v, const Tree& t, double s0, double s1,
     return false;
   }
   Eigen::Vector2d p[4];
-  if (!Project(v, l0, &p[0]) || !Project(v, r0, &p[1]) || !Project(v, r1, &p[2]) ||
-      !Project(v, l1, &p[3])) {
+  if (!Project(v, l0, &p[0]) || !Project(v, r0, &p[1]) ||
+      !Project(v, r1, &p[2]) || !Project(v, l1, &p[3])) {
     return false;
   }
   *quad = {p[0], p[1], p[2], p[3]};
   return true;
 }
 
-double BandVisibility(const PinholeView& v, const RenderResult& r, const Tree& t) {
+double BandVisibility(const PinholeView& v, const RenderResult& r,
+                      const Tree& t) {
   std::vector<Eigen::Vector2d> quad;
-  if (!BandQuad(v, t, t.measurement_height_m - 0.04, t.measurement_height_m + 0.04,
-                &quad)) {
+  if (!BandQuad(v, t, t.measurement_height_m - 0.04,
+                t.measurement_height_m + 0.04, &quad)) {
     return 0;
   }
   const int S = r.supersample;
@@ -122,7 +129,8 @@ double BandVisibility(const PinholeView& v, const RenderResult& r, const Tree& t
   return inside >= 8 ? static_cast<double>(hit) / inside : 0;
 }
 
-LabelMeShape TrunkPolygon(const PinholeView& v, const Tree& t, std::mt19937_64* rng) {
+LabelMeShape TrunkPolygon(const PinholeView& v, const Tree& t,
+                          std::mt19937_64* rng) {
   std::uniform_real_distribution<double> u(0, 1);
   std::normal_distribution<double> n(0, 1);
   const double s0 = t.measurement_height_m - (0.03 + 0.02 * u(*rng));
@@ -159,7 +167,8 @@ LabelMeShape TrunkPolygon(const PinholeView& v, const Tree& t, std::mt19937_64* 
     p.x() = std::clamp(p.x(), 0.0, v.width - 1.0);
     p.y() = std::clamp(p.y(), 0.0, v.height - 1.0);
     // LabelMe stores what the tool clicked: round to 0.1 px like a zoomed view.
-    s.points.emplace_back(std::round(p.x() * 10) / 10, std::round(p.y() * 10) / 10);
+    s.points.emplace_back(std::round(p.x() * 10) / 10,
+                          std::round(p.y() * 10) / 10);
   }
   return s;
 }
@@ -179,14 +188,16 @@ bool GroundRectangle(const PinholeView& v, const Tree& t, int side_sign,
                b1 = 0.25 + 0.2 * u(*rng);
   for (int i = 0; i <= 4; ++i) {
     for (int j = 0; j <= 4; ++j) {
-      const Vec3 p = t.base + (-a + 2 * a * i / 4) * ex + (b0 + (b1 - b0) * j / 4) * ey;
+      const Vec3 p =
+          t.base + (-a + 2 * a * i / 4) * ex + (b0 + (b1 - b0) * j / 4) * ey;
       Eigen::Vector2d uv;
       if (!Project(v, p, &uv)) return false;
       box.extend(uv);
     }
   }
   const Eigen::Vector2d lo = box.min().cwiseMax(Eigen::Vector2d(0, 0));
-  const Eigen::Vector2d hi = box.max().cwiseMin(Eigen::Vector2d(v.width - 1, v.height - 1));
+  const Eigen::Vector2d hi =
+      box.max().cwiseMin(Eigen::Vector2d(v.width - 1, v.height - 1));
   if ((hi - lo).minCoeff() < 20) return false;
   s->label = "ground:" + t.id;
   s->kind = AnnotationKind::kGround;
@@ -239,7 +250,8 @@ Rig MakeRig(const SynthConfig& config) {
   const CaptureConfig& c = config.capture;
   const SensorConfig& s = config.sensor;
   Rig rig;
-  const double f = 0.5 * c.height / std::tan(0.5 * c.vertical_fov_deg * kPi / 180);
+  const double f =
+      0.5 * c.height / std::tan(0.5 * c.vertical_fov_deg * kPi / 180);
   const double k = c.width / 640.0;
   rig.color.model = CameraModelId::kPinhole;
   rig.color.width = c.width;
@@ -250,19 +262,20 @@ Rig MakeRig(const SynthConfig& config) {
   rig.ir.width = c.width;
   rig.ir.height = c.height;
   const double fi = f * s.ir_focal_ratio;
-  rig.ir.params = {fi, fi, 0.5 * (c.width - 1) - 0.8 * k, 0.5 * (c.height - 1) + 0.6 * k};
+  rig.ir.params = {fi, fi, 0.5 * (c.width - 1) - 0.8 * k,
+                   0.5 * (c.height - 1) + 0.6 * k};
   rig.has_ir = true;
-  rig.ir_from_color = Rigid3d(Eigen::Quaterniond::Identity(),
-                              Vec3(s.ir_offset_x_m, 0, 0));
+  rig.ir_from_color =
+      Rigid3d(Eigen::Quaterniond::Identity(), Vec3(s.ir_offset_x_m, 0, 0));
   rig.depth_scale = s.depth_scale;
   rig.stereo_baseline_m = s.stereo_baseline_m;
   rig.fps = c.fps;
   return rig;
 }
 
-GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_dir,
-                           bool overwrite,
-                           const std::function<void(const std::string&)>& progress) {
+GenerateReport GenerateRow(
+    const SynthConfig& config, const std::string& output_dir, bool overwrite,
+    const std::function<void(const std::string&)>& progress) {
   const auto start = std::chrono::steady_clock::now();
   config.Check();
   auto say = [&](const std::string& m) {
@@ -274,8 +287,9 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
     if (fs::exists(output_dir, ec)) {
       RequireInput(fs::is_directory(output_dir, ec), output_dir,
                    "exists and is not a folder");
-      RequireInput(overwrite || fs::is_empty(output_dir, ec), output_dir,
-                   "exists and is not empty (pass --overwrite 1 to replace it)");
+      RequireInput(
+          overwrite || fs::is_empty(output_dir, ec), output_dir,
+          "exists and is not empty (pass --overwrite 1 to replace it)");
     }
   }
   const Scene scene = BuildScene(config);
@@ -336,23 +350,26 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
         const std::string stem = Stem(index);
         const PinholeView view = ViewFor(rig, cs.world_from_camera);
         const double t = cs.time_s + job.time_offset;
-        const RenderResult render = RenderFrame(scene, view, t, lighting,
-                                                config.sensor.supersample,
-                                                config.threads);
+        const RenderResult render =
+            RenderFrame(scene, view, t, lighting, config.sensor.supersample,
+                        config.threads);
         const double exposure =
-            1.25 * (1 + cap.exposure_variation *
-                            (0.7 * std::sin(0.37 * t + 1.3) + 0.3 * std::sin(1.9 * t)));
-        const uint64_t frame_seed = Hash(side_seed, static_cast<uint64_t>(index));
-        cv::Mat color = ColorFromRender(render, exposure,
-                                        config.sensor.color_noise_sigma,
-                                        Hash(frame_seed, 1));
+            1.25 *
+            (1 + cap.exposure_variation * (0.7 * std::sin(0.37 * t + 1.3) +
+                                           0.3 * std::sin(1.9 * t)));
+        const uint64_t frame_seed =
+            Hash(side_seed, static_cast<uint64_t>(index));
+        cv::Mat color =
+            ColorFromRender(render, exposure, config.sensor.color_noise_sigma,
+                            Hash(frame_seed, 1));
         cv::Mat depth = DepthFromRender(render, config.sensor, ir_focal,
                                         Hash(frame_seed, 2));
         if (cs.pass == PassKind::kLow || cs.pass == PassKind::kTurn) {
           for (size_t ti = 0; ti < scene.trees.size(); ++ti) {
             const Tree& tree = scene.trees[ti];
             Eigen::Vector2d uv;
-            if (!Project(view, tree.AxisPoint(tree.measurement_height_m), &uv)) continue;
+            if (!Project(view, tree.AxisPoint(tree.measurement_height_m), &uv))
+              continue;
             if (uv.x() < 0.12 * view.width || uv.x() > 0.88 * view.width ||
                 uv.y() < 0.08 * view.height || uv.y() > 0.95 * view.height) {
               continue;
@@ -365,13 +382,13 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
           }
         }
         if (pending.valid()) pending.get();
-        pending = std::async(std::launch::async,
-                             [side_dir, stem, color = std::move(color),
-                              depth = std::move(depth), &config]() {
-                               WriteColorImage(side_dir + "/color/" + stem + ".png", color);
-                               WriteDepthPng(side_dir + "/depth/" + stem + ".png", depth,
-                                             config.sensor.depth_scale);
-                             });
+        pending = std::async(
+            std::launch::async, [side_dir, stem, color = std::move(color),
+                                 depth = std::move(depth), &config]() {
+              WriteColorImage(side_dir + "/color/" + stem + ".png", color);
+              WriteDepthPng(side_dir + "/depth/" + stem + ".png", depth,
+                            config.sensor.depth_scale);
+            });
         GroundTruthCamera cam;
         cam.frame = stem;
         cam.world_from_camera = cs.world_from_camera;
@@ -402,16 +419,19 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
         for (const TrunkView& tv : trunk_views[ti]) {
           if (tv.visible_fraction >= 0.97) cand.push_back(tv);
         }
-        std::sort(cand.begin(), cand.end(), [&](const TrunkView& a, const TrunkView& b) {
-          const double da = std::abs(a.u_center - 0.5 * rig.color.width);
-          const double db = std::abs(b.u_center - 0.5 * rig.color.width);
-          return da != db ? da < db : a.frame < b.frame;
-        });
+        std::sort(
+            cand.begin(), cand.end(),
+            [&](const TrunkView& a, const TrunkView& b) {
+              const double da = std::abs(a.u_center - 0.5 * rig.color.width);
+              const double db = std::abs(b.u_center - 0.5 * rig.color.width);
+              return da != db ? da < db : a.frame < b.frame;
+            });
         const int want = u(rng) < 0.5 ? 3 : 4;
         std::vector<int> chosen;
         for (const TrunkView& tv : cand) {
           bool far_enough = true;
-          for (int c : chosen) far_enough = far_enough && std::abs(c - tv.frame) >= 2;
+          for (int c : chosen)
+            far_enough = far_enough && std::abs(c - tv.frame) >= 2;
           if (!far_enough) continue;
           chosen.push_back(tv.frame);
           if (static_cast<int>(chosen.size()) == want) break;
@@ -424,25 +444,28 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
                                     " frames with the trunk band unoccluded");
         }
         for (int f : chosen) {
-          const PinholeView view = ViewFor(rig, job.samples[f].world_from_camera);
+          const PinholeView view =
+              ViewFor(rig, job.samples[f].world_from_camera);
           files[f].shapes.push_back(TrunkPolygon(view, tree, &rng));
           ++report.trunk_annotations;
         }
         // Ground: 1-2 frames with the tree near the image centre.
         if (!captured) continue;
         std::vector<TrunkView> gc = trunk_views[ti];
-        std::sort(gc.begin(), gc.end(), [&](const TrunkView& a, const TrunkView& b) {
-          const double da = std::abs(a.u_center - 0.5 * rig.color.width);
-          const double db = std::abs(b.u_center - 0.5 * rig.color.width);
-          return da != db ? da < db : a.frame < b.frame;
-        });
+        std::sort(
+            gc.begin(), gc.end(), [&](const TrunkView& a, const TrunkView& b) {
+              const double da = std::abs(a.u_center - 0.5 * rig.color.width);
+              const double db = std::abs(b.u_center - 0.5 * rig.color.width);
+              return da != db ? da < db : a.frame < b.frame;
+            });
         const int want_ground = u(rng) < 0.5 ? 1 : 2;
         int got = 0;
         int last = -100;
         for (const TrunkView& tv : gc) {
           if (got == want_ground) break;
           if (std::abs(tv.frame - last) < 3) continue;
-          const PinholeView view = ViewFor(rig, job.samples[tv.frame].world_from_camera);
+          const PinholeView view =
+              ViewFor(rig, job.samples[tv.frame].world_from_camera);
           LabelMeShape s;
           if (!GroundRectangle(view, tree, job.side_sign, &rng, &s)) continue;
           files[tv.frame].shapes.push_back(s);
@@ -480,7 +503,8 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
       for (const Ellipsoid& e : t.blobs) {
         Json r = Json::array();
         for (int i = 0; i < 3; ++i) {
-          r.push_back(Json::array({e.rotation(i, 0), e.rotation(i, 1), e.rotation(i, 2)}));
+          r.push_back(Json::array(
+              {e.rotation(i, 0), e.rotation(i, 1), e.rotation(i, 2)}));
         }
         blobs.push_back({{"center", Vec(e.center)},
                          {"semi_axes", Vec(e.semi_axes)},
@@ -492,7 +516,8 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
       Json extra = {
           {"synth",
            {{"captured", x >= x0 - 0.3 && x <= x1 + 0.3},
-            {"trunk_radius_at_measurement_m", t.RadiusAt(t.measurement_height_m)},
+            {"trunk_radius_at_measurement_m",
+             t.RadiusAt(t.measurement_height_m)},
             {"trunk_taper_per_m", t.taper_per_m},
             {"graft_union_height_m", t.graft_s_m},
             {"graft_union_diameter_m", 2 * t.RadiusAt(t.graft_s_m)},
@@ -509,8 +534,10 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
     }
     Json poles = Json::array();
     for (const Pole& p : scene.poles) {
-      poles.push_back({{"bottom", Vec(p.bottom)}, {"axis", Vec(p.axis)},
-                       {"diameter_m", 2 * p.radius}, {"length_m", p.length}});
+      poles.push_back({{"bottom", Vec(p.bottom)},
+                       {"axis", Vec(p.axis)},
+                       {"diameter_m", 2 * p.radius},
+                       {"length_m", p.length}});
     }
     // The thread count does not change a byte of the output: leave it out.
     Json config_json = Json::parse(ConfigToJson(config));
@@ -519,12 +546,16 @@ GenerateReport GenerateRow(const SynthConfig& config, const std::string& output_
                  {{"generator", "treemorph synth"},
                   {"config", config_json},
                   {"passes", frames_info},
-                  {"depth_noise", "sigma_z = z^2 * sensor.disparity_sigma_px / (ir.fx * stereo_baseline_m)"},
+                  {"depth_noise",
+                   "sigma_z = z^2 * sensor.disparity_sigma_px / (ir.fx * "
+                   "stereo_baseline_m)"},
                   {"poles", poles}}}};
     gt.extra_json = top.dump();
     WriteGroundTruth(root + "/ground_truth.json", gt);
   });
-  report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  report.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count();
   return report;
 }
 

@@ -19,7 +19,7 @@ namespace treemorph::synth {
 struct GenerateReport {
   int frames_front = 0, frames_back = 0;
   int trunk_annotations = 0, ground_annotations = 0;  // shapes written
-  double seconds = 0;                                  // wall time
+  double seconds = 0;                                 // wall time
   std::vector<std::string> warnings;  // e.g. a trunk never fully visible
 };
 
@@ -36,9 +36,8 @@ bool TrunkSilhouette(const Eigen::Vector3d& c, const Eigen::Vector3d& p,
 // Generates the row into `output_dir` (written as a whole: a half-written
 // row never replaces a good one). An existing non-empty folder is an
 // InputError unless `overwrite`. `progress` receives one-line messages.
-GenerateReport GenerateRow(const SynthConfig& config,
-                           const std::string& output_dir, bool overwrite,
-                           const std::function<void(const std::string&)>&
-                               progress = nullptr);
+GenerateReport GenerateRow(
+    const SynthConfig& config, const std::string& output_dir, bool overwrite,
+    const std::function<void(const std::string&)>& progress = nullptr);
 
 }  // namespace treemorph::synth

@@ -86,15 +86,16 @@ TEST(SynthGenerator, BadConfigRejected) {
 }
 
 // Distance along the ray c + t d (|d| = 1) to the tapered trunk surface.
-bool RayTrunk(const Tree& tree, const Eigen::Vector3d& c, const Eigen::Vector3d& d,
-              double* t_hit) {
+bool RayTrunk(const Tree& tree, const Eigen::Vector3d& c,
+              const Eigen::Vector3d& d, double* t_hit) {
   double r = tree.RadiusAt(tree.measurement_height_m);
   double t = 0;
   for (int it = 0; it < 6; ++it) {
     const Eigen::Vector3d w = c - tree.base;
     const Eigen::Vector3d dp = d - d.dot(tree.axis) * tree.axis;
     const Eigen::Vector3d wp = w - w.dot(tree.axis) * tree.axis;
-    const double a = dp.squaredNorm(), b = 2 * dp.dot(wp), cc = wp.squaredNorm() - r * r;
+    const double a = dp.squaredNorm(), b = 2 * dp.dot(wp),
+                 cc = wp.squaredNorm() - r * r;
     const double disc = b * b - 4 * a * cc;
     if (disc < 0) return false;
     t = (-b - std::sqrt(disc)) / (2 * a);
@@ -105,7 +106,8 @@ bool RayTrunk(const Tree& tree, const Eigen::Vector3d& c, const Eigen::Vector3d&
   return true;
 }
 
-bool InsidePolygon(const std::vector<Eigen::Vector2d>& poly, const Eigen::Vector2d& p) {
+bool InsidePolygon(const std::vector<Eigen::Vector2d>& poly,
+                   const Eigen::Vector2d& p) {
   bool in = false;
   for (size_t i = 0, j = poly.size() - 1; i < poly.size(); j = i++) {
     if ((poly[i].y() > p.y()) != (poly[j].y() > p.y()) &&
@@ -140,8 +142,10 @@ GenerateReport* TinyRow::report_ = nullptr;
 
 TEST_F(TinyRow, LoadsAsARowDatasetWithAnnotationsOnBothSides) {
   const RowDataset row = RowDataset::Load(*dir_ / "row");
-  EXPECT_EQ(static_cast<int>(row.frames(Side::kFront).size()), config_->capture.frames_per_side);
-  EXPECT_EQ(static_cast<int>(row.frames(Side::kBack).size()), config_->capture.frames_per_side);
+  EXPECT_EQ(static_cast<int>(row.frames(Side::kFront).size()),
+            config_->capture.frames_per_side);
+  EXPECT_EQ(static_cast<int>(row.frames(Side::kBack).size()),
+            config_->capture.frames_per_side);
   ASSERT_TRUE(row.ground_truth().has_value());
   const GroundTruth& gt = *row.ground_truth();
   EXPECT_EQ(gt.trees.size(), 4u);
@@ -213,11 +217,13 @@ TEST_F(TinyRow, GroundTruthIsConsistentWithPixels) {
         const Eigen::Vector3d axis_point = g->trunk->base + h * g->trunk->axis;
         Eigen::Vector2d uv;
         ASSERT_TRUE(ProjectWorldPoint(K, pose, axis_point, &uv));
-        EXPECT_TRUE(InsidePolygon(s.points, uv)) << frames[fi].stem << " " << s.tree_id;
+        EXPECT_TRUE(InsidePolygon(s.points, uv))
+            << frames[fi].stem << " " << s.tree_id;
         // Both silhouette lines at the measurement height are inside.
         Eigen::Vector3d l, r;
-        ASSERT_TRUE(TrunkSilhouette(pose.translation, axis_point, g->trunk->axis,
-                                    0.5 * *g->trunk->diameter_m, &l, &r));
+        ASSERT_TRUE(TrunkSilhouette(pose.translation, axis_point,
+                                    g->trunk->axis, 0.5 * *g->trunk->diameter_m,
+                                    &l, &r));
         Eigen::Vector2d ul, ur;
         ASSERT_TRUE(ProjectWorldPoint(K, pose, l, &ul));
         ASSERT_TRUE(ProjectWorldPoint(K, pose, r, &ur));
@@ -232,21 +238,26 @@ TEST_F(TinyRow, GroundTruthIsConsistentWithPixels) {
         EXPECT_LT((maxx - minx) - std::abs(ur.x() - ul.x()), 20);
         // Depth in the inner half of the trunk band.
         if (depth.empty()) depth = row.ReadDepthMetres(frames[fi]);
-        const double u0 = std::min(ul.x(), ur.x()), u1 = std::max(ul.x(), ur.x());
+        const double u0 = std::min(ul.x(), ur.x()),
+                     u1 = std::max(ul.x(), ur.x());
         const double w = u1 - u0;
-        for (int v = static_cast<int>(uv.y()) - 3; v <= static_cast<int>(uv.y()) + 3; ++v) {
+        for (int v = static_cast<int>(uv.y()) - 3;
+             v <= static_cast<int>(uv.y()) + 3; ++v) {
           for (int u = static_cast<int>(std::ceil(u0 + 0.25 * w));
                u <= static_cast<int>(std::floor(u1 - 0.25 * w)); ++u) {
             const float z = depth.at<float>(v, u);
             if (z <= 0) continue;
-            const Eigen::Vector3d ray_c = BackProjectDepthPixel(K, Eigen::Vector2d(u, v), 1.0);
-            const Eigen::Vector3d d = (pose.RotationMatrix() * ray_c).normalized();
+            const Eigen::Vector3d ray_c =
+                BackProjectDepthPixel(K, Eigen::Vector2d(u, v), 1.0);
+            const Eigen::Vector3d d =
+                (pose.RotationMatrix() * ray_c).normalized();
             double t;
             if (!RayTrunk(*tree, pose.translation, d, &t)) continue;
             const double z_true = t / ray_c.norm();
-            const double sigma = std::hypot(
-                StereoDepthSigma(z_true, config_->sensor, row.rig().ir.params[0]),
-                config_->sensor.depth_scale / std::sqrt(12.0));
+            const double sigma =
+                std::hypot(StereoDepthSigma(z_true, config_->sensor,
+                                            row.rig().ir.params[0]),
+                           config_->sensor.depth_scale / std::sqrt(12.0));
             normalised_errors.push_back((z - z_true) / sigma);
           }
         }
@@ -290,15 +301,20 @@ TEST_F(TinyRow, NoiseFreeDepthIsExactUpToQuantisation) {
       const Eigen::Vector3d p = tree.AxisPoint(tree.measurement_height_m);
       Eigen::Vector2d uv;
       if (!ProjectWorldPoint(K, pose, p, &uv)) continue;
-      const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+      const int u = static_cast<int>(std::lround(uv.x())),
+                v = static_cast<int>(std::lround(uv.y()));
       if (u < 1 || v < 1 || u >= K.width - 1 || v >= K.height - 1) continue;
       const float z = depth.at<float>(v, u);
       if (z <= 0) continue;
-      const Eigen::Vector3d ray_c = BackProjectDepthPixel(K, Eigen::Vector2d(u, v), 1.0);
+      const Eigen::Vector3d ray_c =
+          BackProjectDepthPixel(K, Eigen::Vector2d(u, v), 1.0);
       double t;
-      if (!RayTrunk(tree, pose.translation, (pose.RotationMatrix() * ray_c).normalized(), &t)) continue;
+      if (!RayTrunk(tree, pose.translation,
+                    (pose.RotationMatrix() * ray_c).normalized(), &t))
+        continue;
       const double z_true = t / ray_c.norm();
-      if (std::abs(z - z_true) > 0.05) continue;  // occluded by a weed or a leaf
+      if (std::abs(z - z_true) > 0.05)
+        continue;  // occluded by a weed or a leaf
       // Quantisation (0.5 mm) + supersample averaging over a curved surface.
       EXPECT_NEAR(z, z_true, 0.0008) << f.stem << " " << tree.id;
       ++checked;

@@ -35,9 +35,9 @@ void ParallelFor(int n, int threads, const F& body) {
 
 struct ScreenTri {
   double x[3], y[3];
-  float w[3];      // 1/z (perspective) or 1 (orthographic)
-  float z[3];      // orthographic depth
-  float b[3][2];   // barycentrics (b1, b2) of the vertex in the source tri
+  float w[3];     // 1/z (perspective) or 1 (orthographic)
+  float z[3];     // orthographic depth
+  float b[3][2];  // barycentrics (b1, b2) of the vertex in the source tri
   int32_t mesh, tri;
   int x0, x1, y0, y1;  // inclusive sample bounds
 };
@@ -57,7 +57,8 @@ bool SetupBounds(ScreenTri* t, int width, int height) {
   const double maxx = std::max({t->x[0], t->x[1], t->x[2]});
   const double miny = std::min({t->y[0], t->y[1], t->y[2]});
   const double maxy = std::max({t->y[0], t->y[1], t->y[2]});
-  if (maxx < 0 || maxy < 0 || minx > width - 1 || miny > height - 1) return false;
+  if (maxx < 0 || maxy < 0 || minx > width - 1 || miny > height - 1)
+    return false;
   t->x0 = std::max(0, static_cast<int>(std::ceil(minx)));
   t->x1 = std::min(width - 1, static_cast<int>(std::floor(maxx)));
   t->y0 = std::max(0, static_cast<int>(std::ceil(miny)));
@@ -157,7 +158,8 @@ inline Vec3f Mix(const Vec3f& a, const Vec3f& b, float t) {
 
 // 2D Worley: nearest feature distance and cell id.
 inline void Worley2(float x, float y, uint32_t seed, float* f1, uint32_t* id) {
-  const int ix = static_cast<int>(std::floor(x)), iy = static_cast<int>(std::floor(y));
+  const int ix = static_cast<int>(std::floor(x)),
+            iy = static_cast<int>(std::floor(y));
   float best = 1e9f;
   uint32_t bid = 0;
   for (int dy = -1; dy <= 1; ++dy)
@@ -188,11 +190,13 @@ Vec3f GroundAlbedo(const Vec3f& p) {
   // Dry grass and green grass patches; less in the herbicide strip.
   const float strip = Smooth(0.25f, 0.7f, std::abs(y));
   const float grass_n = Fbm3(x * 1.3f, y * 1.3f, 2.0f, 4, 13);
-  const float grass = Clamp01(Smooth(-0.15f, 0.35f, grass_n + 0.45f * strip - 0.2f));
+  const float grass =
+      Clamp01(Smooth(-0.15f, 0.35f, grass_n + 0.45f * strip - 0.2f));
   const float blades = Fbm3(x * 90.0f, y * 90.0f, 3.0f, 3, 14);
   Vec3f green(0.075f, 0.14f, 0.04f);
   const Vec3f dry(0.25f, 0.21f, 0.12f);
-  green = Mix(green, dry, Clamp01(0.5f + Fbm3(x * 0.7f, y * 0.7f, 5.0f, 3, 15)));
+  green =
+      Mix(green, dry, Clamp01(0.5f + Fbm3(x * 0.7f, y * 0.7f, 5.0f, 3, 15)));
   green *= 0.7f + 0.5f * blades + 0.2f * fine;
   Vec3f c = Mix(soil, green, grass);
   // Pebbles.
@@ -214,9 +218,12 @@ Vec3f GroundAlbedo(const Vec3f& p) {
 
 Vec3f BarkAlbedo(const Vec3f& p, uint32_t variant, bool smooth) {
   const float s = static_cast<float>(variant % 1000);
-  const float furrow = Fbm3(p.x() * 70.0f + s, p.y() * 70.0f, p.z() * 7.0f, 4, 21);
-  const float blotch = Fbm3(p.x() * 6.0f, p.y() * 6.0f, p.z() * 4.0f + s, 4, 22);
-  const float fine = Fbm3(p.x() * 200.0f, p.y() * 200.0f, p.z() * 120.0f, 2, 23);
+  const float furrow =
+      Fbm3(p.x() * 70.0f + s, p.y() * 70.0f, p.z() * 7.0f, 4, 21);
+  const float blotch =
+      Fbm3(p.x() * 6.0f, p.y() * 6.0f, p.z() * 4.0f + s, 4, 22);
+  const float fine =
+      Fbm3(p.x() * 200.0f, p.y() * 200.0f, p.z() * 120.0f, 2, 23);
   Vec3f c(0.17f, 0.125f, 0.095f);
   if (smooth) c = Vec3f(0.20f, 0.16f, 0.12f);
   c *= 0.75f + (smooth ? 0.2f : 0.55f) * furrow + 0.15f * fine;
@@ -235,15 +242,15 @@ Vec3f LeafAlbedo(const Vec3f& p, uint32_t variant, uint32_t tri) {
   const float u1 = static_cast<float>(HashToUnit(h));
   const float u2 = static_cast<float>(HashToUnit(SplitMix64(h)));
   Vec3f c(0.055f + 0.04f * u1, 0.15f + 0.08f * u2, 0.03f + 0.025f * u1);
-  if (u1 > 0.93f) c = Vec3f(0.22f, 0.24f, 0.05f);  // yellowing leaf
-  if (u2 > 0.985f) c = Vec3f(0.45f, 0.06f, 0.04f); // an apple-red speck
+  if (u1 > 0.93f) c = Vec3f(0.22f, 0.24f, 0.05f);   // yellowing leaf
+  if (u2 > 0.985f) c = Vec3f(0.45f, 0.06f, 0.04f);  // an apple-red speck
   const float n = Fbm3(p.x() * 160.0f, p.y() * 160.0f, p.z() * 160.0f, 2, 31);
   return c * (0.85f + 0.3f * n);
 }
 
 Vec3f PoleAlbedo(const Vec3f& p, uint32_t variant) {
-  const float grain = Fbm3(p.x() * 60.0f, p.y() * 60.0f, p.z() * 3.0f, 4,
-                           41 + variant % 97);
+  const float grain =
+      Fbm3(p.x() * 60.0f, p.y() * 60.0f, p.z() * 3.0f, 4, 41 + variant % 97);
   const float stain = Fbm3(p.x() * 4.0f, p.y() * 4.0f, p.z() * 2.0f, 3, 42);
   Vec3f c(0.36f, 0.31f, 0.23f);
   c *= 0.75f + 0.35f * grain + 0.2f * stain;
@@ -280,12 +287,14 @@ Vec3f SkyRadiance(const Vec3& dir, const Lighting& l) {
   const float el = static_cast<float>(std::max(-0.2, dir.z()));
   Vec3f c = Mix(l.sky_horizon, l.sky_zenith, Smooth(0.0f, 0.6f, el));
   if (dir.z() > 0.02) {
-    const float u = static_cast<float>(dir.x() / dir.z()), v = static_cast<float>(dir.y() / dir.z());
+    const float u = static_cast<float>(dir.x() / dir.z()),
+                v = static_cast<float>(dir.y() / dir.z());
     const float cl = Fbm3(u * 1.5f, v * 1.5f, 0.3f, 5, l.cloud_seed);
     c = Mix(c, Vec3f(1.0f, 1.0f, 1.0f) * 1.1f, Smooth(0.0f, 0.5f, cl) * 0.8f);
   }
   const float sun = static_cast<float>(std::max(0.0, dir.dot(l.to_sun)));
-  c += l.sun_color * (0.25f * std::pow(sun, 8.0f) + 3.0f * std::pow(sun, 600.0f));
+  c += l.sun_color *
+       (0.25f * std::pow(sun, 8.0f) + 3.0f * std::pow(sun, 600.0f));
   return c * 1.6f;
 }
 
@@ -378,7 +387,8 @@ float ShadowMap::Visibility(const Vec3& x) const {
   if (depth.empty()) return 1.0f;
   const Vec3 l = light_from_world * x;
   const double u = (l.x() - u0) / texel - 0.5, v = (l.y() - v0) / texel - 0.5;
-  const int iu = static_cast<int>(std::lround(u)), iv = static_cast<int>(std::lround(v));
+  const int iu = static_cast<int>(std::lround(u)),
+            iv = static_cast<int>(std::lround(v));
   const float d = static_cast<float>(l.z());
   int lit = 0, total = 0;
   for (int dv = -1; dv <= 1; ++dv) {
@@ -412,8 +422,10 @@ Lighting MakeLighting(const LightConfig& light, uint32_t seed) {
   sky = Mix(sky, Vec3f(0.8f, 0.7f, 0.6f), warm);
   sky = Mix(sky, Vec3f(0.78f, 0.8f, 0.82f), cold);
   l.sky_color = sky * static_cast<float>(light.sky_intensity) * 1.4f;
-  l.sky_zenith = Mix(Vec3f(0.22f, 0.42f, 0.85f), Vec3f(0.6f, 0.62f, 0.66f), cold);
-  l.sky_horizon = Mix(Vec3f(0.72f, 0.8f, 0.9f), Vec3f(0.85f, 0.7f, 0.55f), warm);
+  l.sky_zenith =
+      Mix(Vec3f(0.22f, 0.42f, 0.85f), Vec3f(0.6f, 0.62f, 0.66f), cold);
+  l.sky_horizon =
+      Mix(Vec3f(0.72f, 0.8f, 0.9f), Vec3f(0.85f, 0.7f, 0.55f), warm);
   l.cloud_seed = seed;
   return l;
 }
@@ -432,7 +444,8 @@ ShadowMap RenderShadowMap(const Scene& scene, const Lighting& lighting,
   lb.setEmpty();
   for (int k = 0; k < 8; ++k) {
     lb.extend(sm.light_from_world *
-              scene.shadow_bounds.corner(static_cast<Eigen::AlignedBox3d::CornerType>(k)));
+              scene.shadow_bounds.corner(
+                  static_cast<Eigen::AlignedBox3d::CornerType>(k)));
   }
   sm.u0 = lb.min().x();
   sm.v0 = lb.min().y();
@@ -448,8 +461,8 @@ ShadowMap RenderShadowMap(const Scene& scene, const Lighting& lighting,
     for (size_t ti = 0; ti < m.triangles.size(); ++ti) {
       ScreenTri s;
       for (int j = 0; j < 3; ++j) {
-        const Vec3 l =
-            sm.light_from_world * m.positions[m.triangles[ti][j]].cast<double>();
+        const Vec3 l = sm.light_from_world *
+                       m.positions[m.triangles[ti][j]].cast<double>();
         s.x[j] = (l.x() - sm.u0) / sm.texel - 0.5;
         s.y[j] = (l.y() - sm.v0) / sm.texel - 0.5;
         s.w[j] = 1;
@@ -490,8 +503,10 @@ RenderResult RenderFrame(const Scene& scene, const PinholeView& view,
   cg.cam_from_world_r = cam_from_world.RotationMatrix();
   cg.cam_from_world_t = cam_from_world.translation;
   cg.center = view.world_from_camera.translation;
-  const double tan_x = (std::max(view.cx, view.width - 1 - view.cx) + 2) / view.fx;
-  const double tan_y = (std::max(view.cy, view.height - 1 - view.cy) + 2) / view.fy;
+  const double tan_x =
+      (std::max(view.cx, view.width - 1 - view.cx) + 2) / view.fx;
+  const double tan_y =
+      (std::max(view.cy, view.height - 1 - view.cy) + 2) / view.fy;
 
   // Visible meshes and their camera-space vertices (with wind).
   std::vector<int> visible;
@@ -505,7 +520,8 @@ RenderResult RenderFrame(const Scene& scene, const PinholeView& view,
     const Mesh& m = scene.meshes[visible[k]];
     std::vector<Vec3f>& out = cam_pos[visible[k]];
     out.resize(m.positions.size());
-    const bool wind = !m.leaf_id.empty() && scene.config.scene.wind_leaf_amplitude_m > 0;
+    const bool wind =
+        !m.leaf_id.empty() && scene.config.scene.wind_leaf_amplitude_m > 0;
     uint32_t last_leaf = 0xFFFFFFFFu;
     Vec3f offset = Vec3f::Zero();
     for (size_t v = 0; v < m.positions.size(); ++v) {
@@ -555,97 +571,118 @@ RenderResult RenderFrame(const Scene& scene, const PinholeView& view,
 
   // Deferred shading.
   r.radiance.assign(n, Vec3f::Zero());
-  const Eigen::Matrix3d world_from_cam_r = view.world_from_camera.RotationMatrix();
+  const Eigen::Matrix3d world_from_cam_r =
+      view.world_from_camera.RotationMatrix();
   const Eigen::Vector2f far_center = scene.far_center.cast<float>();
   const int rows_per_job = 8;
   const int jobs = (r.height + rows_per_job - 1) / rows_per_job;
   // A pixel whose samples all see the same mesh is shaded once (its first
   // sample) and the value copied: geometry edges keep full supersampling.
   auto shade = [&](int x, int y) -> Vec3f {
-        const size_t i = static_cast<size_t>(y) * r.width + x;
-        const Vec3 ray_c((x - cx) / fx, (y - cy) / fy, 1.0);
-        const Vec3 ray_w = (world_from_cam_r * ray_c).normalized();
-        if (r.mesh[i] < 0) {
-          return SkyRadiance(ray_w, lighting);
-        }
-        const Mesh& m = scene.meshes[r.mesh[i]];
-        const Eigen::Vector3i& t = m.triangles[tri[i]];
-        const float w1 = b1[i], w2 = b2[i], w0 = 1 - w1 - w2;
-        const Vec3f rest = w0 * m.positions[t[0]] + w1 * m.positions[t[1]] +
-                           w2 * m.positions[t[2]];
-        Vec3 normal;
-        if (!m.normals.empty()) {
-          normal = (w0 * m.normals[t[0]] + w1 * m.normals[t[1]] +
-                    w2 * m.normals[t[2]])
-                       .cast<double>()
-                       .normalized();
-        } else {
-          const std::vector<Vec3f>& cp = cam_pos[r.mesh[i]];
-          const Vec3f e1 = cp[t[1]] - cp[t[0]], e2 = cp[t[2]] - cp[t[0]];
-          normal = world_from_cam_r * e1.cross(e2).cast<double>().normalized();
-        }
-        const Vec3 to_cam = -ray_w;
-        bool flipped = false;
-        if (normal.dot(to_cam) < 0 && (m.two_sided_light || m.normals.empty())) {
-          normal = -normal;
-          flipped = true;
-        }
-        (void)flipped;
-        Vec3f albedo = Vec3f::Constant(0.2f);
-        switch (m.material) {
-          case Material::kGround: albedo = GroundAlbedo(rest); break;
-          case Material::kBark: albedo = BarkAlbedo(rest, m.variant, false); break;
-          case Material::kBranch: albedo = BarkAlbedo(rest, m.variant, true); break;
-          case Material::kLeaf: albedo = LeafAlbedo(rest, m.variant, tri[i]); break;
-          case Material::kPole: albedo = PoleAlbedo(rest, m.variant); break;
-          case Material::kWire: albedo = Vec3f(0.32f, 0.33f, 0.34f); break;
-          case Material::kWeed: {
-            const uint64_t h = Hash(m.variant, static_cast<uint64_t>(tri[i]));
-            const float u = static_cast<float>(HashToUnit(h));
-            albedo = Mix(Vec3f(0.07f, 0.15f, 0.035f), Vec3f(0.28f, 0.25f, 0.12f),
-                         u * u) *
-                     (0.75f + 0.5f * static_cast<float>(HashToUnit(SplitMix64(h))));
-            break;
-          }
-          case Material::kStone: {
-            const float nn = Fbm3(rest.x() * 40, rest.y() * 40, rest.z() * 40, 4, 71);
-            const float g = 0.25f + 0.1f * Unit(m.variant);
-            albedo = Vec3f(g, g * 0.96f, g * 0.9f) * (0.8f + 0.35f * nn);
-            break;
-          }
-          case Material::kHedge: albedo = HedgeAlbedo(rest, m.variant); break;
-          case Material::kFar: albedo = FarAlbedo(rest, far_center); break;
-        }
-        float ao = 1.0f;
-        if (!m.ambient.empty()) {
-          ao = w0 * m.ambient[t[0]] + w1 * m.ambient[t[1]] + w2 * m.ambient[t[2]];
-        }
-        const double ndl = normal.dot(lighting.to_sun);
-        float sun = static_cast<float>(std::max(0.0, ndl));
-        if (m.two_sided_light && ndl < 0) sun = static_cast<float>(-0.3 * ndl);
-        if (lighting.shadow && sun > 0 && m.part != Part::kFar) {
-          sun *= lighting.shadow->Visibility(rest.cast<double>());
-        }
-        const float sky = ao * static_cast<float>(0.6 + 0.4 * normal.z());
-        Vec3f c = albedo.cwiseProduct(lighting.sun_color * sun + lighting.sky_color * sky);
-        if (m.material == Material::kLeaf || m.material == Material::kWire) {
-          const Vec3 hv = (lighting.to_sun + to_cam).normalized();
-          const float spec = static_cast<float>(std::pow(std::max(0.0, normal.dot(hv)), 40.0));
-          c += lighting.sun_color * (0.05f * spec * sun);
-        }
-        if (m.part == Part::kFar) {
-          c = Mix(c, lighting.sky_horizon * 1.3f, 0.45f);
-        } else {
-          const float haze = Clamp01(static_cast<float>(r.depth[i] / 400.0));
-          c = Mix(c, lighting.sky_horizon, haze);
-        }
-        return c;
+    const size_t i = static_cast<size_t>(y) * r.width + x;
+    const Vec3 ray_c((x - cx) / fx, (y - cy) / fy, 1.0);
+    const Vec3 ray_w = (world_from_cam_r * ray_c).normalized();
+    if (r.mesh[i] < 0) {
+      return SkyRadiance(ray_w, lighting);
+    }
+    const Mesh& m = scene.meshes[r.mesh[i]];
+    const Eigen::Vector3i& t = m.triangles[tri[i]];
+    const float w1 = b1[i], w2 = b2[i], w0 = 1 - w1 - w2;
+    const Vec3f rest = w0 * m.positions[t[0]] + w1 * m.positions[t[1]] +
+                       w2 * m.positions[t[2]];
+    Vec3 normal;
+    if (!m.normals.empty()) {
+      normal =
+          (w0 * m.normals[t[0]] + w1 * m.normals[t[1]] + w2 * m.normals[t[2]])
+              .cast<double>()
+              .normalized();
+    } else {
+      const std::vector<Vec3f>& cp = cam_pos[r.mesh[i]];
+      const Vec3f e1 = cp[t[1]] - cp[t[0]], e2 = cp[t[2]] - cp[t[0]];
+      normal = world_from_cam_r * e1.cross(e2).cast<double>().normalized();
+    }
+    const Vec3 to_cam = -ray_w;
+    bool flipped = false;
+    if (normal.dot(to_cam) < 0 && (m.two_sided_light || m.normals.empty())) {
+      normal = -normal;
+      flipped = true;
+    }
+    (void)flipped;
+    Vec3f albedo = Vec3f::Constant(0.2f);
+    switch (m.material) {
+      case Material::kGround:
+        albedo = GroundAlbedo(rest);
+        break;
+      case Material::kBark:
+        albedo = BarkAlbedo(rest, m.variant, false);
+        break;
+      case Material::kBranch:
+        albedo = BarkAlbedo(rest, m.variant, true);
+        break;
+      case Material::kLeaf:
+        albedo = LeafAlbedo(rest, m.variant, tri[i]);
+        break;
+      case Material::kPole:
+        albedo = PoleAlbedo(rest, m.variant);
+        break;
+      case Material::kWire:
+        albedo = Vec3f(0.32f, 0.33f, 0.34f);
+        break;
+      case Material::kWeed: {
+        const uint64_t h = Hash(m.variant, static_cast<uint64_t>(tri[i]));
+        const float u = static_cast<float>(HashToUnit(h));
+        albedo = Mix(Vec3f(0.07f, 0.15f, 0.035f), Vec3f(0.28f, 0.25f, 0.12f),
+                     u * u) *
+                 (0.75f + 0.5f * static_cast<float>(HashToUnit(SplitMix64(h))));
+        break;
+      }
+      case Material::kStone: {
+        const float nn =
+            Fbm3(rest.x() * 40, rest.y() * 40, rest.z() * 40, 4, 71);
+        const float g = 0.25f + 0.1f * Unit(m.variant);
+        albedo = Vec3f(g, g * 0.96f, g * 0.9f) * (0.8f + 0.35f * nn);
+        break;
+      }
+      case Material::kHedge:
+        albedo = HedgeAlbedo(rest, m.variant);
+        break;
+      case Material::kFar:
+        albedo = FarAlbedo(rest, far_center);
+        break;
+    }
+    float ao = 1.0f;
+    if (!m.ambient.empty()) {
+      ao = w0 * m.ambient[t[0]] + w1 * m.ambient[t[1]] + w2 * m.ambient[t[2]];
+    }
+    const double ndl = normal.dot(lighting.to_sun);
+    float sun = static_cast<float>(std::max(0.0, ndl));
+    if (m.two_sided_light && ndl < 0) sun = static_cast<float>(-0.3 * ndl);
+    if (lighting.shadow && sun > 0 && m.part != Part::kFar) {
+      sun *= lighting.shadow->Visibility(rest.cast<double>());
+    }
+    const float sky = ao * static_cast<float>(0.6 + 0.4 * normal.z());
+    Vec3f c = albedo.cwiseProduct(lighting.sun_color * sun +
+                                  lighting.sky_color * sky);
+    if (m.material == Material::kLeaf || m.material == Material::kWire) {
+      const Vec3 hv = (lighting.to_sun + to_cam).normalized();
+      const float spec =
+          static_cast<float>(std::pow(std::max(0.0, normal.dot(hv)), 40.0));
+      c += lighting.sun_color * (0.05f * spec * sun);
+    }
+    if (m.part == Part::kFar) {
+      c = Mix(c, lighting.sky_horizon * 1.3f, 0.45f);
+    } else {
+      const float haze = Clamp01(static_cast<float>(r.depth[i] / 400.0));
+      c = Mix(c, lighting.sky_horizon, haze);
+    }
+    return c;
   };
   const int pixel_rows = view.height;
   const int pixel_jobs = (pixel_rows + rows_per_job - 1) / rows_per_job;
   (void)jobs;
   ParallelFor(pixel_jobs, threads, [&](int job) {
-    for (int py = job * rows_per_job; py < std::min(pixel_rows, (job + 1) * rows_per_job); ++py) {
+    for (int py = job * rows_per_job;
+         py < std::min(pixel_rows, (job + 1) * rows_per_job); ++py) {
       for (int px = 0; px < view.width; ++px) {
         const int32_t m0 = r.mesh[r.Index(px * S, py * S)];
         bool uniform = m0 >= 0;
@@ -655,11 +692,13 @@ RenderResult RenderFrame(const Scene& scene, const PinholeView& view,
         if (uniform) {
           const Vec3f c = shade(px * S, py * S);
           for (int j = 0; j < S; ++j)
-            for (int i = 0; i < S; ++i) r.radiance[r.Index(px * S + i, py * S + j)] = c;
+            for (int i = 0; i < S; ++i)
+              r.radiance[r.Index(px * S + i, py * S + j)] = c;
         } else {
           for (int j = 0; j < S; ++j)
             for (int i = 0; i < S; ++i)
-              r.radiance[r.Index(px * S + i, py * S + j)] = shade(px * S + i, py * S + j);
+              r.radiance[r.Index(px * S + i, py * S + j)] =
+                  shade(px * S + i, py * S + j);
         }
       }
     }

@@ -19,7 +19,8 @@ class Rng {
  public:
   explicit Rng(uint64_t seed) : engine_(seed) {}
   double Uniform(double lo, double hi) {
-    return lo + (hi - lo) * std::uniform_real_distribution<double>(0, 1)(engine_);
+    return lo +
+           (hi - lo) * std::uniform_real_distribution<double>(0, 1)(engine_);
   }
   double Normal(double sd) {
     return sd * std::normal_distribution<double>(0, 1)(engine_);
@@ -141,9 +142,7 @@ double Ellipsoid::NormalisedRadius(const Vec3& x) const {
   return l.cwiseQuotient(semi_axes).norm();
 }
 
-double Ellipsoid::Volume() const {
-  return 4.0 / 3.0 * kPi * semi_axes.prod();
-}
+double Ellipsoid::Volume() const { return 4.0 / 3.0 * kPi * semi_axes.prod(); }
 
 bool Ellipsoid::VerticalChord(double x, double y, double* z0,
                               double* z1) const {
@@ -178,9 +177,8 @@ double GroundModel::Height(double x, double y) const {
     z += w.amplitude * std::sin(w.kx * x + w.ky * y + w.phase);
   }
   if (bump_amplitude > 0) {
-    z += bump_amplitude *
-         Fbm3(static_cast<float>(x * 2.5), static_cast<float>(y * 2.5), 0.5f,
-              3, bump_seed);
+    z += bump_amplitude * Fbm3(static_cast<float>(x * 2.5),
+                               static_cast<float>(y * 2.5), 0.5f, 3, bump_seed);
   }
   return z;
 }
@@ -234,8 +232,10 @@ namespace {
 
 double ColumnIntegral(const std::vector<Ellipsoid>& blobs,
                       const Eigen::AlignedBox3d& box, double step) {
-  const int nx = std::max(1, static_cast<int>(std::ceil(box.sizes().x() / step)));
-  const int ny = std::max(1, static_cast<int>(std::ceil(box.sizes().y() / step)));
+  const int nx =
+      std::max(1, static_cast<int>(std::ceil(box.sizes().x() / step)));
+  const int ny =
+      std::max(1, static_cast<int>(std::ceil(box.sizes().y() / step)));
   const double hx = box.sizes().x() / nx, hy = box.sizes().y() / ny;
   double total = 0;
   std::vector<std::pair<double, double>> chords;
@@ -386,10 +386,11 @@ void BuildFar(Scene* scene, Rng* rng) {
     const double a = 2 * kPi * i / n;
     const double ca = std::cos(a), sa = std::sin(a);
     const double top =
-        6 + 5 * Fbm3(static_cast<float>(ca * 2 + 5), static_cast<float>(sa * 2),
-                     0, 4, s) +
-        2.5 * std::abs(Fbm3(static_cast<float>(ca * 12), static_cast<float>(sa * 12),
-                            1, 3, s + 7));
+        6 +
+        5 * Fbm3(static_cast<float>(ca * 2 + 5), static_cast<float>(sa * 2), 0,
+                 4, s) +
+        2.5 * std::abs(Fbm3(static_cast<float>(ca * 12),
+                            static_cast<float>(sa * 12), 1, 3, s + 7));
     const Vec3 p(scene->far_center.x() + r * ca, scene->far_center.y() + r * sa,
                  0);
     const float ground = static_cast<float>(scene->ground.Height(p.x(), p.y()));
@@ -433,7 +434,8 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
   t.graft_s_m = rng->Uniform(s.graft_height_min_m, s.graft_height_max_m);
   t.graft_bulge = s.graft_bulge * rng->Uniform(0.7, 1.3);
   const double height = rng->Uniform(s.tree_height_min_m, s.tree_height_max_m);
-  t.canopy_bottom_m = rng->Uniform(s.canopy_bottom_min_m, s.canopy_bottom_max_m);
+  t.canopy_bottom_m =
+      rng->Uniform(s.canopy_bottom_min_m, s.canopy_bottom_max_m);
   t.lower_trunk_top_s_m = t.canopy_bottom_m + 0.05;
   t.leader_top_s_m = height - rng->Uniform(0.12, 0.3);
   const uint32_t bark_variant = rng->U32();
@@ -460,8 +462,8 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
   // Leader (upper trunk) inside the canopy.
   const double r_join = t.RadiusAt(t.lower_trunk_top_s_m);
   auto leader_radius = [&](double sa) {
-    const double f = (sa - t.canopy_bottom_m) /
-                     (t.leader_top_s_m - t.canopy_bottom_m);
+    const double f =
+        (sa - t.canopy_bottom_m) / (t.leader_top_s_m - t.canopy_bottom_m);
     return r_join * 0.97 * (1 - f) + 0.005 * f;
   };
   Mesh wood;
@@ -502,9 +504,8 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
       e.center = on_axis +
                  Vec3(side * rng->Uniform(0.12, 0.7) * s.canopy_half_width_x_m,
                       rng->Normal(0.25) * s.canopy_half_width_y_m, 0);
-      e.semi_axes =
-          Vec3(s.canopy_half_width_x_m * rng->Uniform(0.35, 0.6),
-               s.canopy_half_width_y_m * rng->Uniform(0.45, 0.75), c);
+      e.semi_axes = Vec3(s.canopy_half_width_x_m * rng->Uniform(0.35, 0.6),
+                         s.canopy_half_width_y_m * rng->Uniform(0.45, 0.75), c);
       e.center.z() = cz;
     }
     const double yaw = rng->Uniform(-0.5, 0.5);
@@ -512,8 +513,10 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
     // Keep the lobe within the canopy across the row.
     const double max_y = s.canopy_half_width_y_m;
     const Eigen::AlignedBox3d bb = e.Bounds();
-    if (bb.max().y() - t.base.y() > max_y) e.center.y() -= bb.max().y() - t.base.y() - max_y;
-    if (t.base.y() - bb.min().y() > max_y) e.center.y() += t.base.y() - bb.min().y() - max_y;
+    if (bb.max().y() - t.base.y() > max_y)
+      e.center.y() -= bb.max().y() - t.base.y() - max_y;
+    if (t.base.y() - bb.min().y() > max_y)
+      e.center.y() += t.base.y() - bb.min().y() - max_y;
     t.blobs.push_back(e);
   }
   t.canopy_volume_m3 =
@@ -522,16 +525,16 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
   // Branches from the leader towards the lobes and along the row.
   const int nbr = rng->Int(s.branches_min, s.branches_max);
   for (int b = 0; b < nbr; ++b) {
-    const double sa = rng->Uniform(t.canopy_bottom_m + 0.02,
-                                   t.canopy_bottom_m +
-                                       0.8 * (t.leader_top_s_m - t.canopy_bottom_m));
+    const double sa = rng->Uniform(
+        t.canopy_bottom_m + 0.02,
+        t.canopy_bottom_m + 0.8 * (t.leader_top_s_m - t.canopy_bottom_m));
     const Vec3 start = t.AxisPoint(sa);
     double az = rng->Uniform(0, 1) < 0.7
                     ? (rng->Uniform(0, 1) < 0.5 ? 0 : kPi) + rng->Normal(0.5)
                     : rng->Uniform(0, 2 * kPi);
     const double el = rng->Uniform(0.25, 0.9);
-    const Vec3 dir(std::cos(el) * std::cos(az), 0.6 * std::cos(el) * std::sin(az),
-                   std::sin(el));
+    const Vec3 dir(std::cos(el) * std::cos(az),
+                   0.6 * std::cos(el) * std::sin(az), std::sin(el));
     const double len = rng->Uniform(0.3, 0.6) *
                        (1 - 0.5 * (sa - t.canopy_bottom_m) /
                                 (t.leader_top_s_m - t.canopy_bottom_m));
@@ -572,9 +575,9 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
     const double rho = MinNormalisedRadius(t.blobs, c);
     const double u = rng->Uniform(0, 1);
     if (rho >= 1) continue;
-    const float gap = Fbm3(static_cast<float>(c.x() * 3.1),
-                           static_cast<float>(c.y() * 3.1),
-                           static_cast<float>(c.z() * 3.1), 3, gap_seed);
+    const float gap =
+        Fbm3(static_cast<float>(c.x() * 3.1), static_cast<float>(c.y() * 3.1),
+             static_cast<float>(c.z() * 3.1), 3, gap_seed);
     if (gap < gap_threshold) continue;
     if (rho < 0.6 && u > 0.35) continue;  // leaves crowd the outer shell
     const double len = s.leaf_length_m * rng->Uniform(0.75, 1.25);
@@ -582,8 +585,10 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
     Vec3 outward = c - t.AxisPoint((c.z() - t.base.z()) / t.axis.z());
     outward.z() = 0;
     outward = outward.norm() > 1e-6 ? outward.normalized() : Vec3::UnitX();
-    const Vec3 d = (rng->UnitVector() + 0.5 * outward + Vec3(0, 0, -0.35)).normalized();
-    Vec3 n0 = (outward + Vec3(0, 0, 0.8) + 0.9 * rng->UnitVector()).normalized();
+    const Vec3 d =
+        (rng->UnitVector() + 0.5 * outward + Vec3(0, 0, -0.35)).normalized();
+    Vec3 n0 =
+        (outward + Vec3(0, 0, 0.8) + 0.9 * rng->UnitVector()).normalized();
     Vec3 n = n0 - n0.dot(d) * d;
     if (n.norm() < 1e-3) continue;
     n.normalize();
@@ -593,12 +598,13 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
                        p0 + len * d - 0.12 * len * n,
                        p0 + 0.42 * len * d - 0.5 * wid * w + 0.06 * len * n};
     bool inside = true;
-    for (const Vec3& q : v) inside = inside && MinNormalisedRadius(t.blobs, q) < 1;
+    for (const Vec3& q : v)
+      inside = inside && MinNormalisedRadius(t.blobs, q) < 1;
     if (!inside) continue;
     const int first = static_cast<int>(leaves.positions.size());
     const double z_rel = std::clamp((c.z() - zb) / (zt - zb), 0.0, 1.0);
-    const float ao = static_cast<float>((0.3 + 0.7 * SmoothStep(0.35, 1.0, rho)) *
-                                        (0.8 + 0.2 * z_rel));
+    const float ao = static_cast<float>(
+        (0.3 + 0.7 * SmoothStep(0.35, 1.0, rho)) * (0.8 + 0.2 * z_rel));
     for (int k = 0; k < 4; ++k) {
       leaves.positions.push_back(v[k].cast<float>());
       leaves.ambient.push_back(ao);
@@ -715,7 +721,8 @@ void BuildWeeds(Scene* scene, const Eigen::AlignedBox2d& region, Rng* rng) {
   const uint32_t patch_seed = rng->U32();
   const double cell = 0.1;
   const double chunk = 1.0;
-  for (double cx = region.min().x(); cx < region.max().x() - 1e-9; cx += chunk) {
+  for (double cx = region.min().x(); cx < region.max().x() - 1e-9;
+       cx += chunk) {
     for (double cy = region.min().y(); cy < region.max().y() - 1e-9;
          cy += chunk) {
       Mesh m;
@@ -727,9 +734,9 @@ void BuildWeeds(Scene* scene, const Eigen::AlignedBox2d& region, Rng* rng) {
       for (int i = 0; i < n; ++i) {
         for (int j = 0; j < n; ++j) {
           const double x0 = cx + i * cell, y0 = cy + j * cell;
-          const double patch =
-              0.5 + 0.5 * Fbm3(static_cast<float>(x0 * 0.9),
-                               static_cast<float>(y0 * 0.9), 3.3f, 3, patch_seed);
+          const double patch = 0.5 + 0.5 * Fbm3(static_cast<float>(x0 * 0.9),
+                                                static_cast<float>(y0 * 0.9),
+                                                3.3f, 3, patch_seed);
           double density = s.weed_density_per_m2 * (0.2 + 1.6 * patch);
           if (std::abs(y0) < 0.45) density *= s.row_strip_weed_factor;
           const double expected = density * cell * cell;
@@ -739,9 +746,10 @@ void BuildWeeds(Scene* scene, const Eigen::AlignedBox2d& region, Rng* rng) {
             const double x = x0 + rng->Uniform(0, cell);
             const double y = y0 + rng->Uniform(0, cell);
             const Vec3 base(x, y, g.Height(x, y) - 0.005);
-            const double h = s.weed_height_m * rng->Uniform(0.4, 1.4) *
-                             (0.6 + 0.8 * patch);
-            const double lean = rng->Uniform(0, 0.6), az = rng->Uniform(0, 2 * kPi);
+            const double h =
+                s.weed_height_m * rng->Uniform(0.4, 1.4) * (0.6 + 0.8 * patch);
+            const double lean = rng->Uniform(0, 0.6),
+                         az = rng->Uniform(0, 2 * kPi);
             const Vec3 up(std::sin(lean) * std::cos(az),
                           std::sin(lean) * std::sin(az), std::cos(lean));
             const double wa = rng->Uniform(0, 2 * kPi);
@@ -785,11 +793,12 @@ void BuildClutter(Scene* scene, Rng* rng) {
           const double th = kPi * i / nv, ph = 2 * kPi * j / nu;
           const Vec3 d(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
                        std::cos(th));
-          const double rr =
-              r * (1 + 0.25 * Fbm3(static_cast<float>(d.x() * 2),
-                                   static_cast<float>(d.y() * 2),
-                                   static_cast<float>(d.z() * 2), 2, m.variant));
-          m.positions.push_back((c + rr * Vec3(d.x(), d.y(), 0.6 * d.z())).cast<float>());
+          const double rr = r * (1 + 0.25 * Fbm3(static_cast<float>(d.x() * 2),
+                                                 static_cast<float>(d.y() * 2),
+                                                 static_cast<float>(d.z() * 2),
+                                                 2, m.variant));
+          m.positions.push_back(
+              (c + rr * Vec3(d.x(), d.y(), 0.6 * d.z())).cast<float>());
           m.normals.push_back(d.cast<float>());
         }
       }
@@ -843,9 +852,9 @@ void BuildHedges(Scene* scene, Rng* rng) {
           const double f = static_cast<double>(k) / nz;
           const double z_rel = 0.55 + f * (top - 0.55);
           const float fz = static_cast<float>(z_rel);
-          const double bulge =
-              0.45 * std::sin(kPi * f) *
-              (0.6 + 0.4 * Fbm3(fx * 1.5f, fz * 1.5f, side * 7.0f, 3, seed + 2));
+          const double bulge = 0.45 * std::sin(kPi * f) *
+                               (0.6 + 0.4 * Fbm3(fx * 1.5f, fz * 1.5f,
+                                                 side * 7.0f, 3, seed + 2));
           const double y = side * (d - bulge * 0.6) +
                            0.12 * Fbm3(fx * 3, fz * 3, 0.5f, 2, seed + 3);
           m.positions.emplace_back(x, y, g.Height(x, y) + z_rel);
@@ -883,29 +892,30 @@ Scene BuildScene(const SynthConfig& config) {
   Scene scene;
   scene.config = config;
   const SceneConfig& s = config.scene;
-  Rng rng(SplitMix64(static_cast<uint64_t>(config.seed) * 0x2545F4914F6CDD1Dull +
-                     17));
+  Rng rng(SplitMix64(
+      static_cast<uint64_t>(config.seed) * 0x2545F4914F6CDD1Dull + 17));
   scene.ground = MakeGround(s, &rng);
   std::vector<double> xs = {0.0};
   for (int i = 1; i < s.num_trees; ++i) {
-    xs.push_back(xs.back() + rng.Uniform(s.tree_spacing_min_m, s.tree_spacing_max_m));
+    xs.push_back(xs.back() +
+                 rng.Uniform(s.tree_spacing_min_m, s.tree_spacing_max_m));
   }
   scene.x_min = xs.front();
   scene.x_max = xs.back();
   scene.far_center = Eigen::Vector2d(0.5 * (scene.x_min + scene.x_max), 0);
   for (int i = 0; i < s.num_trees; ++i) {
-    const double y = std::clamp(rng.Normal(s.trunk_line_jitter_m),
-                                -2.5 * s.trunk_line_jitter_m,
-                                2.5 * s.trunk_line_jitter_m);
+    const double y =
+        std::clamp(rng.Normal(s.trunk_line_jitter_m),
+                   -2.5 * s.trunk_line_jitter_m, 2.5 * s.trunk_line_jitter_m);
     BuildTree(&scene, i, xs[i], y, &rng);
   }
   BuildPolesAndWires(&scene, xs, &rng);
-  const double fx0 = std::floor(scene.x_min) - 6, fx1 = std::ceil(scene.x_max) + 6;
+  const double fx0 = std::floor(scene.x_min) - 6,
+               fx1 = std::ceil(scene.x_max) + 6;
   BuildGroundMeshes(&scene, Eigen::AlignedBox2d(Eigen::Vector2d(fx0, -6),
                                                 Eigen::Vector2d(fx1, 6)));
-  const double hedge = s.neighbour_row_distance_m > 0
-                           ? s.neighbour_row_distance_m - 0.3
-                           : 3.5;
+  const double hedge =
+      s.neighbour_row_distance_m > 0 ? s.neighbour_row_distance_m - 0.3 : 3.5;
   BuildWeeds(&scene,
              Eigen::AlignedBox2d(Eigen::Vector2d(fx0 + 2, -std::floor(hedge)),
                                  Eigen::Vector2d(fx1 - 2, std::floor(hedge))),
@@ -913,9 +923,9 @@ Scene BuildScene(const SynthConfig& config) {
   BuildClutter(&scene, &rng);
   BuildHedges(&scene, &rng);
   BuildFar(&scene, &rng);
-  scene.shadow_bounds = Eigen::AlignedBox3d(
-      Vec3(fx0 + 1, -(hedge + 1.2), -0.8),
-      Vec3(fx1 - 1, hedge + 1.2, s.pole_height_m + 0.5));
+  scene.shadow_bounds =
+      Eigen::AlignedBox3d(Vec3(fx0 + 1, -(hedge + 1.2), -0.8),
+                          Vec3(fx1 - 1, hedge + 1.2, s.pole_height_m + 0.5));
   return scene;
 }
 

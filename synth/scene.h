@@ -34,8 +34,8 @@ enum class Material : uint8_t {
 // Which part of the scene a mesh belongs to (for masks and annotations).
 enum class Part : uint8_t {
   kGround,
-  kTrunk,  // lower trunk of a tree (the measured part)
-  kLeader, // upper trunk inside the canopy
+  kTrunk,   // lower trunk of a tree (the measured part)
+  kLeader,  // upper trunk inside the canopy
   kBranch,
   kFoliage,
   kPole,
@@ -49,8 +49,8 @@ enum class Part : uint8_t {
 struct Mesh {
   Material material = Material::kGround;
   Part part = Part::kGround;
-  int tree = -1;          // index into Scene::trees, -1 if none
-  uint32_t variant = 0;   // colour variation seed of the object
+  int tree = -1;                 // index into Scene::trees, -1 if none
+  uint32_t variant = 0;          // colour variation seed of the object
   bool two_sided_light = false;  // thin surfaces (leaves, grass)
   std::vector<Eigen::Vector3f> positions;  // rest positions, world frame
   std::vector<Eigen::Vector3f> normals;    // per vertex; empty = faceted
@@ -108,11 +108,11 @@ struct Tree {
   Eigen::Vector3d base = Eigen::Vector3d::Zero();
   double radius_reference_m = 0;  // r at s = measurement height, no bulge
   double taper_per_m = 0;
-  double graft_s_m = 0;           // centre of the graft-union bulge
+  double graft_s_m = 0;  // centre of the graft-union bulge
   double graft_sigma_m = 0.025;
   double graft_bulge = 0;
   double measurement_height_m = 0.3;
-  double canopy_bottom_m = 0.7;   // along the axis
+  double canopy_bottom_m = 0.7;  // along the axis
   double leader_top_s_m = 2.0;
   double lower_trunk_top_s_m = 0.7;
   double RadiusAt(double s) const;  // exact radius of the trunk surface
@@ -122,13 +122,13 @@ struct Tree {
   Eigen::Vector3d AxisPoint(double s) const { return base + s * axis; }
   int trunk_mesh = -1;  // index of the lower-trunk mesh in Scene::meshes
 
-  std::vector<Ellipsoid> blobs;   // canopy solid = union of the blobs
+  std::vector<Ellipsoid> blobs;  // canopy solid = union of the blobs
   int num_leaves = 0;
   // Ground-truth numbers (see synth/README.md for their exact meaning).
-  double height_m = 0;                 // max foliage/wood point above plane
-  double canopy_volume_m3 = 0;         // union of blobs (column integration)
-  double canopy_volume_error_m3 = 0;   // bound on its integration error
-  double convex_hull_volume_m3 = 0;    // hull of all leaf vertices
+  double height_m = 0;                // max foliage/wood point above plane
+  double canopy_volume_m3 = 0;        // union of blobs (column integration)
+  double canopy_volume_error_m3 = 0;  // bound on its integration error
+  double convex_hull_volume_m3 = 0;   // hull of all leaf vertices
   int convex_hull_vertices = 0;
   double canopy_blob_hull_volume_m3 = 0;  // hull of the union of blobs
 };

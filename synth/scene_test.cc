@@ -20,7 +20,8 @@ TEST(SynthScene, SingleEllipsoidVolumeMatchesFormula) {
   Ellipsoid e;
   e.center = Eigen::Vector3d(0.3, -0.2, 1.5);
   e.semi_axes = Eigen::Vector3d(0.4, 0.3, 0.5);
-  e.rotation = Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  e.rotation =
+      Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   double err = 0;
   const double v = UnionVolumeByColumns({e}, 0.004, &err);
   EXPECT_NEAR(v, e.Volume(), 1e-4 * e.Volume());
@@ -62,7 +63,8 @@ TEST(SynthScene, CanopyVolumesAgreeWithMonteCarlo) {
 
 // Checks that `hull` is the convex hull of `points`: every point lies inside
 // every facet plane, and every hull vertex is one of the points.
-void ExpectIsHull(const ConvexHull& hull, const std::vector<Eigen::Vector3d>& points) {
+void ExpectIsHull(const ConvexHull& hull,
+                  const std::vector<Eigen::Vector3d>& points) {
   for (const Eigen::Vector3i& f : hull.facets) {
     const Eigen::Vector3d a = hull.vertices[f[0]], b = hull.vertices[f[1]],
                           c = hull.vertices[f[2]];
@@ -70,19 +72,22 @@ void ExpectIsHull(const ConvexHull& hull, const std::vector<Eigen::Vector3d>& po
     if (n.norm() < 1e-15) continue;
     const Eigen::Vector3d u = n.normalized();
     double worst = -1e9;
-    for (const Eigen::Vector3d& p : points) worst = std::max(worst, u.dot(p - a));
+    for (const Eigen::Vector3d& p : points)
+      worst = std::max(worst, u.dot(p - a));
     EXPECT_LT(worst, 1e-7);
   }
   for (const Eigen::Vector3d& v : hull.vertices) {
     double best = 1e9;
-    for (const Eigen::Vector3d& p : points) best = std::min(best, (p - v).norm());
+    for (const Eigen::Vector3d& p : points)
+      best = std::min(best, (p - v).norm());
     EXPECT_LT(best, 1e-12);
   }
 }
 
 TEST(SynthScene, ConvexHullOfCubeWithInteriorPoints) {
   std::vector<Eigen::Vector3d> pts;
-  for (int i = 0; i < 8; ++i) pts.emplace_back(i & 1, (i >> 1) & 1, (i >> 2) & 1);
+  for (int i = 0; i < 8; ++i)
+    pts.emplace_back(i & 1, (i >> 1) & 1, (i >> 2) & 1);
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(0.01, 0.99);
   for (int i = 0; i < 200; ++i) pts.emplace_back(u(rng), u(rng), u(rng));
@@ -97,15 +102,18 @@ TEST(SynthScene, CanopyHullVolumeIsTheHullOfTheLeaves) {
   for (const Tree& t : scene.trees) {
     const Mesh* leaves = nullptr;
     for (const Mesh& m : scene.meshes) {
-      if (m.part == Part::kFoliage && m.tree == &t - &scene.trees[0]) leaves = &m;
+      if (m.part == Part::kFoliage && m.tree == &t - &scene.trees[0])
+        leaves = &m;
     }
     ASSERT_NE(leaves, nullptr);
     EXPECT_EQ(static_cast<int>(leaves->positions.size()), 4 * t.num_leaves);
     std::vector<Eigen::Vector3d> pts;
-    for (const Eigen::Vector3f& p : leaves->positions) pts.push_back(p.cast<double>());
+    for (const Eigen::Vector3f& p : leaves->positions)
+      pts.push_back(p.cast<double>());
     const ConvexHull hull = ComputeConvexHull(pts);
     // Mesh positions are floats: volumes agree to float precision.
-    EXPECT_NEAR(hull.volume, t.convex_hull_volume_m3, 1e-5 * hull.volume) << t.id;
+    EXPECT_NEAR(hull.volume, t.convex_hull_volume_m3, 1e-5 * hull.volume)
+        << t.id;
     ExpectIsHull(hull, pts);
     // Independent integration of the hull: Monte Carlo with its facets.
     Eigen::AlignedBox3d box;
@@ -117,7 +125,8 @@ TEST(SynthScene, CanopyHullVolumeIsTheHullOfTheLeaves) {
     for (int i = 0; i < n; ++i) {
       Eigen::Vector3d p;
       for (int k = 0; k < 3; ++k) {
-        p[k] = std::uniform_real_distribution<double>(box.min()[k], box.max()[k])(rng);
+        p[k] = std::uniform_real_distribution<double>(box.min()[k],
+                                                      box.max()[k])(rng);
       }
       bool in = true;
       for (const Eigen::Vector3i& f : hull.facets) {
@@ -152,12 +161,15 @@ TEST(SynthScene, TreeGroundTruthMatchesGeometry) {
     EXPECT_NEAR(t.axis.norm(), 1, 1e-12);
     EXPECT_LE(std::acos(t.axis.z()), s.trunk_tilt_max_deg * kPi / 180 + 1e-9);
     // Local plane close to the heightfield at the trunk.
-    EXPECT_LT(std::abs(t.base.z() - scene.ground.Height(t.base.x(), t.base.y())), 0.02);
+    EXPECT_LT(
+        std::abs(t.base.z() - scene.ground.Height(t.base.x(), t.base.y())),
+        0.02);
     // Diameter in the configured range (the bulge is negligible there).
     const double dia = t.DiameterAtMeasurementHeight();
     EXPECT_GE(dia, s.trunk_diameter_min_m * 0.999);
     EXPECT_LE(dia, s.trunk_diameter_max_m * 1.001);
-    EXPECT_GT(t.RadiusAt(t.graft_s_m), 1.1 * t.RadiusAt(t.measurement_height_m));
+    EXPECT_GT(t.RadiusAt(t.graft_s_m),
+              1.1 * t.RadiusAt(t.measurement_height_m));
     // The trunk mesh near the measurement height is the area-equal 48-gon
     // of radius r(s): mean vertex distance from the axis within 0.1%.
     const Mesh& trunk = scene.meshes[t.trunk_mesh];

@@ -32,7 +32,8 @@ cv::Mat ColorFromRender(const RenderResult& r, double exposure,
         const double sigma = std::sqrt(noise_sigma * noise_sigma +
                                        0.02 * noise_sigma * noise_sigma * v);
         v += sigma * HashToNormal(Hash(hp, k));
-        row[x][2 - k] = static_cast<uint8_t>(std::clamp(std::lround(v), 0l, 255l));
+        row[x][2 - k] =
+            static_cast<uint8_t>(std::clamp(std::lround(v), 0l, 255l));
       }
     }
   }
@@ -40,7 +41,8 @@ cv::Mat ColorFromRender(const RenderResult& r, double exposure,
 }
 
 cv::Mat DepthFromRender(const RenderResult& r, const SensorConfig& sensor,
-                        double ir_focal_px, uint64_t seed, cv::Mat* true_depth) {
+                        double ir_focal_px, uint64_t seed,
+                        cv::Mat* true_depth) {
   const int S = r.supersample;
   const int w = r.width / S, h = r.height / S;
   cv::Mat out(h, w, CV_32F, cv::Scalar(0));
@@ -72,15 +74,16 @@ cv::Mat DepthFromRender(const RenderResult& r, const SensorConfig& sensor,
       mean /= z.size();
       const uint64_t hp = Hash(seed, static_cast<uint64_t>(y) * 65536 + x);
       const bool edge = far > 0 || zmax - zmin > 0.02 + 0.03 * zmin;
-      if (true_depth && !edge) true_depth->at<float>(y, x) = static_cast<float>(mean);
+      if (true_depth && !edge)
+        true_depth->at<float>(y, x) = static_cast<float>(mean);
       double value;
       if (!edge) {
         value = mean;
       } else {
         const double u = HashToUnit(Hash(hp, 1));
         if (u < sensor.flying_pixel_probability) {
-          const double back = far > 0 ? zmin + 0.2 + 1.5 * HashToUnit(Hash(hp, 2))
-                                      : zmax;
+          const double back =
+              far > 0 ? zmin + 0.2 + 1.5 * HashToUnit(Hash(hp, 2)) : zmax;
           const double t = 0.1 + 0.8 * HashToUnit(Hash(hp, 3));
           value = zmin + t * (back - zmin);
         } else if (u < sensor.flying_pixel_probability +

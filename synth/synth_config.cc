@@ -37,8 +37,8 @@ void AddLightFields(LightConfig* l, const std::string& side,
                     std::vector<ConfigField>* f) {
   const std::string p = "capture." + side + "_light.";
   const std::string q = side + "_";
-  f->push_back({p + "sun_azimuth_deg", q + "sun_azimuth_deg",
-                &l->sun_azimuth_deg});
+  f->push_back(
+      {p + "sun_azimuth_deg", q + "sun_azimuth_deg", &l->sun_azimuth_deg});
   f->push_back({p + "sun_elevation_deg", q + "sun_elevation_deg",
                 &l->sun_elevation_deg});
   f->push_back({p + "sun_intensity", q + "sun_intensity", &l->sun_intensity});
@@ -67,10 +67,10 @@ void SynthConfig::Check() const {
   RequireRange(s.num_wires, 0, 6, "scene.num_wires");
   RequireRange(s.wire_lowest_m, 0.2, 3.0, "scene.wire_lowest_m");
   RequireRange(s.wire_spacing_m, 0.1, 2.0, "scene.wire_spacing_m");
-  Require(s.neighbour_row_distance_m == 0 ||
-              (s.neighbour_row_distance_m >= 2.5 &&
-               s.neighbour_row_distance_m <= 10),
-          "scene.neighbour_row_distance_m", "must be 0 or in [2.5, 10]");
+  Require(
+      s.neighbour_row_distance_m == 0 || (s.neighbour_row_distance_m >= 2.5 &&
+                                          s.neighbour_row_distance_m <= 10),
+      "scene.neighbour_row_distance_m", "must be 0 or in [2.5, 10]");
   RequireRange(s.slope_max_deg, 0, 15, "scene.slope_max_deg");
   RequireRange(s.undulation_amplitude_m, 0, 0.3,
                "scene.undulation_amplitude_m");
@@ -97,7 +97,8 @@ void SynthConfig::Check() const {
           "scene.measurement_height_m",
           "must be at least 0.1 m above scene.graft_height_max_m (the "
           "diameter is measured above the graft union)");
-  RequireRange(s.local_ground_radius_m, 0.1, 2.0, "scene.local_ground_radius_m");
+  RequireRange(s.local_ground_radius_m, 0.1, 2.0,
+               "scene.local_ground_radius_m");
   RequireRange(s.tree_height_min_m, 0.8, 8, "scene.tree_height_min_m");
   RequireRange(s.tree_height_max_m, 0.8, 8, "scene.tree_height_max_m");
   RequireOrdered(s.tree_height_min_m, s.tree_height_max_m,
@@ -440,7 +441,8 @@ SynthConfig ParseConfigJson(const std::string& json_text,
       }
       *f.i = v->get<int>();
     } else if (f.b) {
-      if (!v->is_boolean()) throw InputError(path, f.name + " must be a boolean");
+      if (!v->is_boolean())
+        throw InputError(path, f.name + " must be a boolean");
       *f.b = v->get<bool>();
     } else if (f.s) {
       if (!v->is_string()) throw InputError(path, f.name + " must be a string");

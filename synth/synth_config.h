@@ -29,21 +29,21 @@ struct SceneConfig {
   int num_trees = 8;
   double tree_spacing_min_m = 0.8;
   double tree_spacing_max_m = 1.2;
-  double trunk_line_jitter_m = 0.03;   // trunk offset across the row (sd)
-  int pole_every_trees = 4;            // a pole between trees every N trees
+  double trunk_line_jitter_m = 0.03;  // trunk offset across the row (sd)
+  int pole_every_trees = 4;           // a pole between trees every N trees
   double pole_diameter_m = 0.10;
   double pole_height_m = 3.3;
-  int num_wires = 3;                   // 2-3 trellis wires
+  int num_wires = 3;  // 2-3 trellis wires
   double wire_lowest_m = 0.75;
   double wire_spacing_m = 0.75;
   double neighbour_row_distance_m = 3.6;  // 0 = no neighbouring rows
 
   // Ground: z = slope + undulation + small bumps.
-  double slope_max_deg = 4.0;          // |slope| along and across the row
+  double slope_max_deg = 4.0;  // |slope| along and across the row
   double undulation_amplitude_m = 0.05;
   double undulation_wavelength_m = 1.8;
   double bump_amplitude_m = 0.012;
-  double weed_height_m = 0.12;         // typical grass/weed height
+  double weed_height_m = 0.12;  // typical grass/weed height
   double weed_density_per_m2 = 120.0;
   double row_strip_weed_factor = 0.5;  // weed density under the trees
   int clutter_per_tree = 2;            // stones, fallen branches
@@ -52,8 +52,8 @@ struct SceneConfig {
   double trunk_diameter_min_m = 0.04;  // at the measurement height
   double trunk_diameter_max_m = 0.09;
   double trunk_tilt_max_deg = 5.0;
-  double trunk_taper_per_m = 0.18;     // relative radius decrease per metre
-  double graft_height_min_m = 0.08;    // graft union above the local ground
+  double trunk_taper_per_m = 0.18;   // relative radius decrease per metre
+  double graft_height_min_m = 0.08;  // graft union above the local ground
   double graft_height_max_m = 0.15;
   double graft_bulge = 0.28;           // relative radius increase at the union
   double measurement_height_m = 0.30;  // above the local ground, along axis
@@ -62,15 +62,15 @@ struct SceneConfig {
   // Canopies.
   double tree_height_min_m = 1.8;
   double tree_height_max_m = 3.0;
-  double canopy_bottom_min_m = 0.6;    // lowest foliage above the ground
+  double canopy_bottom_min_m = 0.6;  // lowest foliage above the ground
   double canopy_bottom_max_m = 0.9;
   int canopy_blobs_min = 3;
   int canopy_blobs_max = 6;
-  double canopy_half_width_x_m = 0.45; // typical half extent along the row
-  double canopy_half_width_y_m = 0.40; // typical half extent across the row
+  double canopy_half_width_x_m = 0.45;  // typical half extent along the row
+  double canopy_half_width_y_m = 0.40;  // typical half extent across the row
   double leaf_density_per_m3 = 5000.0;
   double leaf_length_m = 0.075;
-  double canopy_gap_fraction = 0.30;   // share of the canopy left as holes
+  double canopy_gap_fraction = 0.30;  // share of the canopy left as holes
   int branches_min = 5;
   int branches_max = 9;
 
@@ -82,8 +82,8 @@ struct SceneConfig {
 struct CaptureConfig {
   int width = 640;
   int height = 480;
-  double vertical_fov_deg = 58.0;   // colour camera
-  double fps = 5.0;                 // frame rate of the written sequence
+  double vertical_fov_deg = 58.0;  // colour camera
+  double fps = 5.0;                // frame rate of the written sequence
   int frames_per_side = 200;
   std::string view = "tilted";      // "horizontal" or "tilted"
   double tilt_deg = 12.0;           // downward tilt of the low pass if tilted
@@ -94,30 +94,30 @@ struct CaptureConfig {
   bool high_pass = true;            // second, raised pass per side
   double high_pass_height_m = 2.6;  // raised stick
   double high_pass_tilt_deg = 14.0;
-  double high_pass_fraction = 0.45; // share of a side's frames
-  double transition_fraction = 0.08;// share spent raising the stick
-  bool loop = false;                // front then back in one sequence
+  double high_pass_fraction = 0.45;   // share of a side's frames
+  double transition_fraction = 0.08;  // share spent raising the stick
+  bool loop = false;                  // front then back in one sequence
   double wobble_position_m = 0.015;
   double wobble_angle_deg = 1.2;
   LightConfig front_light;
   LightConfig back_light;
-  double exposure_variation = 0.06; // relative, smooth over time
+  double exposure_variation = 0.06;  // relative, smooth over time
 };
 
 struct SensorConfig {
-  double depth_scale = 0.001;        // metres per depth unit
-  double stereo_baseline_m = 0.07;   // for sigma_z = z^2 sigma_d / (f b)
+  double depth_scale = 0.001;       // metres per depth unit
+  double stereo_baseline_m = 0.07;  // for sigma_z = z^2 sigma_d / (f b)
   double disparity_sigma_px = 0.08;
   double depth_min_m = 0.25;
   double depth_max_m = 6.0;
-  double flying_pixel_probability = 0.5;  // at a depth edge
-  double edge_dropout_probability = 0.25; // at a depth edge
-  double dropout_probability = 0.01;      // random single pixels
-  double dropout_blob_fraction = 0.02;    // image share lost in blobs
-  double color_noise_sigma = 2.0;         // 8-bit units
-  double ir_offset_x_m = -0.059;          // ir_from_color translation x
-  double ir_focal_ratio = 0.96;           // ir focal / colour focal
-  int supersample = 2;                    // per axis, colour and depth
+  double flying_pixel_probability = 0.5;   // at a depth edge
+  double edge_dropout_probability = 0.25;  // at a depth edge
+  double dropout_probability = 0.01;       // random single pixels
+  double dropout_blob_fraction = 0.02;     // image share lost in blobs
+  double color_noise_sigma = 2.0;          // 8-bit units
+  double ir_offset_x_m = -0.059;           // ir_from_color translation x
+  double ir_focal_ratio = 0.96;            // ir focal / colour focal
+  int supersample = 2;                     // per axis, colour and depth
 };
 
 struct SynthConfig {

@@ -107,16 +107,17 @@ TEST(SynthConfig, JsonRoundTrip) {
 }
 
 TEST(SynthConfig, JsonPartialOverridesBase) {
-  const SynthConfig d = ParseConfigJson(
-      R"({"scene": {"num_trees": 5}, "capture": {"fps": 10}})", "c.json",
-      PresetConfig("tiny"));
+  const SynthConfig d =
+      ParseConfigJson(R"({"scene": {"num_trees": 5}, "capture": {"fps": 10}})",
+                      "c.json", PresetConfig("tiny"));
   EXPECT_EQ(d.scene.num_trees, 5);
   EXPECT_EQ(d.capture.fps, 10);
   EXPECT_EQ(d.capture.width, 320);  // from the base (tiny)
 }
 
 TEST(SynthConfig, BadJsonRejectedNamingTheFile) {
-  auto expect_input_error = [](const std::string& text, const std::string& what) {
+  auto expect_input_error = [](const std::string& text,
+                               const std::string& what) {
     try {
       ParseConfigJson(text, "/tmp/bad_config.json", SynthConfig());
       ADD_FAILURE() << "accepted " << text;

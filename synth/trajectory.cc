@@ -20,7 +20,10 @@ class Wobble {
     std::uniform_real_distribution<double> u(0, 1);
     for (int c = 0; c < 6; ++c) {
       for (int k = 0; k < 3; ++k) {
-        freq_[c][k] = (k == 0 ? 0.17 : k == 1 ? 0.45 : 1.1) * (0.8 + 0.4 * u(rng));
+        freq_[c][k] = (k == 0   ? 0.17
+                       : k == 1 ? 0.45
+                                : 1.1) *
+                      (0.8 + 0.4 * u(rng));
         phase_[c][k] = 2 * kPi * u(rng);
         amp_[c][k] = (k == 0 ? 0.6 : k == 1 ? 0.3 : 0.12);
       }
@@ -29,7 +32,8 @@ class Wobble {
   // Channel value in about [-1, 1].
   double operator()(int c, double t) const {
     double v = 0;
-    for (int k = 0; k < 3; ++k) v += amp_[c][k] * std::sin(2 * kPi * freq_[c][k] * t + phase_[c][k]);
+    for (int k = 0; k < 3; ++k)
+      v += amp_[c][k] * std::sin(2 * kPi * freq_[c][k] * t + phase_[c][k]);
     return v;
   }
 
@@ -46,7 +50,8 @@ double Smooth(double u) {
 // a pitch (positive = up) and a roll.
 Rigid3d LookPose(const Vec3& center, double yaw, double pitch, double roll) {
   const Vec3 h(std::cos(yaw), std::sin(yaw), 0);
-  const Vec3 f = (std::cos(pitch) * h + std::sin(pitch) * Vec3::UnitZ()).normalized();
+  const Vec3 f =
+      (std::cos(pitch) * h + std::sin(pitch) * Vec3::UnitZ()).normalized();
   Vec3 right = f.cross(Vec3::UnitZ()).normalized();
   Vec3 down = f.cross(right).normalized();
   const Vec3 r2 = std::cos(roll) * right + std::sin(roll) * down;
@@ -63,8 +68,8 @@ struct PathPoint {
   PassKind pass;
 };
 
-CameraSample MakeSample(const Scene& scene, const Wobble& wob, const PathPoint& p,
-                        double side_sign, double t) {
+CameraSample MakeSample(const Scene& scene, const Wobble& wob,
+                        const PathPoint& p, double side_sign, double t) {
   const CaptureConfig& c = scene.config.capture;
   const double a = c.wobble_angle_deg * kPi / 180, s = c.wobble_position_m;
   const double x = p.x + s * wob(0, t);
@@ -92,17 +97,22 @@ void CapturedRange(const Scene& scene, double* x0, double* x1) {
   *x1 = b + margin;
 }
 
-std::vector<CameraSample> MakeSideTrajectory(const Scene& scene, int side_sign) {
+std::vector<CameraSample> MakeSideTrajectory(const Scene& scene,
+                                             int side_sign) {
   const CaptureConfig& c = scene.config.capture;
-  const Wobble wob(Hash(static_cast<uint64_t>(scene.config.seed), 0x7A11 + side_sign));
+  const Wobble wob(
+      Hash(static_cast<uint64_t>(scene.config.seed), 0x7A11 + side_sign));
   double xa, xb;
   CapturedRange(scene, &xa, &xb);
-  if (side_sign < 0) std::swap(xa, xb);  // the back side is walked the other way
+  if (side_sign < 0)
+    std::swap(xa, xb);  // the back side is walked the other way
   const int n = c.frames_per_side;
   int n_high = 0, n_trans = 0;
   if (c.high_pass) {
-    n_high = std::max(2, static_cast<int>(std::lround(n * c.high_pass_fraction)));
-    n_trans = std::max(3, static_cast<int>(std::lround(n * c.transition_fraction)));
+    n_high =
+        std::max(2, static_cast<int>(std::lround(n * c.high_pass_fraction)));
+    n_trans =
+        std::max(3, static_cast<int>(std::lround(n * c.transition_fraction)));
   }
   const int n_low = n - n_high - n_trans;
   const double low_tilt = c.view == "tilted" ? c.tilt_deg : 0.0;
@@ -124,11 +134,14 @@ std::vector<CameraSample> MakeSideTrajectory(const Scene& scene, int side_sign) 
       const double u = static_cast<double>(k - n_low + 1) / (n_trans + 1);
       const double e = Smooth(u);
       p.x = xb + 0.05 * std::sin(kPi * u) * (xb > xa ? 1 : -1);
-      p.height = c.camera_height_m + e * (c.high_pass_height_m - c.camera_height_m);
+      p.height =
+          c.camera_height_m + e * (c.high_pass_height_m - c.camera_height_m);
       p.tilt_deg = low_tilt + e * (c.high_pass_tilt_deg - low_tilt);
       p.pass = PassKind::kTransition;
     } else {
-      const double u = n_high > 1 ? static_cast<double>(k - n_low - n_trans) / (n_high - 1) : 0;
+      const double u =
+          n_high > 1 ? static_cast<double>(k - n_low - n_trans) / (n_high - 1)
+                     : 0;
       const double e = 0.85 * u + 0.15 * Smooth(u);
       p.x = xb + (xa - xb) * e;
       p.height = c.high_pass_height_m;

@@ -46,6 +46,7 @@ SyntheticRow MakeRow(const test::TempDir& dir) {
   rig.ir = r.camera;
   rig.depth_scale = 0.001;
   rig.stereo_baseline_m = 0.05;
+  fs::create_directories(r.row);
   WriteRig(r.row + "/rig.json", rig);
   test::AnalyticScene scene;
   scene.planes.push_back(
@@ -103,7 +104,7 @@ SyntheticRow MakeRow(const test::TempDir& dir) {
   return r;
 }
 
-std::string Run(const std::string& args, int* code) {
+std::string RunTreemorph(const std::string& args, int* code) {
   const test::CommandResult r =
       test::RunCommand(test::TreemorphExecutable() + " " + args);
   *code = r.exit_code;
@@ -115,19 +116,20 @@ TEST(RefineDepthCommand, WritesRefinedFramesAndRefusesTheRawFolder) {
   const SyntheticRow r = MakeRow(dir);
   const std::string raw3 = ReadFileToString(r.row + "/front/depth/000003.png");
   int code = 0;
-  std::string out =
-      Run("refine_depth --row_path " + test::ShellQuote(r.row) +
-              " --side front --input_path " + test::ShellQuote(r.model) +
-              " --output_path " + test::ShellQuote(r.row + "/front/depth/"),
-          &code);
+  std::string out = RunTreemorph(
+      "refine_depth --row_path " + test::ShellQuote(r.row) +
+          " --side front --input_path " + test::ShellQuote(r.model) +
+          " --output_path " + test::ShellQuote(r.row + "/front/depth/"),
+      &code);
   EXPECT_NE(code, 0) << out;
   EXPECT_NE(out.find("refusing"), std::string::npos) << out;
 
   const std::string refined = dir / "ws/front/depth_refined";
-  out = Run("refine_depth --row_path " + test::ShellQuote(r.row) +
-                " --side front --input_path " + test::ShellQuote(r.model) +
-                " --output_path " + test::ShellQuote(refined),
-            &code);
+  out = RunTreemorph("refine_depth --row_path " + test::ShellQuote(r.row) +
+                         " --side front --input_path " +
+                         test::ShellQuote(r.model) + " --output_path " +
+                         test::ShellQuote(refined),
+                     &code);
   ASSERT_EQ(code, 0) << out;
   EXPECT_NE(out.find("Removed (fused depth inconsistent):"), std::string::npos)
       << out;
@@ -150,11 +152,11 @@ TEST(AnnotationCommands, PropagateImportExport) {
   const SyntheticRow r = MakeRow(dir);
   int code = 0;
   const std::string prop = dir / "proposals";
-  std::string out =
-      Run("propagate_annotations --row_path " + test::ShellQuote(r.row) +
-              " --side front --input_path " + test::ShellQuote(r.model) +
-              " --output_path " + test::ShellQuote(prop) + " --num_following 3",
-          &code);
+  std::string out = RunTreemorph(
+      "propagate_annotations --row_path " + test::ShellQuote(r.row) +
+          " --side front --input_path " + test::ShellQuote(r.model) +
+          " --output_path " + test::ShellQuote(prop) + " --num_following 3",
+      &code);
   ASSERT_EQ(code, 0) << out;
   EXPECT_NE(out.find("Proposals: 3 in 3 frames"), std::string::npos) << out;
   EXPECT_NE(out.find("Flagged for re-annotation: 0"), std::string::npos) << out;
@@ -187,24 +189,25 @@ TEST(AnnotationCommands, PropagateImportExport) {
     }
   }
   for (int round = 0; round < 2; ++round) {
-    out = Run("import_annotations --database_path " +
-                  test::ShellQuote(db_path) + " --annotations " +
-                  test::ShellQuote(r.row + "/front/annotations"),
-              &code);
+    out = RunTreemorph("import_annotations --database_path " +
+                           test::ShellQuote(db_path) + " --annotations " +
+                           test::ShellQuote(r.row + "/front/annotations"),
+                       &code);
     ASSERT_EQ(code, 0) << out;
-    out =
-        Run("import_annotations --database_path " + test::ShellQuote(db_path) +
-                " --annotations " + test::ShellQuote(prop + "/annotations"),
-            &code);
+    out = RunTreemorph("import_annotations --database_path " +
+                           test::ShellQuote(db_path) + " --annotations " +
+                           test::ShellQuote(prop + "/annotations"),
+                       &code);
     ASSERT_EQ(code, 0) << out;
     EXPECT_NE(out.find("Database now holds: 4 trunk, 0 ground"),
               std::string::npos)
         << out;
   }
   const std::string exported = dir / "exported";
-  out = Run("export_annotations --database_path " + test::ShellQuote(db_path) +
-                " --output_path " + test::ShellQuote(exported),
-            &code);
+  out = RunTreemorph("export_annotations --database_path " +
+                         test::ShellQuote(db_path) + " --output_path " +
+                         test::ShellQuote(exported),
+                     &code);
   ASSERT_EQ(code, 0) << out;
   EXPECT_NE(out.find("LabelMe files written: 4"), std::string::npos) << out;
   EXPECT_FALSE(ReadLabelMe(exported + "/000000.json").shapes[0].is_proposal);
@@ -216,9 +219,10 @@ TEST(AnnotationCommands, PropagateImportExport) {
       << "{\"shapes\": [{\"label\": \"trunk:T-01\", \"points\": [[1, 1], [9, "
          "1], [9, 9]]}], \"imagePath\": \"000099.png\", \"imageWidth\": 320, "
          "\"imageHeight\": 240}";
-  out = Run("import_annotations --database_path " + test::ShellQuote(db_path) +
-                " --annotations " + test::ShellQuote(dir / "bad"),
-            &code);
+  out = RunTreemorph("import_annotations --database_path " +
+                         test::ShellQuote(db_path) + " --annotations " +
+                         test::ShellQuote(dir / "bad"),
+                     &code);
   EXPECT_EQ(code, 1) << out;
   EXPECT_NE(out.find("000099.json"), std::string::npos) << out;
   EXPECT_NE(out.find("shape 0"), std::string::npos) << out;
