@@ -30,6 +30,26 @@ double Median(std::vector<double> v) {
   return m;
 }
 
+struct ImageParams {
+  double qvec[4];
+  double tvec[3];
+};
+
+class ProgressCallback : public ceres::IterationCallback {
+ public:
+  ceres::CallbackReturnType operator()(
+      const ceres::IterationSummary& s) override {
+    std::cout << "  depth_ba iteration " << std::setw(3) << s.iteration
+              << "  cost " << std::scientific << std::setprecision(6) << s.cost
+              << "  step " << (s.step_is_successful ? "ok " : "rej") << "  "
+              << std::fixed << std::setprecision(2)
+              << s.cumulative_time_in_seconds << " s" << std::endl;
+    return ceres::SOLVER_CONTINUE;
+  }
+};
+
+}  // namespace
+
 CameraIntrinsics IntrinsicsOf(const ModelCamera& camera) {
   CameraIntrinsics c;
   c.model = static_cast<CameraModelId>(camera.model_id);
@@ -39,15 +59,6 @@ CameraIntrinsics IntrinsicsOf(const ModelCamera& camera) {
   return c;
 }
 
-// The depth residual E_i that fits the rig: the real IR camera, a virtual
-// IR camera one stereo baseline to the left, or the 3D fallback.
-struct DepthResidualModel {
-  enum Kind { kIr, kPoint3d } kind = kIr;
-  CameraIntrinsics ir;
-  Rigid3d ir_from_color;
-  double focal_px = 0;
-};
-
 DepthResidualModel MakeDepthResidualModel(const Rig& rig) {
   DepthResidualModel m;
   if (rig.has_ir) {
@@ -55,7 +66,8 @@ DepthResidualModel MakeDepthResidualModel(const Rig& rig) {
     m.ir_from_color = rig.ir_from_color;
   } else if (rig.stereo_baseline_m && *rig.stereo_baseline_m > 0) {
     m.ir = rig.color;
-    m.ir_from_color.translation = Eigen::Vector3d(-*rig.stereo_baseline_m, 0, 0);
+    m.ir_from_color.translation =
+        Eigen::Vector3d(-*rig.stereo_baseline_m, 0, 0);
   } else {
     m.kind = DepthResidualModel::kPoint3d;
     m.focal_px = rig.color.FocalX();
@@ -70,26 +82,6 @@ ceres::CostFunction* MakeDepthCost(const DepthResidualModel& m,
   }
   return DepthPointCost::Create(m.focal_px, o.x_color);
 }
-
-struct ImageParams {
-  double qvec[4];
-  double tvec[3];
-};
-
-class ProgressCallback : public ceres::IterationCallback {
- public:
-  ceres::CallbackReturnType operator()(
-      const ceres::IterationSummary& s) override {
-    std::cout << "  depth_ba iteration " << std::setw(3) << s.iteration
-              << "  cost " << std::scientific << std::setprecision(6)
-              << s.cost << "  step " << (s.step_is_successful ? "ok " : "rej")
-              << "  " << std::fixed << std::setprecision(2)
-              << s.cumulative_time_in_seconds << " s" << std::endl;
-    return ceres::SOLVER_CONTINUE;
-  }
-};
-
-}  // namespace
 
 void DepthObservationOptions::Check() const {
   if (!(min_depth_m > 0)) {
@@ -203,9 +195,9 @@ MetricScaleReport EstimateMetricScale(
   }
   report.num_observations = ratios.size();
   if (ratios.size() < 10) {
-    throw std::runtime_error(
-        "metric scale: only " + std::to_string(ratios.size()) +
-        " keypoints with valid depth (need at least 10)");
+    throw std::runtime_error("metric scale: only " +
+                             std::to_string(ratios.size()) +
+                             " keypoints with valid depth (need at least 10)");
   }
   report.median_ratio = Median(ratios);
 
@@ -255,8 +247,8 @@ void ApplySimilarity(const Sim3d& new_from_old, Reconstruction* rec) {
     Rigid3d& pose = image.cam_from_world;
     const Eigen::Quaterniond r_new =
         (pose.rotation.normalized() * rs.conjugate()).normalized();
-    pose.translation =
-        new_from_old.scale * pose.translation - (r_new * new_from_old.translation);
+    pose.translation = new_from_old.scale * pose.translation -
+                       (r_new * new_from_old.translation);
     pose.rotation = r_new;
   }
 }
@@ -268,9 +260,7 @@ DepthBundleAdjustmentReport DepthBundleAdjust(
   const auto t0 = std::chrono::steady_clock::now();
   DepthBundleAdjustmentReport report;
   const DepthResidualModel depth_model = MakeDepthResidualModel(rig);
-  report.depth_residual_kind =
-      depth_model.kind == DepthResidualModel::kIr ? "ir_reprojection"
-                                                  : "point_3d";
+  report.depth_residual_kind = depth_model.KindName();
 
   std::vector<ImageParams> image_params(rec->images.size());
   for (size_t i = 0; i < rec->images.size(); ++i) {
@@ -304,8 +294,8 @@ DepthBundleAdjustmentReport DepthBundleAdjust(
       if (p.point3D_id == kInvalidPoint3DId) continue;
       const auto it = point_index.find(p.point3D_id);
       if (it == point_index.end()) continue;
-      residuals.push_back(
-          {ReprojectionCost::Create(intrinsics, p.xy), i, it->second, false, 0});
+      residuals.push_back({ReprojectionCost::Create(intrinsics, p.xy), i,
+                           it->second, false, 0});
     }
   }
   report.num_reprojection_residuals = residuals.size();
@@ -341,7 +331,7 @@ DepthBundleAdjustmentReport DepthBundleAdjust(
         s_i += sq;
         ++n_i;
         const Rigid3d pose(QuaternionFromColmap(image_params[r.image].qvec),
-                     Eigen::Vector3d(image_params[r.image].tvec));
+                           Eigen::Vector3d(image_params[r.image].tvec));
         const double z = (pose * points[r.point]).z();
         s_m += (z - r.depth_m) * (z - r.depth_m);
       } else {
@@ -364,12 +354,11 @@ DepthBundleAdjustmentReport DepthBundleAdjust(
   // Residuals hold their own cost functions; the problem takes them over.
   for (const auto& r : residuals) {
     ceres::LossFunction* loss =
-        r.is_depth
-            ? static_cast<ceres::LossFunction*>(new ceres::ScaledLoss(
-                  new ceres::HuberLoss(options.huber_depth_px),
-                  options.depth_weight * options.depth_weight,
-                  ceres::TAKE_OWNERSHIP))
-            : new ceres::HuberLoss(options.huber_reprojection_px);
+        r.is_depth ? static_cast<ceres::LossFunction*>(new ceres::ScaledLoss(
+                         new ceres::HuberLoss(options.huber_depth_px),
+                         options.depth_weight * options.depth_weight,
+                         ceres::TAKE_OWNERSHIP))
+                   : new ceres::HuberLoss(options.huber_reprojection_px);
     problem.AddResidualBlock(r.cost, loss, image_params[r.image].qvec,
                              image_params[r.image].tvec,
                              points[r.point].data());
@@ -430,9 +419,9 @@ DepthBundleAdjustmentReport DepthBundleAdjust(
   for (size_t i = 0; i < rec->points3D.size(); ++i) {
     rec->points3D[i].xyz = points[i];
   }
-  report.time_s = std::chrono::duration<double>(
-                      std::chrono::steady_clock::now() - t0)
-                      .count();
+  report.time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+          .count();
   return report;
 }
 
@@ -441,8 +430,8 @@ std::string DepthBundleAdjustmentReport::ToString() const {
   s << std::fixed << std::setprecision(4);
   s << "images: " << num_images << "\npoints: " << num_points
     << "\nreprojection residuals: " << num_reprojection_residuals
-    << "\ndepth residuals used: " << num_depth_residuals
-    << " (" << depth_residual_kind << ")"
+    << "\ndepth residuals used: " << num_depth_residuals << " ("
+    << depth_residual_kind << ")"
     << "\ndepth observations rejected: " << num_depth_rejected
     << "\nRMS reprojection error (px): " << rms_reprojection_px_initial
     << " -> " << rms_reprojection_px

@@ -24,6 +24,10 @@
 #include "colmap_ext/reconstruction.h"
 #include "colmap_ext/rig.h"
 
+namespace ceres {
+class CostFunction;
+}
+
 namespace treemorph {
 
 struct DepthObservationOptions {
@@ -37,18 +41,18 @@ struct DepthObservationOptions {
 
 // One keypoint with a valid measured depth.
 struct DepthObservation {
-  size_t image_index = 0;        // into Reconstruction::images
+  size_t image_index = 0;  // into Reconstruction::images
   point2D_t point2D_idx = 0;
   point3D_t point3D_id = 0;
-  Eigen::Vector2d uv_opencv;     // keypoint, OpenCV pixel convention
-  double depth_m = 0;            // measured z
-  Eigen::Vector3d x_color;       // back-projected point, colour camera frame
+  Eigen::Vector2d uv_opencv;  // keypoint, OpenCV pixel convention
+  double depth_m = 0;         // measured z
+  Eigen::Vector3d x_color;    // back-projected point, colour camera frame
 };
 
 struct DepthObservationStats {
   size_t num_keypoints_with_point3D = 0;
   size_t num_images_without_depth = 0;
-  size_t num_invalid = 0;   // no measurement / out of range / outside image
+  size_t num_invalid = 0;  // no measurement / out of range / outside image
   size_t num_flying = 0;
   size_t num_used = 0;
 };
@@ -63,7 +67,7 @@ std::vector<DepthObservation> CollectDepthObservations(
 
 struct MetricScaleReport {
   size_t num_observations = 0;
-  double median_ratio = 0;  // measured / model depth
+  double median_ratio = 0;              // measured / model depth
   Sim3d world_metric_from_world_model;  // median scale refined by alignment
   double alignment_rms_m = 0;           // after the robust alignment
   size_t num_alignment_inliers = 0;
@@ -71,11 +75,33 @@ struct MetricScaleReport {
 
 // Metric scale from depth (throws std::runtime_error when fewer than 10
 // observations have depth).
-MetricScaleReport EstimateMetricScale(
-    const Reconstruction& rec, const std::vector<DepthObservation>& obs);
+MetricScaleReport EstimateMetricScale(const Reconstruction& rec,
+                                      const std::vector<DepthObservation>& obs);
 
 // Applies x' = s R x + t to every point and camera pose of `rec`.
 void ApplySimilarity(const Sim3d& new_from_old, Reconstruction* rec);
+
+// A COLMAP model camera as CameraIntrinsics (same parameters, COLMAP pixel
+// convention), for the reprojection term E_o.
+CameraIntrinsics IntrinsicsOf(const ModelCamera& camera);
+
+// The depth residual E_i that fits the rig: the real IR camera, a virtual
+// IR camera one stereo baseline to the left, or the 3D fallback
+// (depth_ba_cost_functions.h). Shared by the single-side and semantic BA.
+struct DepthResidualModel {
+  enum Kind { kIr, kPoint3d } kind = kIr;
+  CameraIntrinsics ir;
+  Rigid3d ir_from_color;
+  double focal_px = 0;
+  const char* KindName() const {
+    return kind == kIr ? "ir_reprojection" : "point_3d";
+  }
+};
+DepthResidualModel MakeDepthResidualModel(const Rig& rig);
+// A new cost function (owned by the caller / Ceres problem) for one depth
+// observation.
+ceres::CostFunction* MakeDepthCost(const DepthResidualModel& model,
+                                   const DepthObservation& observation);
 
 struct DepthBundleAdjustmentOptions {
   double huber_reprojection_px = 1.0;  // Huber threshold of E_o (colour px)
@@ -83,10 +109,10 @@ struct DepthBundleAdjustmentOptions {
   double depth_weight = 1.0;           // multiplies the E_i residual
   bool use_depth = true;               // false: plain reprojection BA
   bool refine_intrinsics = false;      // intrinsics fixed by default
-  int max_num_iterations = 100;  // 0: only evaluate the residuals
+  int max_num_iterations = 100;        // 0: only evaluate the residuals
   double function_tolerance = 1e-7;
   int num_threads = 2;
-  bool print_progress = true;          // one line per iteration to stdout
+  bool print_progress = true;  // one line per iteration to stdout
   void Check() const;
 };
 
@@ -95,7 +121,7 @@ struct DepthBundleAdjustmentReport {
   size_t num_points = 0;
   size_t num_reprojection_residuals = 0;
   size_t num_depth_residuals = 0;
-  size_t num_depth_rejected = 0;  // invalid + flying
+  size_t num_depth_rejected = 0;    // invalid + flying
   std::string depth_residual_kind;  // "ir_reprojection" or "point_3d"
   double rms_reprojection_px_initial = 0, rms_reprojection_px = 0;
   double rms_depth_px_initial = 0, rms_depth_px = 0;  // E_i residual

@@ -67,39 +67,6 @@ void StoreParams(const SideParams& p, Reconstruction* rec) {
   }
 }
 
-CameraIntrinsics IntrinsicsOf(const ModelCamera& camera) {
-  CameraIntrinsics c;
-  c.model = static_cast<CameraModelId>(camera.model_id);
-  c.width = static_cast<int>(camera.width);
-  c.height = static_cast<int>(camera.height);
-  c.params = camera.params;
-  return c;
-}
-
-// The E_i model of the rig (the same choice as the single-side BA).
-struct DepthModel {
-  bool ir = true;
-  CameraIntrinsics camera;
-  Rigid3d ir_from_color;
-  double focal_px = 0;
-};
-
-DepthModel MakeDepthModel(const Rig& rig) {
-  DepthModel m;
-  if (rig.has_ir) {
-    m.camera = rig.ir;
-    m.ir_from_color = rig.ir_from_color;
-  } else if (rig.stereo_baseline_m && *rig.stereo_baseline_m > 0) {
-    m.camera = rig.color;
-    m.ir_from_color.translation =
-        Eigen::Vector3d(-*rig.stereo_baseline_m, 0, 0);
-  } else {
-    m.ir = false;
-    m.focal_px = rig.color.FocalX();
-  }
-  return m;
-}
-
 // A rotation whose first (cylinder) or third (plane) column is `axis`.
 Eigen::Matrix3d FrameWithAxis(const Eigen::Vector3d& axis, int column) {
   const Eigen::Vector3d a = axis.normalized();
@@ -237,8 +204,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
   ceres::Problem problem(po);
   std::vector<ceres::ResidualBlockId> reproj_ids, depth_ids, semantic_ids;
-  const DepthModel depth_model = MakeDepthModel(rig);
-  report.depth_residual_kind = depth_model.ir ? "ir_reprojection" : "point_3d";
+  const DepthResidualModel depth_model = MakeDepthResidualModel(rig);
+  report.depth_residual_kind = depth_model.KindName();
 
   // Eq. (2) for both sides.
   for (int s = 0; s < 2; ++s) {
@@ -264,11 +231,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
       if (o.image_index >= rec.images.size()) continue;
       auto it = p.point_index.find(o.point3D_id);
       if (it == p.point_index.end()) continue;
-      ceres::CostFunction* cost =
-          depth_model.ir
-              ? DepthIrCost::Create(depth_model.camera,
-                                    depth_model.ir_from_color, o.x_color)
-              : DepthPointCost::Create(depth_model.focal_px, o.x_color);
+      ceres::CostFunction* cost = MakeDepthCost(depth_model, o);
       ceres::LossFunction* loss = new ceres::HuberLoss(options.huber_depth_px);
       if (options.depth_weight != 1.0) {
         loss = new ceres::ScaledLoss(
