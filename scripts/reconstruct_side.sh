@@ -9,7 +9,10 @@
 # largest model when the mapper splits) and WORKSPACE/SIDE/metric/ (metres,
 # after depth-aware BA), plus a log per stage in WORKSPACE/SIDE/logs/.
 # Environment: TREEMORPH (binary, default build/treemorph), COLMAP (binary),
-# NUM_THREADS, SIFT_MAX_FEATURES, SEQ_OVERLAP, VOCAB_WORDS, DEPTH_BA_ARGS.
+# NUM_THREADS, SIFT_MAX_FEATURES, SEQ_OVERLAP, VOCAB_WORDS, VOCAB_MAX_IMAGES
+# (images whose descriptors train the vocabulary tree; -1 = all),
+# DEPTH_BA_ARGS, TREEMORPH_PROGRESS=1 (also print COLMAP's "[k/N]" progress
+# lines, for scripts/run_row.sh).
 set -euo pipefail
 
 if [ $# -ne 3 ]; then
@@ -26,6 +29,8 @@ NUM_THREADS=${NUM_THREADS:-$(nproc)}
 SIFT_MAX_FEATURES=${SIFT_MAX_FEATURES:-4096}
 SEQ_OVERLAP=${SEQ_OVERLAP:-10}
 VOCAB_WORDS=${VOCAB_WORDS:-1024}
+VOCAB_MAX_IMAGES=${VOCAB_MAX_IMAGES:-100}
+TREEMORPH_PROGRESS=${TREEMORPH_PROGRESS:-0}
 export GLOG_logtostderr=1
 
 case "$SIDE" in front|back) ;; *) echo "error: SIDE must be front or back, got '$SIDE'" >&2; exit 2;; esac
@@ -46,7 +51,13 @@ stage() {  # stage NAME command...
   local t0; t0=$(date +%s%3N)
   echo "[$SIDE] $name: $*" > "$log"
   echo "[$SIDE] $name ..."
-  if ! "$@" >> "$log" 2>&1; then
+  local ok=1
+  if [ "$TREEMORPH_PROGRESS" = 1 ]; then
+    "$@" 2>&1 | tee -a "$log" | { grep --line-buffered -E '\[[0-9]+/[0-9]+\]' | sed -u "s/^/  [$SIDE] $name: /" || true; } || ok=0
+  else
+    "$@" >> "$log" 2>&1 || ok=0
+  fi
+  if [ $ok = 0 ]; then
     echo "error: stage $name failed; COLMAP said:" >&2
     grep -E "ERROR|Error|error|Check failed|what\(\)" "$log" | tail -n 5 >&2 || tail -n 5 "$log" >&2
     echo "(full log: $log)" >&2
@@ -79,7 +90,7 @@ LOOP_ARGS=(--SequentialMatching.loop_detection 0)
 if [ "$WORDS" -ge 64 ]; then
   stage vocab_tree_builder "$COLMAP" vocab_tree_builder --database_path "$DB" \
     --vocab_tree_path "$OUT/vocab_tree.bin" --num_visual_words "$WORDS" \
-    --branching "$BRANCH" --num_iterations 5
+    --branching "$BRANCH" --num_iterations 5 --max_num_images "$VOCAB_MAX_IMAGES"
   LOOP_ARGS=(--SequentialMatching.loop_detection 1
              --SequentialMatching.vocab_tree_path "$OUT/vocab_tree.bin")
 else

@@ -9,18 +9,10 @@ cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 BUILD_DIR=${BUILD_DIR:-$ROOT/build}
 JOBS=${JOBS:-$(nproc)}
+export BUILD_DIR JOBS
 
-start=$(date +%s)
-scripts/install_deps.sh
-
-generator=()
-if command -v ninja >/dev/null 2>&1; then generator=(-G Ninja); fi
-if [ ! -f "$BUILD_DIR/CMakeCache.txt" ]; then
-  cmake -S "$ROOT" -B "$BUILD_DIR" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release
-fi
-cmake --build "$BUILD_DIR" -j "$JOBS"
+scripts/build.sh
 built=$(date +%s)
-echo "test.sh: build took $((built - start)) s"
 
 export GLOG_logtostderr=1
 # shellcheck disable=SC2086

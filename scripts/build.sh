@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Installs missing dependencies and builds treemorph (Release, all cores).
+#   scripts/build.sh                 # build in ./build
+#   BUILD_DIR=/tmp/b JOBS=1 scripts/build.sh
+# Prints the build time. Used by scripts/test.sh and scripts/demo.sh.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$(pwd)
+BUILD_DIR=${BUILD_DIR:-$ROOT/build}
+JOBS=${JOBS:-$(nproc)}
+
+start=$(date +%s)
+scripts/install_deps.sh
+
+generator=()
+if command -v ninja >/dev/null 2>&1; then generator=(-G Ninja); fi
+if [ ! -f "$BUILD_DIR/CMakeCache.txt" ]; then
+  cmake -S "$ROOT" -B "$BUILD_DIR" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release
+fi
+cmake --build "$BUILD_DIR" -j "$JOBS"
+echo "build.sh: dependencies and build took $(( $(date +%s) - start )) s"

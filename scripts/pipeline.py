@@ -1,0 +1,629 @@
+#!/usr/bin/python3
+"""treemorph row pipeline: every stage of the paper for one row, resumable.
+
+    scripts/run_row.sh ROW WORKSPACE [--from STAGE] [--only STAGE] [--list]
+                                     [--config FILE] [--force]
+
+Stages (in order; `--list` prints them with their inputs and outputs):
+  validate              treemorph validate_row
+  reconstruct_front     scripts/reconstruct_side.sh (stock COLMAP SfM with
+  reconstruct_back        vocabulary-tree loop closure, then depth-aware BA)
+  refine_depth_front    treemorph refine_depth (TSDF + floating-pixel filter)
+  refine_depth_back
+  annotations_front     treemorph import_annotations into the side's COLMAP
+  annotations_back        database (+ propagate_annotations proposals for
+                          trees with too few annotated frames)
+  semantics_front       treemorph extract_semantics (trunk cylinders, Eq. (4);
+  semantics_back          local grounds, modified RANSAC)
+  align_sides           treemorph align_sides (A x = b, Eqs. (5)-(7), LM)
+  semantic_ba           treemorph semantic_ba (Eq. (9)) -> WORKSPACE/merged
+  fuse_cloud            treemorph fuse_cloud -> WORKSPACE/fused_cloud.ply
+  build_trees           treemorph build_trees (Eq. (8)) -> WORKSPACE/trees.json
+  measure_trees         treemorph measure_trees -> WORKSPACE/measurements.csv,
+                          measurements.json, trees/*.ply, merged_cloud.ply
+                          (segmentation labels)
+  report                scripts/make_report.py -> WORKSPACE/report.html
+  evaluate              treemorph evaluate_measurements (only when the row has
+                          ground_truth.json) -> WORKSPACE/evaluation.json
+
+A finished stage is skipped when its inputs, its command and its part of the
+configuration are unchanged (a signature of file sizes and modification
+times, kept in WORKSPACE/.treemorph/stamps/). `--from STAGE` re-runs STAGE
+and everything after it; `--only STAGE` runs one stage (its inputs must
+exist). Each stage logs to WORKSPACE/logs/STAGE.log; WORKSPACE/timings.json
+holds every stage's wall time. The configuration is WORKSPACE/config.json,
+written with the defaults on the first run (every key documented in it);
+edit it and run again: the stages whose part changed re-run.
+
+Exit status: 0 on success, 1 when a stage fails (its name, the input it
+complained about and its log are printed; what earlier stages wrote stays),
+2 on a usage error.
+"""
+
+import argparse
+import copy
+import hashlib
+import json
+import os
+import re
+import shlex
+import subprocess
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+SIDES = ("front", "back")
+
+# The defaults of WORKSPACE/config.json. "_doc" keys explain the section;
+# every "args" list is passed verbatim to the stage's command (see
+# `treemorph COMMAND --help` for what each accepts).
+DEFAULT_CONFIG = {
+    "_doc": "treemorph run_row configuration. Edit and re-run run_row.sh: "
+            "only the stages whose section (or inputs) changed run again. "
+            "'args' lists are extra flags passed verbatim to the stage's "
+            "command; `build/treemorph COMMAND --help` lists them.",
+    "num_threads": 0,
+    "_doc_num_threads": "threads for COLMAP and Ceres; 0 = all cores",
+    "reconstruct": {
+        "_doc": "stock COLMAP SfM per side (scripts/reconstruct_side.sh), "
+                "then treemorph depth_ba (Eq. (2))",
+        "sift_max_features": 4096,
+        "sequential_overlap": 10,
+        "vocab_tree_words": 1024,
+        "vocab_tree_max_images": 100,
+        "depth_ba_args": [],
+    },
+    "refine_depth": {
+        "_doc": "TSDF fusion of the closest frames + floating-pixel filter; "
+                "enabled=false uses the raw depth downstream",
+        "enabled": True,
+        "args": [],
+    },
+    "annotations": {
+        "_doc": "import the LabelMe annotations of each side into its COLMAP "
+                "database; trees with fewer than propagate_below annotated "
+                "trunk frames on a side get proposals (WORKSPACE/SIDE/"
+                "proposals, for review in LabelMe); 0 = never propagate",
+        "propagate_below": 2,
+        "propagate_args": [],
+    },
+    "extract_semantics": {
+        "_doc": "trunk cylinders per annotated frame (RANSAC + 2D edges + "
+                "Ceres, Eq. (4)) and local ground planes (modified RANSAC)",
+        "measurement_height_m": 0.3,
+        "args": [],
+    },
+    "align_sides": {"_doc": "initial transformation, Eqs. (5)-(7)",
+                    "args": []},
+    "semantic_ba": {"_doc": "semantic bundle adjustment, Eq. (9)",
+                    "args": []},
+    "fuse_cloud": {
+        "_doc": "merged dense cloud from the (refined) depth of every "
+                "registered frame, voxel-averaged",
+        "voxel_m": 0.01,
+        "args": [],
+    },
+    "build_trees": {"_doc": "two-sided trunk diameter, Eq. (8)", "args": []},
+    "measure_trees": {
+        "_doc": "segmentation, canopy volume (alpha shape / convex hull / "
+                "cylinder), height; alpha_radius_m 0 = automatic (no "
+                "interior holes), the paper's fixed value is 0.8",
+        "alpha_radius_m": 0.0,
+        "args": [],
+    },
+    "report": {"_doc": "report.html (matplotlib figures)", "enabled": True},
+}
+
+
+class StageError(Exception):
+    pass
+
+
+def merge_defaults(user, defaults):
+    """Fills missing keys of `user` from `defaults` (recursively)."""
+    out = copy.deepcopy(user)
+    for k, v in defaults.items():
+        if k not in out:
+            out[k] = copy.deepcopy(v)
+        elif isinstance(v, dict) and isinstance(out[k], dict):
+            out[k] = merge_defaults(out[k], v)
+    return out
+
+
+def check_config(cfg, path):
+    def fail(msg):
+        raise StageError("error: %s: %s" % (path, msg))
+
+    for k in cfg:
+        if k.startswith("_"):
+            continue
+        if k not in DEFAULT_CONFIG:
+            fail("unknown key '%s' (known: %s)" % (
+                k, ", ".join(x for x in DEFAULT_CONFIG if not x.startswith("_"))))
+        d = DEFAULT_CONFIG[k]
+        v = cfg[k]
+        if isinstance(d, dict):
+            if not isinstance(v, dict):
+                fail("'%s' must be an object" % k)
+            for kk, vv in v.items():
+                if kk.startswith("_"):
+                    continue
+                if kk not in d:
+                    fail("unknown key '%s.%s'" % (k, kk))
+                dv = d[kk]
+                if isinstance(dv, list):
+                    if not isinstance(vv, list) or not all(
+                            isinstance(a, str) for a in vv):
+                        fail("'%s.%s' must be a list of strings" % (k, kk))
+                elif isinstance(dv, bool):
+                    if not isinstance(vv, bool):
+                        fail("'%s.%s' must be true or false" % (k, kk))
+                elif isinstance(dv, (int, float)):
+                    if isinstance(vv, bool) or not isinstance(vv, (int, float)):
+                        fail("'%s.%s' must be a number" % (k, kk))
+                    if vv < 0:
+                        fail("'%s.%s' must be >= 0" % (k, kk))
+        elif isinstance(d, int):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                fail("'%s' must be an integer >= 0" % k)
+
+
+def load_config(ws, explicit):
+    path = explicit or os.path.join(ws, "config.json")
+    if os.path.exists(path):
+        try:
+            with open(path) as f:
+                user = json.load(f)
+        except (OSError, ValueError) as e:
+            raise StageError("error: %s: %s" % (path, e))
+        if not isinstance(user, dict):
+            raise StageError("error: %s: must hold a JSON object" % path)
+        check_config(user, path)
+        cfg = merge_defaults(user, DEFAULT_CONFIG)
+    else:
+        cfg = copy.deepcopy(DEFAULT_CONFIG)
+        write_json_atomically(path, cfg)
+        print("run_row: wrote the default configuration to %s" % path)
+    return cfg, path
+
+
+def write_json_atomically(path, obj):
+    tmp = "%s.tmp.%d" % (path, os.getpid())
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=2)
+        f.write("\n")
+    os.replace(tmp, path)
+
+
+def tree_signature(h, path):
+    """Feeds sizes and mtimes of `path` (file or folder, recursive)."""
+    if not os.path.exists(path):
+        h.update(("missing %s\n" % path).encode())
+        return
+    if os.path.isfile(path):
+        st = os.stat(path)
+        h.update(("f %s %d %d\n" % (path, st.st_size, st.st_mtime_ns)).encode())
+        return
+    for root, dirs, files in os.walk(path):
+        dirs.sort()
+        for name in sorted(files):
+            p = os.path.join(root, name)
+            st = os.stat(p)
+            h.update(("f %s %d %d\n" % (os.path.relpath(p, path), st.st_size,
+                                        st.st_mtime_ns)).encode())
+
+
+class Stage:
+    def __init__(self, name, argv, inputs, outputs, config_keys, env=None,
+                 summary="", cwd=None):
+        self.name = name
+        self.argv = argv
+        self.inputs = inputs
+        self.outputs = outputs
+        self.config_keys = config_keys
+        self.env = env or {}
+        self.summary = summary
+
+    def signature(self, cfg):
+        h = hashlib.sha256()
+        h.update(json.dumps(self.argv).encode())
+        h.update(json.dumps(sorted(self.env.items())).encode())
+        for k in self.config_keys:
+            h.update(json.dumps(cfg.get(k), sort_keys=True).encode())
+        for p in self.inputs:
+            tree_signature(h, p)
+        return h.hexdigest()
+
+
+def treemorph_binary():
+    b = os.environ.get("TREEMORPH", os.path.join(REPO, "build", "treemorph"))
+    if not os.access(b, os.X_OK):
+        raise StageError("error: %s: treemorph binary not found (build it with "
+                         "scripts/test.sh, or set TREEMORPH)" % b)
+    return b
+
+
+def side_annotated(row, side):
+    d = os.path.join(row, side, "annotations")
+    return os.path.isdir(d) and any(n.endswith(".json") for n in os.listdir(d))
+
+
+def trunk_frames_per_tree(row, side):
+    """tree id -> number of annotated trunk frames of the side (LabelMe)."""
+    counts = {}
+    d = os.path.join(row, side, "annotations")
+    if not os.path.isdir(d):
+        return counts
+    for n in sorted(os.listdir(d)):
+        if not n.endswith(".json"):
+            continue
+        try:
+            with open(os.path.join(d, n)) as f:
+                shapes = json.load(f).get("shapes", [])
+        except (OSError, ValueError):
+            continue  # import_annotations names the broken file
+        seen = set()
+        for s in shapes:
+            label = s.get("label", "") if isinstance(s, dict) else ""
+            if label.startswith("trunk:"):
+                seen.add(label[len("trunk:"):])
+        for t in seen:
+            counts[t] = counts.get(t, 0) + 1
+    return counts
+
+
+def build_stages(row, ws, cfg):
+    tm = treemorph_binary()
+    threads = cfg["num_threads"] or os.cpu_count() or 1
+    py = "/usr/bin/python3"
+    st = []
+    st.append(Stage("validate", [tm, "validate_row", "--row_path", row],
+                    [os.path.join(row, "rig.json")], [], [],
+                    summary="checks the row against the dataset contract"))
+    rc = cfg["reconstruct"]
+    for side in SIDES:
+        s = os.path.join(ws, side)
+        env = {
+            "TREEMORPH": tm,
+            "NUM_THREADS": str(threads),
+            "SIFT_MAX_FEATURES": str(rc["sift_max_features"]),
+            "SEQ_OVERLAP": str(rc["sequential_overlap"]),
+            "VOCAB_WORDS": str(rc["vocab_tree_words"]),
+            "VOCAB_MAX_IMAGES": str(rc["vocab_tree_max_images"]),
+            "DEPTH_BA_ARGS": " ".join(shlex.quote(a)
+                                      for a in rc["depth_ba_args"]),
+            "TREEMORPH_PROGRESS": "1",
+        }
+        st.append(Stage(
+            "reconstruct_" + side,
+            [os.path.join(HERE, "reconstruct_side.sh"), row, side, ws],
+            [os.path.join(row, "rig.json"), os.path.join(row, side, "color"),
+             os.path.join(row, side, "depth")],
+            [os.path.join(s, "sparse", "0"), os.path.join(s, "metric")],
+            ["reconstruct", "num_threads"], env=env,
+            summary="stock COLMAP SfM + depth-aware BA (Eq. (2))"))
+    depth_dirs = {}
+    for side in SIDES:
+        s = os.path.join(ws, side)
+        if cfg["refine_depth"]["enabled"]:
+            depth_dirs[side] = os.path.join(s, "depth_refined")
+            st.append(Stage(
+                "refine_depth_" + side,
+                [tm, "refine_depth", "--row_path", row, "--side", side,
+                 "--input_path", os.path.join(s, "metric"),
+                 "--output_path", depth_dirs[side]]
+                + cfg["refine_depth"]["args"],
+                [os.path.join(s, "metric"), os.path.join(row, side, "depth")],
+                [depth_dirs[side]], ["refine_depth"],
+                summary="TSDF fusion + floating-pixel filter"))
+        else:
+            depth_dirs[side] = os.path.join(row, side, "depth")
+    an = cfg["annotations"]
+    for side in SIDES:
+        s = os.path.join(ws, side)
+        ann = os.path.join(row, side, "annotations")
+        argv = [tm, "import_annotations", "--database_path",
+                os.path.join(s, "database.db"), "--annotations", ann]
+        outputs = []
+        below = an["propagate_below"]
+        counts = trunk_frames_per_tree(row, side)
+        sparse_trees = sorted(t for t, n in counts.items() if n < below)
+        if sparse_trees:
+            prop = os.path.join(s, "proposals")
+            outputs.append(prop)
+            argv = ["/bin/sh", "-c",
+                    " ".join(shlex.quote(a) for a in argv) + " && " +
+                    " ".join(shlex.quote(a) for a in
+                             [tm, "propagate_annotations", "--row_path", row,
+                              "--side", side, "--input_path",
+                              os.path.join(s, "metric"), "--output_path", prop]
+                             + an["propagate_args"])]
+        st.append(Stage(
+            "annotations_" + side, argv,
+            [ann, os.path.join(s, "sparse", "0")], outputs, ["annotations"],
+            summary="LabelMe annotations into the COLMAP database"
+                    + (" (+ proposals for %s)" % ", ".join(sparse_trees)
+                       if sparse_trees else "")))
+    es = cfg["extract_semantics"]
+    for side in SIDES:
+        s = os.path.join(ws, side)
+        st.append(Stage(
+            "semantics_" + side,
+            [tm, "extract_semantics", "--row_path", row, "--side", side,
+             "--input_path", os.path.join(s, "metric"),
+             "--depth_path", depth_dirs[side],
+             "--output", os.path.join(s, "semantics.json"),
+             "--report_path", os.path.join(s, "semantics_report.json"),
+             "--measurement_height_m", repr(es["measurement_height_m"]),
+             "--num_threads", str(threads)] + es["args"],
+            [os.path.join(s, "metric"), depth_dirs[side],
+             os.path.join(row, side, "annotations")],
+            [os.path.join(s, "semantics.json")], ["extract_semantics"],
+            summary="trunk cylinders (Eq. (4)) and local grounds"))
+    st.append(Stage(
+        "align_sides",
+        [tm, "align_sides",
+         "--front_semantics", os.path.join(ws, "front", "semantics.json"),
+         "--back_semantics", os.path.join(ws, "back", "semantics.json"),
+         "--output", os.path.join(ws, "initial_transform.json")]
+        + cfg["align_sides"]["args"],
+        [os.path.join(ws, side, "semantics.json") for side in SIDES],
+        [os.path.join(ws, "initial_transform.json")], ["align_sides"],
+        summary="initial transformation, Eqs. (5)-(7)"))
+    st.append(Stage(
+        "semantic_ba",
+        [tm, "semantic_ba", "--row_path", row, "--workspace", ws,
+         "--num_threads", str(threads)] + cfg["semantic_ba"]["args"],
+        [os.path.join(ws, "initial_transform.json")]
+        + [os.path.join(ws, side, n) for side in SIDES
+           for n in ("metric", "semantics.json")],
+        [os.path.join(ws, "merged"), os.path.join(ws, "alignment.json")],
+        ["semantic_ba"], summary="semantic bundle adjustment, Eq. (9)"))
+    depth_subdir = "depth_refined" if cfg["refine_depth"]["enabled"] else ""
+    fuse = [tm, "fuse_cloud", "--row_path", row, "--workspace", ws,
+            "--output", os.path.join(ws, "fused_cloud.ply"),
+            "--voxel_m", repr(cfg["fuse_cloud"]["voxel_m"])]
+    build = [tm, "build_trees", "--row_path", row, "--workspace", ws,
+             "--output", os.path.join(ws, "trees.json"),
+             "--measurement_height_m", repr(es["measurement_height_m"])]
+    if depth_subdir:
+        fuse += ["--depth_subdir", depth_subdir]
+        build += ["--depth_subdir", depth_subdir]
+    st.append(Stage(
+        "fuse_cloud", fuse + cfg["fuse_cloud"]["args"],
+        [os.path.join(ws, "merged")] + [depth_dirs[s] for s in SIDES],
+        [os.path.join(ws, "fused_cloud.ply")], ["fuse_cloud"],
+        summary="merged dense cloud"))
+    st.append(Stage(
+        "build_trees", build + cfg["build_trees"]["args"],
+        [os.path.join(ws, "merged")] + [depth_dirs[s] for s in SIDES],
+        [os.path.join(ws, "trees.json")], ["build_trees", "extract_semantics"],
+        summary="two-sided trunk diameter, Eq. (8)"))
+    # The contract (dataset-format.md, "Results") puts the results at the top
+    # of the workspace, beside alignment.json and the models.
+    results = ws
+    mt = cfg["measure_trees"]
+    argv = [tm, "measure_trees", "--trees_path", os.path.join(ws, "trees.json"),
+            "--points_path", os.path.join(ws, "fused_cloud.ply"),
+            "--model_path", os.path.join(ws, "merged"),
+            "--output_path", results]
+    if mt["alpha_radius_m"] > 0:
+        argv += ["--alpha_radius_m", repr(mt["alpha_radius_m"])]
+    st.append(Stage(
+        "measure_trees", argv + mt["args"],
+        [os.path.join(ws, "trees.json"), os.path.join(ws, "fused_cloud.ply"),
+         os.path.join(ws, "merged")],
+        [os.path.join(results, "measurements.csv")], ["measure_trees"],
+        summary="segmentation, volumes, height -> measurements.csv, ..."))
+    gt = os.path.join(row, "ground_truth.json")
+    if cfg["report"]["enabled"]:
+        argv = [py, os.path.join(HERE, "make_report.py"), "--results", results,
+                "--workspace", ws, "--output",
+                os.path.join(results, "report.html")]
+        if os.path.exists(gt):
+            argv += ["--ground_truth", gt]
+        st.append(Stage(
+            "report", argv,
+            [os.path.join(results, "measurements.csv"),
+             os.path.join(results, "measurements.json"),
+             os.path.join(ws, "alignment.json"), gt,
+             os.path.join(HERE, "make_report.py")],
+            [os.path.join(results, "report.html")], ["report"],
+            summary="report.html"))
+    if os.path.exists(gt):
+        st.append(Stage(
+            "evaluate",
+            [tm, "evaluate_measurements", "--measurements",
+             os.path.join(results, "measurements.csv"), "--ground_truth", gt,
+             "--output", os.path.join(results, "evaluation.json")],
+            [os.path.join(results, "measurements.csv"), gt],
+            [os.path.join(results, "evaluation.json")], [],
+            summary="errors against ground_truth.json"))
+    return st
+
+
+PROGRESS_RE = re.compile(r"\[(\d+)\s*/\s*(\d+)\]")
+
+
+def fmt_time(s):
+    s = int(round(s))
+    return "%d:%02d" % (s // 60, s % 60) if s >= 60 else "%d s" % s
+
+
+def run_stage(stage, index, total, ws, tty):
+    log_path = os.path.join(ws, "logs", stage.name + ".log")
+    env = dict(os.environ)
+    env.update(stage.env)
+    env.setdefault("GLOG_logtostderr", "1")
+    t0 = time.time()
+    prefix = "[%d/%d] %s" % (index, total, stage.name)
+    print("%s: %s" % (prefix, stage.summary), flush=True)
+    last_step = -1
+    last_error = None
+    tmp_log = log_path + ".partial"
+    with open(tmp_log, "w") as log:
+        log.write("$ %s\n" % " ".join(shlex.quote(a) for a in stage.argv))
+        for k, v in sorted(stage.env.items()):
+            log.write("# env %s=%s\n" % (k, v))
+        log.flush()
+        try:
+            proc = subprocess.Popen(stage.argv, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, env=env,
+                                    text=True, errors="replace", bufsize=1)
+        except OSError as e:
+            raise StageError("error: stage %s could not start %s: %s" %
+                             (stage.name, stage.argv[0], e))
+        for line in proc.stdout:
+            log.write(line)
+            if line.startswith("error:"):
+                last_error = line.strip()
+            m = PROGRESS_RE.search(line)
+            if m and int(m.group(2)) > 0:
+                k, n = int(m.group(1)), int(m.group(2))
+                frac = min(1.0, k / n)
+                label = line.strip()[:48]
+                if tty:
+                    bar = "#" * int(30 * frac)
+                    sys.stdout.write("\r  [%-30s] %3d%% %s %s\x1b[K" % (
+                        bar, 100 * frac, fmt_time(time.time() - t0), label))
+                    sys.stdout.flush()
+                else:
+                    step = int(10 * frac)
+                    if step > last_step:
+                        last_step = step
+                        print("  %3d%% (%s) %s" % (100 * frac,
+                                                   fmt_time(time.time() - t0),
+                                                   label), flush=True)
+        rc = proc.wait()
+    if tty:
+        sys.stdout.write("\r\x1b[K")
+    os.replace(tmp_log, log_path)
+    dt = time.time() - t0
+    if rc != 0:
+        msg = ["error: stage %s failed (exit %d) after %s" %
+               (stage.name, rc, fmt_time(dt))]
+        if last_error:
+            msg.append("  the stage said: " + last_error)
+        else:
+            with open(log_path, errors="replace") as f:
+                tail = [l.rstrip() for l in f.readlines()[-5:]]
+            msg += ["  " + l for l in tail]
+        msg.append("  log: " + log_path)
+        raise StageError("\n".join(msg))
+    return dt
+
+
+def main():
+    ap = argparse.ArgumentParser(
+        prog="run_row.sh",
+        description="Runs every treemorph stage on one row (resumable).")
+    ap.add_argument("row")
+    ap.add_argument("workspace")
+    ap.add_argument("--from", dest="from_stage", help="re-run from STAGE on")
+    ap.add_argument("--only", help="run only STAGE")
+    ap.add_argument("--config", help="configuration file (default "
+                    "WORKSPACE/config.json, written with the defaults)")
+    ap.add_argument("--force", action="store_true", help="re-run every stage")
+    ap.add_argument("--list", action="store_true", help="list the stages")
+    a = ap.parse_args()
+    try:
+        row = os.path.abspath(a.row)
+        ws = os.path.abspath(a.workspace)
+        if not os.path.isdir(row):
+            raise StageError("error: %s: no such row folder" % a.row)
+        if not os.path.isfile(os.path.join(row, "rig.json")):
+            raise StageError("error: %s: not a row (no rig.json)" % a.row)
+        os.makedirs(os.path.join(ws, "logs"), exist_ok=True)
+        os.makedirs(os.path.join(ws, ".treemorph", "stamps"), exist_ok=True)
+        cfg, cfg_path = load_config(ws, a.config)
+        stages = build_stages(row, ws, cfg)
+        names = [s.name for s in stages]
+        if a.list:
+            for s in stages:
+                print("%-18s %s\n  in:  %s\n  out: %s" % (
+                    s.name, s.summary, " ".join(s.inputs),
+                    " ".join(s.outputs) or "-"))
+            return 0
+        for opt in (a.from_stage, a.only):
+            if opt and opt not in names:
+                print("error: unknown stage '%s' (stages: %s)" %
+                      (opt, ", ".join(names)), file=sys.stderr)
+                return 2
+        first = names.index(a.from_stage) if a.from_stage else 0
+        timings_path = os.path.join(ws, "timings.json")
+        timings = {}
+        if os.path.exists(timings_path):
+            try:
+                with open(timings_path) as f:
+                    timings = json.load(f).get("stages", {})
+            except (OSError, ValueError):
+                timings = {}
+        tty = sys.stdout.isatty()
+        t_start = time.time()
+        print("run_row: row %s -> workspace %s (config %s)" %
+              (row, ws, cfg_path))
+        for i, stage in enumerate(stages):
+            if a.only and stage.name != a.only:
+                continue
+            stamp = os.path.join(ws, ".treemorph", "stamps",
+                                 stage.name + ".json")
+            sig = stage.signature(cfg)
+            forced = a.force or a.only or i >= first and a.from_stage
+            if not forced and os.path.exists(stamp) and all(
+                    os.path.exists(o) for o in stage.outputs):
+                try:
+                    with open(stamp) as f:
+                        old = json.load(f)
+                except (OSError, ValueError):
+                    old = {}
+                if old.get("signature") == sig:
+                    print("[%d/%d] %s: up to date, skipped" %
+                          (i + 1, len(stages), stage.name))
+                    if stage.name in timings:
+                        timings[stage.name]["status"] = "skipped"
+                    continue
+            if os.path.exists(stamp):
+                os.remove(stamp)
+            try:
+                dt = run_stage(stage, i + 1, len(stages), ws, tty)
+            except StageError:
+                timings[stage.name] = {"seconds": None, "status": "failed"}
+                write_json_atomically(timings_path, {
+                    "stages": timings, "row": row,
+                    "total_seconds_this_run": time.time() - t_start})
+                raise
+            # The signature of the inputs as they were when the stage ran.
+            write_json_atomically(stamp, {"signature": sig, "seconds": dt,
+                                          "finished": time.time()})
+            timings[stage.name] = {"seconds": round(dt, 3), "status": "ran"}
+            write_json_atomically(timings_path, {
+                "stages": timings, "row": row,
+                "total_seconds_this_run": round(time.time() - t_start, 3)})
+            print("[%d/%d] %s: done in %s (elapsed %s)" % (
+                i + 1, len(stages), stage.name, fmt_time(dt),
+                fmt_time(time.time() - t_start)), flush=True)
+        total = sum(v["seconds"] for v in timings.values()
+                    if isinstance(v.get("seconds"), (int, float)))
+        write_json_atomically(timings_path, {
+            "stages": timings, "row": row,
+            "total_seconds_this_run": round(time.time() - t_start, 3),
+            "total_seconds_all_stages": round(total, 3)})
+        res = ws
+        if os.path.exists(os.path.join(res, "measurements.csv")):
+            print("run_row: results in %s (measurements.csv%s)" % (
+                res, ", report.html" if os.path.exists(
+                    os.path.join(res, "report.html")) else ""))
+        print("run_row: finished in %s" % fmt_time(time.time() - t_start))
+        return 0
+    except StageError as e:
+        print(str(e), file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("run_row: interrupted; finished stages are kept",
+              file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,136 @@
+// The main job end to end on the `tiny` synthetic preset:
+// scripts/run_row.sh (stock COLMAP SfM and depth-aware BA per side, depth
+// refinement, annotations, trunk and ground fitting, initial transformation,
+// semantic BA, merged cloud, Eq. (8), morphology, report, evaluation), then
+// the per-tree errors against ground_truth.json; its resumability; and a
+// corrupted input that must fail naming the file and the stage.
+//
+// One test function per run: ctest runs every test in its own process, so a
+// shared fixture would reconstruct the row once per test.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "tests/test_support.h"
+
+namespace treemorph {
+namespace {
+
+namespace fs = std::filesystem;
+using test::RunCommand;
+using test::ShellQuote;
+
+nlohmann::json ReadJson(const std::string& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+std::string RunRow(const std::string& row, const std::string& ws,
+                   const std::string& extra = "") {
+  return "TREEMORPH=" + ShellQuote(test::TreemorphExecutable()) + " " +
+         ShellQuote(test::SourceDir() + "/scripts/run_row.sh") + " " +
+         ShellQuote(row) + " " + ShellQuote(ws) + extra;
+}
+
+TEST(RunRow, TinyRowEndToEndAgainstGroundTruth) {
+  if (test::ColmapExecutable().empty()) GTEST_SKIP() << "colmap not found";
+  test::TempDir dir("treemorph_run_row");
+  const std::string row = dir / "row", ws = dir / "ws";
+  const auto synth = RunCommand(ShellQuote(test::TreemorphExecutable()) +
+                                " synth --preset tiny --seed 2 --output " +
+                                ShellQuote(row));
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  const auto run = RunCommand(RunRow(row, ws));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+
+  // Every stage ran and was timed; config.json was written with defaults.
+  const auto timings = ReadJson(ws + "/timings.json");
+  for (const char* stage :
+       {"validate", "reconstruct_front", "reconstruct_back",
+        "refine_depth_front", "semantics_back", "align_sides", "semantic_ba",
+        "fuse_cloud", "build_trees", "measure_trees", "report", "evaluate"}) {
+    ASSERT_TRUE(timings["stages"].contains(stage)) << stage;
+    EXPECT_EQ(timings["stages"][stage]["status"], "ran") << stage;
+    EXPECT_TRUE(fs::exists(ws + "/logs/" + stage + ".log")) << stage;
+  }
+  EXPECT_TRUE(fs::exists(ws + "/config.json"));
+  EXPECT_TRUE(fs::exists(ws + "/report.html"));
+
+  // Single side (Eq. (2)): metric, see single_side_itest for the bounds.
+  for (const char* side : {"front", "back"}) {
+    const std::string out = dir / (std::string(side) + "_eval.json");
+    const auto eval = RunCommand(
+        ShellQuote(test::TreemorphExecutable()) +
+        " evaluate_trajectory --ground_truth " +
+        ShellQuote(row + "/ground_truth.json") + " --input_path " +
+        ShellQuote(ws + "/" + side + "/metric") + " --side " + side +
+        " --alignment se3 --output " + ShellQuote(out));
+    ASSERT_EQ(eval.exit_code, 0) << eval.output;
+    const auto j = ReadJson(out);
+    EXPECT_LT(std::abs(j["scale_error_percent"].get<double>()), 1.0) << side;
+    EXPECT_LT(j["ate_rms_m"].get<double>(), 0.02) << side;
+  }
+
+  // Per-tree errors against the ground truth. Bounds: the tiny preset's
+  // 320x240 frames put ~25 px across a trunk at 1.3 m (1 px ~ 2.5 mm); a
+  // two-sided fit over several frames averages that to about a millimetre,
+  // so 4 mm mean / 8 mm max leave room for drift between the sides. Height
+  // and volume need the whole tree seen (the tiny preset has a high pass).
+  const auto e = ReadJson(ws + "/evaluation.json");
+  const auto& d = e["summary"]["trunk_diameter"];
+  ASSERT_GE(d["num_compared"].get<int>(), 3) << e.dump(2);
+  EXPECT_LT(d["mean_abs_error"].get<double>(), 0.004) << e.dump(2);
+  EXPECT_LT(d["max_abs_error"].get<double>(), 0.008) << e.dump(2);
+  const auto& h = e["summary"]["tree_height"];
+  if (h["num_compared"].get<int>() > 0) {
+    EXPECT_LT(h["mean_abs_error"].get<double>(), 0.10) << e.dump(2);
+  }
+
+  // Resumable: a second run skips every stage.
+  const auto again = RunCommand(RunRow(row, ws));
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_EQ(again.output.find("done in"), std::string::npos) << again.output;
+  EXPECT_NE(again.output.find("up to date, skipped"), std::string::npos);
+  // --from re-runs that stage and what follows, nothing before it.
+  const auto from = RunCommand(RunRow(row, ws, " --from measure_trees"));
+  ASSERT_EQ(from.exit_code, 0) << from.output;
+  EXPECT_NE(from.output.find("measure_trees: done in"), std::string::npos);
+  EXPECT_NE(from.output.find("semantic_ba: up to date"), std::string::npos);
+}
+
+TEST(RunRow, CorruptedDepthFrameFailsNamingTheFileAndTheStage) {
+  test::TempDir dir("treemorph_run_row_bad");
+  const std::string row = dir / "row", ws = dir / "ws";
+  const auto synth = RunCommand(ShellQuote(test::TreemorphExecutable()) +
+                                " synth --preset tiny --seed 2 --frames_per_side 8"
+                                " --output " + ShellQuote(row));
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  const std::string bad = row + "/back/depth/000003.png";
+  ASSERT_TRUE(fs::exists(bad));
+  fs::resize_file(bad, 40);  // a truncated PNG
+  const auto run = RunCommand(RunRow(row, ws));
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("stage validate failed"), std::string::npos)
+      << run.output;
+  EXPECT_NE(run.output.find("000003.png"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("logs/validate.log"), std::string::npos);
+  // Nothing was reconstructed from a row that does not validate.
+  EXPECT_FALSE(fs::exists(ws + "/front/metric"));
+  // A broken configuration is named too.
+  {
+    std::ofstream cfg(ws + "/config.json");
+    cfg << "{\"reconstruct\": {\"sift_max_features\": \"many\"}}";
+  }
+  const auto cfg_run = RunCommand(RunRow(row, ws));
+  EXPECT_EQ(cfg_run.exit_code, 1);
+  EXPECT_NE(cfg_run.output.find("config.json"), std::string::npos)
+      << cfg_run.output;
+  EXPECT_NE(cfg_run.output.find("sift_max_features"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace treemorph

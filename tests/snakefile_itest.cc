@@ -1,0 +1,111 @@
+// scripts/Snakefile (the batch workflow for clusters) on two `tiny` rows with
+// Debian's snakemake, local executor: every rule runs, both rows are
+// measured, the combined measurements.csv has a `row` column with both rows'
+// trees. And scripts/run_batch.sh on the same rows plus a broken one: the
+// broken row is reported, the others finish.
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "tests/test_support.h"
+
+namespace treemorph {
+namespace {
+
+namespace fs = std::filesystem;
+using test::RunCommand;
+using test::ShellQuote;
+
+std::string ReadText(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+size_t CountLinesStartingWith(const std::string& text,
+                              const std::string& prefix) {
+  size_t n = 0;
+  std::istringstream in(text);
+  for (std::string line; std::getline(in, line);) {
+    if (line.rfind(prefix, 0) == 0) ++n;
+  }
+  return n;
+}
+
+void MakeRows(const std::string& rows) {
+  for (int seed : {4, 5}) {
+    const auto synth = RunCommand(
+        ShellQuote(test::TreemorphExecutable()) +
+        " synth --preset tiny --seed " + std::to_string(seed) + " --output " +
+        ShellQuote(rows + "/row" + std::to_string(seed)));
+    ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  }
+}
+
+TEST(Batch, SnakefileRunsTwoTinyRows) {
+  if (test::ColmapExecutable().empty()) GTEST_SKIP() << "colmap not found";
+  if (RunCommand("command -v snakemake").exit_code != 0) {
+    GTEST_SKIP() << "snakemake not installed (scripts/install_deps.sh)";
+  }
+  test::TempDir dir("treemorph_snakefile");
+  const std::string rows = dir / "rows", out = dir / "out";
+  MakeRows(rows);
+  const auto run = RunCommand(
+      "cd " + ShellQuote(dir.path()) + " && TREEMORPH=" +
+      ShellQuote(test::TreemorphExecutable()) + " snakemake -s " +
+      ShellQuote(test::SourceDir() + "/scripts/Snakefile") +
+      " --cores 2 --config rows=" + ShellQuote(rows) + " out=" +
+      ShellQuote(out) + " threads=1");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const std::string csv = ReadText(out + "/measurements.csv");
+  ASSERT_EQ(csv.rfind("row,tree_id,", 0), 0u) << csv;
+  EXPECT_GE(CountLinesStartingWith(csv, "row4,"), 3u) << csv;
+  EXPECT_GE(CountLinesStartingWith(csv, "row5,"), 3u) << csv;
+  for (const char* r : {"row4", "row5"}) {
+    EXPECT_TRUE(fs::exists(out + "/" + r + "/report.html")) << r;
+  }
+  // Nothing left to do on a second call.
+  const auto again = RunCommand(
+      "cd " + ShellQuote(dir.path()) + " && TREEMORPH=" +
+      ShellQuote(test::TreemorphExecutable()) + " snakemake -s " +
+      ShellQuote(test::SourceDir() + "/scripts/Snakefile") +
+      " --cores 2 --config rows=" + ShellQuote(rows) + " out=" +
+      ShellQuote(out) + " threads=1");
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("Nothing to be done"), std::string::npos)
+      << again.output;
+}
+
+TEST(Batch, RunBatchReportsABrokenRowAndFinishesTheOthers) {
+  if (test::ColmapExecutable().empty()) GTEST_SKIP() << "colmap not found";
+  test::TempDir dir("treemorph_run_batch");
+  const std::string rows = dir / "rows", out = dir / "out";
+  const auto synth = RunCommand(
+      ShellQuote(test::TreemorphExecutable()) +
+      " synth --preset tiny --seed 6 --output " + ShellQuote(rows + "/good"));
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  // A row whose rig.json is not JSON.
+  fs::create_directories(rows + "/broken/front/color");
+  std::ofstream(rows + "/broken/rig.json") << "{ not json";
+  const auto run = RunCommand(
+      "TREEMORPH=" + ShellQuote(test::TreemorphExecutable()) + " " +
+      ShellQuote(test::SourceDir() + "/scripts/run_batch.sh") + " " +
+      ShellQuote(rows) + " " + ShellQuote(out) + " -j 2");
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("broken FAILED"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("rig.json"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("good ok"), std::string::npos) << run.output;
+  const std::string csv = ReadText(out + "/measurements.csv");
+  EXPECT_GE(CountLinesStartingWith(csv, "good,"), 3u) << csv;
+  EXPECT_EQ(CountLinesStartingWith(csv, "broken,"), 0u);
+  const std::string status = ReadText(out + "/batch.csv");
+  EXPECT_NE(status.find("broken,failed"), std::string::npos) << status;
+  EXPECT_NE(status.find("good,ok"), std::string::npos) << status;
+}
+
+}  // namespace
+}  // namespace treemorph
