@@ -8,6 +8,7 @@
 #include <cmath>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <numeric>
@@ -118,15 +119,44 @@ double Rms(ceres::Problem* problem,
   return std::sqrt(sq / r.size()) * scale;
 }
 
+// Ids of the residual blocks of one Ceres problem, by term.
+struct Terms {
+  std::vector<ceres::ResidualBlockId> reprojection, depth, semantic, axis;
+};
+
+double TermCost(const ceres::Problem& problem,
+                const std::vector<ceres::ResidualBlockId>& ids) {
+  double total = 0;
+  for (const auto id : ids) {
+    double c = 0;
+    problem.EvaluateResidualBlock(id, true, &c, nullptr, nullptr);
+    total += c;
+  }
+  return total;
+}
+
+// One line per iteration: total cost and the cost of each term (robustified,
+// Ceres' 0.5 * sum rho), so that a stall can be attributed to a term. The
+// Eq. (9) solve prints "semantic_ba: iteration N cost C (...)", the
+// pre-alignment "semantic_ba: pre-alignment iteration N ...".
 class Progress : public ceres::IterationCallback {
  public:
-  explicit Progress(bool print) : print_(print) {}
+  Progress(bool print, const std::string& stage, const ceres::Problem* problem,
+           const Terms* terms)
+      : print_(print), stage_(stage), problem_(problem), terms_(terms) {}
   ceres::CallbackReturnType operator()(
       const ceres::IterationSummary& s) override {
     if (print_) {
-      std::cout << "semantic_ba: iteration " << s.iteration << " cost "
-                << std::setprecision(10) << s.cost << " |step| "
-                << std::setprecision(3) << s.step_norm
+      std::cout << "semantic_ba: " << stage_ << "iteration " << s.iteration
+                << " cost " << std::setprecision(10) << s.cost
+                << std::setprecision(5) << " (reprojection "
+                << TermCost(*problem_, terms_->reprojection) << ", depth "
+                << TermCost(*problem_, terms_->depth) << ", semantic "
+                << TermCost(*problem_, terms_->semantic);
+      if (!terms_->axis.empty()) {
+        std::cout << ", axis " << TermCost(*problem_, terms_->axis);
+      }
+      std::cout << ") |step| " << std::setprecision(3) << s.step_norm
                 << (s.step_is_successful ? "" : " (rejected)") << std::endl;
     }
     return ceres::SOLVER_CONTINUE;
@@ -134,6 +164,9 @@ class Progress : public ceres::IterationCallback {
 
  private:
   bool print_;
+  std::string stage_;
+  const ceres::Problem* problem_;
+  const Terms* terms_;
 };
 
 void CheckPositive(double v, const char* name) {
@@ -144,6 +177,72 @@ void CheckPositive(double v, const char* name) {
   }
 }
 
+// An annotated depth point of a frame (camera coordinates) and the frame's
+// pose block.
+struct SemanticPoint {
+  ImageBlock* image;
+  Eigen::Vector3d x_cam;
+};
+
+// A point of a side's fitted trunk axis in the coordinates of an observing
+// frame (at the frame's initial pose), standing for `weight` annotated
+// points of that frame (pre-alignment only).
+struct AxisPoint {
+  ImageBlock* image;
+  Eigen::Vector3d p_cam;
+  double weight;
+};
+
+struct SolveOutcome {
+  std::vector<double> costs;
+  int iterations = 0;
+  bool converged = false;
+  std::string message;
+};
+
+SolveOutcome Solve(const SemanticBundleAdjustmentOptions& options,
+                   int max_iterations, double function_tolerance,
+                   const std::string& stage, const Terms& terms,
+                   ceres::Problem* problem) {
+  SolveOutcome out;
+  if (problem->NumResidualBlocks() == 0 || max_iterations <= 0) {
+    out.message = "no iterations run";
+    return out;
+  }
+  ceres::Solver::Options so;
+  so.minimizer_type = ceres::TRUST_REGION;
+  so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
+  if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) {
+    so.linear_solver_type = ceres::SPARSE_SCHUR;
+    so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  } else if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(
+                 ceres::EIGEN_SPARSE)) {
+    so.linear_solver_type = ceres::SPARSE_SCHUR;
+    so.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+  } else {
+    so.linear_solver_type = ceres::DENSE_SCHUR;
+  }
+  so.max_num_iterations = max_iterations;
+  so.function_tolerance = function_tolerance;
+  so.gradient_tolerance = options.gradient_tolerance;
+  so.parameter_tolerance = options.parameter_tolerance;
+  so.num_threads = options.num_threads;
+  so.logging_type = ceres::SILENT;
+  so.minimizer_progress_to_stdout = false;
+  // The per-term costs of the progress line are evaluated at the current
+  // parameters.
+  so.update_state_every_iteration = options.print_progress;
+  Progress progress(options.print_progress, stage, problem, &terms);
+  so.callbacks.push_back(&progress);
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, problem, &summary);
+  for (const auto& it : summary.iterations) out.costs.push_back(it.cost);
+  out.iterations = static_cast<int>(summary.iterations.size()) - 1;
+  out.converged = summary.termination_type == ceres::CONVERGENCE;
+  out.message = summary.message;
+  return out;
+}
+
 }  // namespace
 
 void SemanticBundleAdjustmentOptions::Check() const {
@@ -151,6 +250,9 @@ void SemanticBundleAdjustmentOptions::Check() const {
   CheckPositive(huber_reprojection_px, "huber_reprojection_px");
   CheckPositive(huber_depth_px, "huber_depth_px");
   CheckPositive(huber_semantic_m, "huber_semantic_m");
+  CheckPositive(prealignment_huber_m, "prealignment_huber_m");
+  CheckPositive(prealignment_function_tolerance,
+                "prealignment_function_tolerance");
   CheckPositive(depth_weight, "depth_weight");
   CheckPositive(function_tolerance, "function_tolerance");
   CheckPositive(gradient_tolerance, "gradient_tolerance");
@@ -164,6 +266,11 @@ void SemanticBundleAdjustmentOptions::Check() const {
   if (max_num_iterations < 0) {
     throw std::invalid_argument(
         "SemanticBundleAdjustmentOptions.max_num_iterations must be >= 0");
+  }
+  if (prealignment_max_num_iterations < 0) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.prealignment_max_num_iterations must "
+        "be >= 0");
   }
   if (num_threads < 1) {
     throw std::invalid_argument(
@@ -199,61 +306,64 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
                                   &result.back_semantics_initial};
   SideParams params[2];
   for (int s = 0; s < 2; ++s) LoadParams(*recs[s], &params[s]);
-
-  ceres::Problem::Options po;
-  po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
-  ceres::Problem problem(po);
-  std::vector<ceres::ResidualBlockId> reproj_ids, depth_ids, semantic_ids;
   const DepthResidualModel depth_model = MakeDepthResidualModel(rig);
   report.depth_residual_kind = depth_model.KindName();
 
-  // Eq. (2) for both sides.
-  for (int s = 0; s < 2; ++s) {
-    const Reconstruction& rec = *recs[s];
-    SideParams& p = params[s];
-    for (size_t i = 0; i < rec.images.size(); ++i) {
-      const ModelImage& im = rec.images[i];
-      const ModelCamera* cam = rec.FindCamera(im.camera_id);
-      if (!cam) continue;
-      const CameraIntrinsics intr = IntrinsicsOf(*cam);
-      for (const auto& p2 : im.points2D) {
-        if (p2.point3D_id == kInvalidPoint3DId) continue;
-        auto it = p.point_index.find(p2.point3D_id);
+  // Eq. (2) for both sides, into `problem`.
+  auto add_single_side_terms = [&](ceres::Problem* problem, Terms* terms) {
+    for (int s = 0; s < 2; ++s) {
+      const Reconstruction& rec = *recs[s];
+      SideParams& p = params[s];
+      for (size_t i = 0; i < rec.images.size(); ++i) {
+        const ModelImage& im = rec.images[i];
+        const ModelCamera* cam = rec.FindCamera(im.camera_id);
+        if (!cam) continue;
+        const CameraIntrinsics intr = IntrinsicsOf(*cam);
+        for (const auto& p2 : im.points2D) {
+          if (p2.point3D_id == kInvalidPoint3DId) continue;
+          auto it = p.point_index.find(p2.point3D_id);
+          if (it == p.point_index.end()) continue;
+          terms->reprojection.push_back(problem->AddResidualBlock(
+              ReprojectionCost::Create(intr, p2.xy),
+              new ceres::HuberLoss(options.huber_reprojection_px),
+              p.images[i].q, p.images[i].t, p.points[it->second].data()));
+        }
+      }
+      if (!options.use_depth) continue;
+      for (const auto& o : *depth[s]) {
+        if (o.image_index >= rec.images.size()) continue;
+        auto it = p.point_index.find(o.point3D_id);
         if (it == p.point_index.end()) continue;
-        reproj_ids.push_back(problem.AddResidualBlock(
-            ReprojectionCost::Create(intr, p2.xy),
-            new ceres::HuberLoss(options.huber_reprojection_px), p.images[i].q,
-            p.images[i].t, p.points[it->second].data()));
+        ceres::CostFunction* cost = MakeDepthCost(depth_model, o);
+        ceres::LossFunction* loss =
+            new ceres::HuberLoss(options.huber_depth_px);
+        if (options.depth_weight != 1.0) {
+          loss = new ceres::ScaledLoss(
+              loss, options.depth_weight * options.depth_weight,
+              ceres::TAKE_OWNERSHIP);
+        }
+        terms->depth.push_back(problem->AddResidualBlock(
+            cost, loss, p.images[o.image_index].q, p.images[o.image_index].t,
+            p.points[it->second].data()));
       }
     }
-    if (!options.use_depth) continue;
-    for (const auto& o : *depth[s]) {
-      if (o.image_index >= rec.images.size()) continue;
-      auto it = p.point_index.find(o.point3D_id);
-      if (it == p.point_index.end()) continue;
-      ceres::CostFunction* cost = MakeDepthCost(depth_model, o);
-      ceres::LossFunction* loss = new ceres::HuberLoss(options.huber_depth_px);
-      if (options.depth_weight != 1.0) {
-        loss = new ceres::ScaledLoss(
-            loss, options.depth_weight * options.depth_weight,
-            ceres::TAKE_OWNERSHIP);
-      }
-      depth_ids.push_back(problem.AddResidualBlock(
-          cost, loss, p.images[o.image_index].q, p.images[o.image_index].t,
-          p.points[it->second].data()));
-    }
-  }
-  report.num_reprojection_residuals = reproj_ids.size();
-  report.num_depth_residuals = depth_ids.size();
+  };
 
-  // Semantic objects shared by both sides.
+  // Semantic objects shared by both sides, with their annotated points.
   const std::set<std::string> excluded(input.excluded.begin(),
                                        input.excluded.end());
   std::vector<std::unique_ptr<ObjectBlock>> objects;
+  std::vector<std::vector<SemanticPoint>> object_points;
+  std::vector<std::vector<AxisPoint>> object_axis_points;
   size_t missing_images = 0;
   const double sqrt_lambda = std::sqrt(options.lambda_s);
-  auto add_points = [&](ObjectBlock* obj,
-                        const std::vector<ObjectObservation>* side_obs[2]) {
+  // `cylinders`: the two sides' fitted trunks (front frame), for the axis
+  // points of the pre-alignment; null for a ground.
+  auto collect_points = [&](ObjectBlock* obj,
+                            const std::vector<ObjectObservation>* side_obs[2],
+                            const Cylinder* cylinders[2]) {
+    std::vector<SemanticPoint> pts;
+    std::vector<AxisPoint> axis_pts;
     for (int s = 0; s < 2; ++s) {
       for (const auto& ob : *side_obs[s]) {
         auto it = params[s].image_by_name.find(ob.image_name);
@@ -261,27 +371,41 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
           ++missing_images;
           continue;
         }
-        ImageBlock& ib = params[s].images[it->second];
+        ImageBlock* ib = &params[s].images[it->second];
         const size_t n = ob.points_in_camera.size();
         const size_t m =
             std::min<size_t>(n, options.max_points_per_observation);
+        if (m == 0) continue;
+        double h_min = std::numeric_limits<double>::infinity();
+        double h_max = -h_min;
+        const Rigid3d& cam_from_world =
+            recs[s]->images[it->second].cam_from_world;
+        const Rigid3d world_from_cam = cam_from_world.Inverse();
         for (size_t k = 0; k < m; ++k) {
           const Eigen::Vector3d& x = ob.points_in_camera[k * n / m];
-          ceres::CostFunction* cost =
-              obj->kind == "trunk"
-                  ? SemanticCylinderCost::Create(x, obj->shape,
-                                                 options.lambda_s)
-                  : SemanticPlaneCost::Create(x, obj->shape, options.lambda_s);
-          const ceres::ResidualBlockId id = problem.AddResidualBlock(
-              cost,
-              new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m),
-              ib.q, ib.t, obj->aa, obj->t);
-          obj->residuals.push_back(id);
-          semantic_ids.push_back(id);
+          pts.push_back({ib, x});
           (s == 0 ? obj->num_front : obj->num_back)++;
+          if (cylinders[s]) {
+            const double h = (world_from_cam * x - cylinders[s]->point)
+                                 .dot(cylinders[s]->axis.normalized());
+            h_min = std::min(h_min, h);
+            h_max = std::max(h_max, h);
+          }
+        }
+        if (cylinders[s]) {
+          // The frame's annotated points, summarised by the segment of the
+          // side's axis they span (two ends, m/2 points each).
+          const Eigen::Vector3d a = cylinders[s]->axis.normalized();
+          for (const double h : {h_min, h_max}) {
+            axis_pts.push_back({ib,
+                                cam_from_world * (cylinders[s]->point + h * a),
+                                0.5 * static_cast<double>(m)});
+          }
         }
       }
     }
+    object_points.push_back(std::move(pts));
+    object_axis_points.push_back(std::move(axis_pts));
   };
   if (options.use_semantics) {
     for (const auto& tf : sems[0]->trunks) {
@@ -307,7 +431,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
       SetPose(Rigid3d(world_r_object, c).Inverse(), obj.get());
       const std::vector<ObjectObservation>* obs[2] = {&tf.observations,
                                                       &tb->observations};
-      add_points(obj.get(), obs);
+      const Cylinder* cyl[2] = {&tf.cylinder, &tb->cylinder};
+      collect_points(obj.get(), obs, cyl);
       objects.push_back(std::move(obj));
     }
     for (const auto& gf : sems[0]->grounds) {
@@ -331,88 +456,131 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
       SetPose(Rigid3d(FrameWithAxis(n, 2), c).Inverse(), obj.get());
       const std::vector<ObjectObservation>* obs[2] = {&gf.observations,
                                                       &gb->observations};
-      add_points(obj.get(), obs);
+      const Cylinder* none[2] = {nullptr, nullptr};
+      collect_points(obj.get(), obs, none);
       objects.push_back(std::move(obj));
     }
   }
-  report.num_semantic_residuals = semantic_ids.size();
   report.num_objects = objects.size();
 
-  // Manifolds and gauge.
-  for (int s = 0; s < 2; ++s) {
-    for (auto& ib : params[s].images) {
-      if (problem.HasParameterBlock(ib.q)) {
-        problem.SetManifold(ib.q, new ceres::QuaternionManifold());
+  // The semantic terms into `problem`: phi_0 for grounds; phi_1 for trunks
+  // (Eq. (9)), or the axis terms of the pre-alignment when `axis_stage`.
+  auto add_semantic_terms = [&](ceres::Problem* problem, bool axis_stage,
+                                Terms* terms) {
+    for (size_t i = 0; i < objects.size(); ++i) {
+      ObjectBlock* obj = objects[i].get();
+      const bool trunk = obj->kind == "trunk";
+      if (axis_stage && trunk) {
+        for (const auto& ap : object_axis_points[i]) {
+          const double lambda = options.lambda_s * ap.weight;
+          terms->axis.push_back(problem->AddResidualBlock(
+              SemanticAxisCost::Create(ap.p_cam, lambda),
+              new ceres::HuberLoss(std::sqrt(lambda) *
+                                   options.prealignment_huber_m),
+              ap.image->q, ap.image->t, obj->aa, obj->t));
+        }
+        continue;
+      }
+      for (const auto& sp : object_points[i]) {
+        ceres::CostFunction* cost =
+            trunk ? SemanticCylinderCost::Create(sp.x_cam, obj->shape,
+                                                 options.lambda_s)
+                  : SemanticPlaneCost::Create(sp.x_cam, obj->shape,
+                                              options.lambda_s);
+        const ceres::ResidualBlockId id = problem->AddResidualBlock(
+            cost, new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m),
+            sp.image->q, sp.image->t, obj->aa, obj->t);
+        if (!axis_stage) obj->residuals.push_back(id);
+        terms->semantic.push_back(id);
       }
     }
-  }
-  bool gauge = false;
-  for (int s = 0; s < 2 && !gauge; ++s) {
-    std::vector<size_t> order(recs[s]->images.size());
-    std::iota(order.begin(), order.end(), 0);
-    std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-      return recs[s]->images[a].name < recs[s]->images[b].name;
-    });
-    for (size_t i : order) {
-      ImageBlock& ib = params[s].images[i];
-      if (problem.HasParameterBlock(ib.q) && problem.HasParameterBlock(ib.t)) {
-        problem.SetParameterBlockConstant(ib.q);
-        problem.SetParameterBlockConstant(ib.t);
-        gauge = true;
-        break;
+  };
+
+  // Manifolds and gauge: the pose of the first front image (name order) with
+  // a residual is held constant.
+  auto set_manifolds_and_gauge = [&](ceres::Problem* problem) {
+    for (int s = 0; s < 2; ++s) {
+      for (auto& ib : params[s].images) {
+        if (problem->HasParameterBlock(ib.q)) {
+          problem->SetManifold(ib.q, new ceres::QuaternionManifold());
+        }
       }
     }
-  }
+    for (int s = 0; s < 2; ++s) {
+      std::vector<size_t> order(recs[s]->images.size());
+      std::iota(order.begin(), order.end(), 0);
+      std::sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+        return recs[s]->images[a].name < recs[s]->images[b].name;
+      });
+      for (size_t i : order) {
+        ImageBlock& ib = params[s].images[i];
+        if (problem->HasParameterBlock(ib.q) &&
+            problem->HasParameterBlock(ib.t)) {
+          problem->SetParameterBlockConstant(ib.q);
+          problem->SetParameterBlockConstant(ib.t);
+          return;
+        }
+      }
+    }
+  };
+
+  ceres::Problem::Options po;
+  po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
+
+  // The problem of Eq. (9).
+  ceres::Problem problem(po);
+  Terms terms;
+  add_single_side_terms(&problem, &terms);
+  add_semantic_terms(&problem, false, &terms);
+  set_manifolds_and_gauge(&problem);
+  report.num_reprojection_residuals = terms.reprojection.size();
+  report.num_depth_residuals = terms.depth.size();
+  report.num_semantic_residuals = terms.semantic.size();
   report.num_images = front_initial.images.size() + back_initial.images.size();
   report.num_points =
       front_initial.points3D.size() + back_initial.points3D.size();
 
-  report.rms_reprojection_px_initial = Rms(&problem, reproj_ids, 1.0);
-  report.rms_depth_px_initial = Rms(&problem, depth_ids, 1.0);
+  report.rms_reprojection_px_initial = Rms(&problem, terms.reprojection, 1.0);
+  report.rms_depth_px_initial = Rms(&problem, terms.depth, 1.0);
   report.rms_semantic_m_initial =
-      Rms(&problem, semantic_ids, 1.0 / sqrt_lambda);
+      Rms(&problem, terms.semantic, 1.0 / sqrt_lambda);
   std::vector<double> obj_rms_initial;
   for (const auto& o : objects) {
     obj_rms_initial.push_back(Rms(&problem, o->residuals, 1.0 / sqrt_lambda));
   }
 
-  if (problem.NumResidualBlocks() > 0 && options.max_num_iterations > 0) {
-    ceres::Solver::Options so;
-    so.minimizer_type = ceres::TRUST_REGION;
-    so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-    if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) {
-      so.linear_solver_type = ceres::SPARSE_SCHUR;
-      so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-    } else if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(
-                   ceres::EIGEN_SPARSE)) {
-      so.linear_solver_type = ceres::SPARSE_SCHUR;
-      so.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
-    } else {
-      so.linear_solver_type = ceres::DENSE_SCHUR;
-    }
-    so.max_num_iterations = options.max_num_iterations;
-    so.function_tolerance = options.function_tolerance;
-    so.gradient_tolerance = options.gradient_tolerance;
-    so.parameter_tolerance = options.parameter_tolerance;
-    so.num_threads = options.num_threads;
-    so.logging_type = ceres::SILENT;
-    so.minimizer_progress_to_stdout = false;
-    Progress progress(options.print_progress);
-    so.callbacks.push_back(&progress);
-    ceres::Solver::Summary summary;
-    ceres::Solve(so, &problem, &summary);
-    for (const auto& it : summary.iterations)
-      report.iteration_costs.push_back(it.cost);
-    report.num_iterations = static_cast<int>(summary.iterations.size()) - 1;
-    report.converged = summary.termination_type == ceres::CONVERGENCE;
-    report.termination = summary.message;
-  } else {
-    report.termination = "no iterations run";
+  // Pre-alignment (an optimisation strategy, see semantic_ba.h): the same
+  // problem with every trunk's phi_1 terms replaced by the axis terms.
+  bool any_trunk = false;
+  for (const auto& o : objects) any_trunk = any_trunk || o->kind == "trunk";
+  if (options.prealignment && any_trunk &&
+      options.prealignment_max_num_iterations > 0 &&
+      options.max_num_iterations > 0) {
+    ceres::Problem pre(po);
+    Terms pre_terms;
+    add_single_side_terms(&pre, &pre_terms);
+    add_semantic_terms(&pre, true, &pre_terms);
+    set_manifolds_and_gauge(&pre);
+    report.num_axis_residuals = pre_terms.axis.size();
+    const SolveOutcome o =
+        Solve(options, options.prealignment_max_num_iterations,
+              options.prealignment_function_tolerance, "pre-alignment ",
+              pre_terms, &pre);
+    report.prealignment_iteration_costs = o.costs;
+    report.prealignment_num_iterations = o.iterations;
+    report.prealignment_termination = o.message;
   }
 
-  report.rms_reprojection_px = Rms(&problem, reproj_ids, 1.0);
-  report.rms_depth_px = Rms(&problem, depth_ids, 1.0);
-  report.rms_semantic_m = Rms(&problem, semantic_ids, 1.0 / sqrt_lambda);
+  const SolveOutcome o = Solve(options, options.max_num_iterations,
+                               options.function_tolerance, "", terms, &problem);
+  report.iteration_costs = o.costs;
+  report.num_iterations = o.iterations;
+  report.converged = o.converged;
+  report.termination = o.message;
+
+  report.rms_reprojection_px = Rms(&problem, terms.reprojection, 1.0);
+  report.rms_depth_px = Rms(&problem, terms.depth, 1.0);
+  report.rms_semantic_m = Rms(&problem, terms.semantic, 1.0 / sqrt_lambda);
 
   result.front = front_initial;
   result.back = back_initial;
@@ -471,6 +639,11 @@ std::string SemanticBundleAdjustmentReport::ToString() const {
     << " -> " << rms_semantic_m * 1000 << " mm\n"
     << num_iterations << " iterations, " << termination << ", " << time_s
     << " s";
+  if (num_axis_residuals > 0) {
+    s << "\npre-alignment: " << num_axis_residuals << " axis residuals, "
+      << prealignment_num_iterations << " iterations, "
+      << prealignment_termination;
+  }
   return s.str();
 }
 
@@ -528,6 +701,10 @@ std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
       {"num_iterations", rep.num_iterations},
       {"converged", rep.converged},
       {"termination", rep.termination},
+      {"num_axis_residuals", rep.num_axis_residuals},
+      {"prealignment_num_iterations", rep.prealignment_num_iterations},
+      {"prealignment_termination", rep.prealignment_termination},
+      {"prealignment_iteration_costs", rep.prealignment_iteration_costs},
       {"time_s", rep.time_s}};
   ordered_json objs = ordered_json::array();
   for (const auto& o : r.objects) {

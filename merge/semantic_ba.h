@@ -29,6 +29,29 @@
 // Gauge: the pose of the first front image (name order) is held constant;
 // scale is fixed by the metric depth terms. Solved with Levenberg-Marquardt.
 //
+// Optimisation strategy (not a change of the objective): pre-alignment.
+// phi_1 has a small basin of convergence: when the two sides' halves of a
+// trunk are more than about a diameter apart after the rigid initial
+// transformation (drift at the ends of a long row), the object cylinder
+// starts between them and each half-shell settles on the FAR side of the
+// cylinder, curvature inverted -- a local minimum of Eq. (9) with phi of
+// ~1 cm and the trunks still ~2 radii apart, whatever the Huber scale or
+// lambda_s (measured on a 30-tree drift row: the 4 trees at each end stay
+// at 80-110 mm while the middle ones reach < 1 mm; a least-squares run,
+// huber_semantic_m = 1 m, stalls identically). So, when `prealignment` is
+// on, the same problem is first solved with every trunk's phi_1 terms
+// replaced by an axis term that has no such minimum: each frame's annotated
+// trunk points are summarised by the segment of the side's fitted trunk
+// axis they span (its two ends, computed once at the initial poses, in the
+// frame's camera coordinates, each standing for half of the frame's points)
+// and the residual is sqrt(lambda_s * m / 2) times the perpendicular offset
+// of that end from the object's axis (SemanticAxisCost), under Huber at
+// prealignment_huber_m; J and the grounds' phi_0 terms are as in Eq. (9).
+// This is Eq. (6)'s "both trunk halves on one axis line" per frame with the
+// camera poses free. Its solution (cameras, points, object poses) is the
+// start of Eq. (9), which is then solved exactly as printed above (paper's
+// lambda_s and Huber scales); only that second solve's result is returned.
+//
 // Units: lambda_s is in 1/m^2 so that sqrt(lambda_s) * phi is comparable to
 // the pixel residuals of J; the default 1/(5 mm)^2 weighs 5 mm of semantic
 // misfit like 1 px of reprojection error.
@@ -56,12 +79,20 @@ struct SemanticBundleAdjustmentOptions {
   bool use_trunks = true;
   bool use_grounds = true;
   int max_points_per_observation = 50;
-  int max_num_iterations = 50;
+  int max_num_iterations = 50;  // of the Eq. (9) solve
+  // Pre-alignment stage (see above); 0 iterations or false: Eq. (9) only.
+  bool prealignment = true;
+  int prealignment_max_num_iterations = 50;
+  double prealignment_huber_m = 0.01;  // Huber threshold on the axis offset
+  // The pre-alignment only has to bring each trunk into phi_1's basin (well
+  // within a radius), so it stops at a coarser relative cost change; its
+  // slow tail (the row's soft bending mode) is left to the Eq. (9) solve.
+  double prealignment_function_tolerance = 1e-5;
   double function_tolerance = 1e-8;
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-9;
   int num_threads = 2;
-  bool print_progress = true;  // one line per iteration to stdout
+  bool print_progress = true;  // one line per iteration (cost per term)
   double default_measurement_height_m = 0.3;
   void Check() const;  // std::invalid_argument naming the field
 };
@@ -98,6 +129,11 @@ struct SemanticBundleAdjustmentReport {
   double rms_depth_px_initial = 0, rms_depth_px = 0;
   double rms_semantic_m_initial = 0, rms_semantic_m = 0;  // phi
   std::vector<double> iteration_costs;  // Ceres cost after each iteration
+  // Pre-alignment stage (empty / 0 when not run).
+  size_t num_axis_residuals = 0;
+  std::vector<double> prealignment_iteration_costs;
+  int prealignment_num_iterations = 0;
+  std::string prealignment_termination;
   int num_iterations = 0;
   bool converged = false;
   std::string termination;

@@ -117,6 +117,38 @@ class SemanticPlaneCost {
   double sqrt_lambda_;
 };
 
+// Pre-alignment term of the semantic BA (an optimisation strategy, not part
+// of Eq. (9); see semantic_ba.h): a point of a side's fitted trunk axis,
+// given in the coordinates of an observing camera, against the object's
+// axis (the object x axis). Residual (2) = sqrt(lambda) * (x2, x3), the
+// perpendicular offset of the point from the object axis. Same parameter
+// blocks as SemanticCylinderCost.
+class SemanticAxisCost {
+ public:
+  SemanticAxisCost(const Eigen::Vector3d& axis_point_in_camera, double lambda)
+      : x_cam_(axis_point_in_camera), sqrt_lambda_(std::sqrt(lambda)) {}
+
+  static ceres::CostFunction* Create(
+      const Eigen::Vector3d& axis_point_in_camera, double lambda) {
+    return new ceres::AutoDiffCostFunction<SemanticAxisCost, 2, 4, 3, 3, 3>(
+        new SemanticAxisCost(axis_point_in_camera, lambda));
+  }
+
+  template <typename T>
+  bool operator()(const T* qvec, const T* tvec, const T* object_aa,
+                  const T* object_t, T* residual) const {
+    T x[3];
+    internal::ObjectFromCameraPoint(qvec, tvec, object_aa, object_t, x_cam_, x);
+    residual[0] = T(sqrt_lambda_) * x[1];
+    residual[1] = T(sqrt_lambda_) * x[2];
+    return true;
+  }
+
+ private:
+  Eigen::Vector3d x_cam_;
+  double sqrt_lambda_;
+};
+
 // phi_1 and phi_0 on plain values (object frame), for tests and reports.
 inline double CylinderLossPhi1(const Eigen::Vector3d& x_object, double radius) {
   return std::sqrt(x_object.y() * x_object.y() + x_object.z() * x_object.z()) -

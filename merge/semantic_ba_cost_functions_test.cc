@@ -175,3 +175,28 @@ TEST(SemanticBaCost, AutodiffJacobiansMatchNumericOnes) {
 
 }  // namespace
 }  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// The pre-alignment term: sqrt(lambda) times the perpendicular offset of
+// the point from the object's x axis, whatever its position along it.
+TEST(SemanticBaCost, AxisTermIsThePerpendicularOffsetFromTheObjectAxis) {
+  std::mt19937_64 rng(7);
+  for (int trial = 0; trial < 20; ++trial) {
+    Poses p = RandomPoses(rng);
+    const double lambda = 1.0 / (0.005 * 0.005);
+    const Eigen::Vector3d x_object(0.7 * trial - 3, 0.02, -0.015);
+    ceres::CostFunction* cost =
+        SemanticAxisCost::Create(CameraPoint(p, x_object), lambda);
+    double* params[4] = {p.q, p.t, p.aa, p.ts};
+    double r[2];
+    ASSERT_TRUE(cost->Evaluate(params, r, nullptr));
+    delete cost;
+    EXPECT_NEAR(r[0], std::sqrt(lambda) * 0.02, 1e-6);
+    EXPECT_NEAR(r[1], std::sqrt(lambda) * -0.015, 1e-6);
+  }
+}
+
+}  // namespace
+}  // namespace treemorph

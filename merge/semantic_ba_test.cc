@@ -264,7 +264,20 @@ TEST(SemanticBa, DISABLED_ThirtyTreeRowTiming) {
   if (const char* f = std::getenv("SBA_FTOL"))
     opt.function_tolerance = std::atof(f);
   if (const char* l = std::getenv("SBA_LAMBDA")) opt.lambda_s = std::atof(l);
+  if (std::getenv("SBA_PRINT")) opt.print_progress = true;
   const auto r = SemanticBundleAdjust(s.rig, in, opt);
+  if (std::getenv("SBA_PRINT")) {
+    for (size_t i = 0; i < r.alignment_initial.size(); ++i) {
+      std::cout << r.alignment_initial[i].tree_id << " "
+                << r.alignment_initial[i].distance_m * 1000 << " -> "
+                << r.alignment_final[i].distance_m * 1000 << " mm\n";
+    }
+    for (const auto& ob : r.objects) {
+      std::cout << ob.kind << " " << ob.tree_id << " rms phi "
+                << ob.rms_phi_initial_m * 1000 << " -> " << ob.rms_phi_m * 1000
+                << " mm\n";
+    }
+  }
   const auto t2 = std::chrono::steady_clock::now();
   std::cout << "30 trees: initial transform "
             << std::chrono::duration<double>(t1 - t0).count() << " s ("
@@ -278,6 +291,43 @@ TEST(SemanticBa, DISABLED_ThirtyTreeRowTiming) {
             << Summarize(r.alignment_final).max_m * 1000 << " mm; ATE "
             << CameraAte(truth, r) * 1000 << " mm" << std::endl;
   EXPECT_LT(Summarize(r.alignment_final).mean_m, 0.005);
+}
+
+}  // namespace
+}  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// Issue 6: on a 30-tree row with injected drift the rigid initial
+// transformation leaves the row's ends several trunk diameters apart; Eq.
+// (9) alone stalls there (each half-shell settles on the far side of the
+// object cylinder); with the pre-alignment stage (default options) semantic
+// BA brings every trunk below 5 mm.
+TEST(SemanticBa, ThirtyTreeRowDriftIsRemoved) {
+  SyntheticTwoSidedOptions o = SceneOptions();
+  o.num_trees = 30;
+  SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(o);
+  DriftOptions d;  // defaults: 1 deg per 10 m, 2 mm per sqrt(m)
+  InjectDrift(d, &s.back, &s.back_semantics);
+  InitialTransformResult initial;
+  const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+  ASSERT_TRUE(initial.ok()) << initial.message;
+  const auto r = SemanticBundleAdjust(s.rig, in, Quiet());
+  const AlignmentSummary before = Summarize(r.alignment_initial);
+  const AlignmentSummary after = Summarize(r.alignment_final);
+  std::cout << "30 trees, drift: trunk misalignment mean "
+            << before.mean_m * 1000 << " -> " << after.mean_m * 1000
+            << " mm, max " << before.max_m * 1000 << " -> "
+            << after.max_m * 1000 << " mm\n"
+            << r.report.ToString() << std::endl;
+  ASSERT_EQ(after.num_trees, 30u);
+  EXPECT_GT(before.max_m, 0.1);  // the ends: > 2 trunk diameters
+  EXPECT_LT(after.mean_m, 0.005);
+  EXPECT_LT(after.mean_m, before.mean_m / 5);
+  EXPECT_LT(after.max_m, 0.01);
+  EXPECT_GT(r.report.num_axis_residuals, 0u);
+  EXPECT_LT(r.report.rms_reprojection_px, 1.0);
 }
 
 }  // namespace

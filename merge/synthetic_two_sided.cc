@@ -1,5 +1,6 @@
 #include "merge/synthetic_two_sided.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -24,6 +25,85 @@ Eigen::Vector3d GroundNormal(double x, double y) {
   return Eigen::Vector3d(-dzdx, -dzdy, 1.0).normalized();
 }
 
+// Dense surface samples of every frame of both sides (see the header).
+void AddSurfaceSamples(const SyntheticTwoSidedOptions& o, std::mt19937_64* rng,
+                       SyntheticTwoSidedScene* scene) {
+  std::uniform_real_distribution<double> uni(0.0, 1.0);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  auto u = [&](double a, double b) { return a + (b - a) * uni(*rng); };
+  // Leaves: uniform in an ellipsoid above each trunk.
+  std::vector<std::vector<Eigen::Vector3d>> leaves(scene->trees.size());
+  for (size_t i = 0; i < scene->trees.size(); ++i) {
+    const Eigen::Vector3d centre =
+        scene->trees[i].base + Eigen::Vector3d(0, 0, 1.25);
+    while (static_cast<int>(leaves[i].size()) < o.canopy_leaves_per_tree) {
+      const Eigen::Vector3d e(u(-1, 1), u(-1, 1), u(-1, 1));
+      if (e.squaredNorm() > 1) continue;
+      leaves[i].push_back(
+          centre + Eigen::Vector3d(0.45 * e.x(), 0.35 * e.y(), 0.35 * e.z()));
+    }
+  }
+  CameraIntrinsics intr = scene->rig.color;
+  intr.params = scene->front.cameras.front().params;
+  const double x_lo = scene->trees.front().base.x() - 1.5;
+  const double x_hi = scene->trees.back().base.x() + 1.5;
+  for (int side = 0; side < 2; ++side) {
+    const Reconstruction& rec = side == 0 ? scene->front : scene->back;
+    const Rigid3d side_from_world =
+        side == 0 ? Rigid3d() : scene->back_from_world;
+    std::vector<ObjectObservation>& out =
+        side == 0 ? scene->front_surface : scene->back_surface;
+    for (const auto& im : rec.images) {
+      const Rigid3d cam_from_world = im.cam_from_world * side_from_world;
+      const Eigen::Vector3d c = cam_from_world.Inverse().translation;
+      ObjectObservation ob;
+      ob.image_name = im.name;
+      const int wanted = o.surface_points_per_frame;
+      for (int attempt = 0;
+           attempt < 30 * wanted &&
+           static_cast<int>(ob.points_in_camera.size()) < wanted;
+           ++attempt) {
+        const double pick = uni(*rng);
+        Eigen::Vector3d x;
+        if (pick < 0.45) {  // ground of the row strip
+          const double gx = std::clamp(c.x() + u(-3, 3), x_lo, x_hi);
+          const double gy = u(-1.5, 1.5);
+          x = Eigen::Vector3d(gx, gy, GroundHeight(gx, gy));
+        } else {
+          // A tree near the frame.
+          const size_t i = static_cast<size_t>(std::min<double>(
+              scene->trees.size() - 1, uni(*rng) * scene->trees.size()));
+          const SyntheticTree& t = scene->trees[i];
+          if (std::abs(t.base.x() - c.x()) > 3.0) continue;
+          if (pick < 0.7) {  // trunk, the half facing the camera
+            const Eigen::Vector3d e1 =
+                t.axis.cross(Eigen::Vector3d::UnitX()).normalized();
+            const Eigen::Vector3d e2 = t.axis.cross(e1).normalized();
+            const double phi = u(0, 2 * M_PI);
+            const Eigen::Vector3d radial =
+                std::cos(phi) * e1 + std::sin(phi) * e2;
+            x = t.base + u(0.0, 0.8) * t.axis + t.radius * radial;
+            if (radial.dot(c - x) <= 0) continue;
+          } else {  // canopy leaf
+            x = leaves[i][static_cast<size_t>(uni(*rng) * leaves[i].size()) %
+                          leaves[i].size()];
+          }
+        }
+        const Eigen::Vector3d xc = cam_from_world * x;
+        if (xc.z() < 0.3 || xc.z() > 6.0) continue;
+        Eigen::Vector2d uv;
+        if (!intr.ImageFromCamera(xc, &uv)) continue;
+        if (uv.x() < 0 || uv.y() < 0 || uv.x() > intr.width ||
+            uv.y() > intr.height)
+          continue;
+        const double z = xc.z() + o.depth_noise_m * gauss(*rng);
+        ob.points_in_camera.push_back(xc * (z / xc.z()));
+      }
+      out.push_back(std::move(ob));
+    }
+  }
+}
+
 }  // namespace
 
 void SyntheticTwoSidedOptions::Check() const {
@@ -41,6 +121,11 @@ void SyntheticTwoSidedOptions::Check() const {
   positive(camera_distance_m, "camera_distance_m");
   positive(camera_step_m, "camera_step_m");
   positive(annotate_within_m, "annotate_within_m");
+  if (surface_points_per_frame < 0 || canopy_leaves_per_tree < 1) {
+    throw std::invalid_argument(
+        "SyntheticTwoSidedOptions.surface_points_per_frame must be >= 0 and "
+        "canopy_leaves_per_tree at least 1");
+  }
   if (feature_points_per_tree < 1 || semantic_points_per_frame < 1) {
     throw std::invalid_argument(
         "SyntheticTwoSidedOptions point counts must be at least 1");
@@ -263,6 +348,7 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
     }
     rec.Reindex();
   }
+  if (o.surface_points_per_frame > 0) AddSurfaceSamples(o, &rng, &scene);
   return scene;
 }
 

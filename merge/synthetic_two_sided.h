@@ -38,6 +38,15 @@ struct SyntheticTwoSidedOptions {
   int semantic_points_per_frame = 40;
   double annotate_within_m = 0.5;  // frames this close (along x) annotate
   double max_tilt_deg = 3.0;
+  // Dense surface samples per frame, as a fused depth cloud would hold them
+  // (for cloud-based baselines such as ICP); 0 = none. Drawn after
+  // everything else, so a scene without them is unchanged. Surfaces: the
+  // ground of the row strip, each trunk (base to 0.8 m, the half facing the
+  // camera) and a porous canopy (fixed leaf points per tree, seen from both
+  // sides). Only points in the frame's view (depth 0.3..6 m) are kept; no
+  // occlusion; depth noise depth_noise_m along the viewing ray.
+  int surface_points_per_frame = 0;
+  int canopy_leaves_per_tree = 400;
   uint64_t seed = 1;
   void Check() const;
 };
@@ -58,6 +67,9 @@ struct SyntheticTwoSidedScene {
   Rigid3d back_from_world;
   Rigid3d front_from_back_true() const { return back_from_world.Inverse(); }
   std::vector<SyntheticTree> trees;
+  // Per frame (image_name) the dense surface samples in camera coordinates
+  // (empty unless surface_points_per_frame > 0).
+  std::vector<ObjectObservation> front_surface, back_surface;
 };
 
 SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
