@@ -1,8 +1,8 @@
 #!/usr/bin/python3
 """treemorph row pipeline: every stage of the paper for one row, resumable.
 
-    scripts/run_row.sh ROW WORKSPACE [--from STAGE] [--only STAGE] [--list]
-                                     [--config FILE] [--force]
+    scripts/run_row.sh ROW WORKSPACE [--from STAGE] [--to STAGE] [--only STAGE]
+                                     [--list] [--config FILE] [--force]
 
 Stages (in order; `--list` prints them with their inputs and outputs):
   validate              treemorph validate_row
@@ -29,7 +29,8 @@ Stages (in order; `--list` prints them with their inputs and outputs):
 A finished stage is skipped when its inputs, its command and its part of the
 configuration are unchanged (a signature of file sizes and modification
 times, kept in WORKSPACE/.treemorph/stamps/). `--from STAGE` re-runs STAGE
-and everything after it; `--only STAGE` runs one stage (its inputs must
+and everything after it; `--to STAGE` stops after STAGE; `--only STAGE`
+runs one stage (its inputs must
 exist). Each stage logs to WORKSPACE/logs/STAGE.log; WORKSPACE/timings.json
 holds every stage's wall time. The configuration is WORKSPACE/config.json,
 written with the defaults on the first run (every key documented in it);
@@ -70,7 +71,8 @@ DEFAULT_CONFIG = {
                 "then treemorph depth_ba (Eq. (2))",
         "sift_max_features": 4096,
         "sequential_overlap": 10,
-        "vocab_tree_words": 1024,
+        "vocab_tree_words": 512,
+        "vocab_tree_branching": 8,
         "vocab_tree_max_images": 100,
         "depth_ba_args": [],
     },
@@ -290,6 +292,7 @@ def build_stages(row, ws, cfg):
             "SIFT_MAX_FEATURES": str(rc["sift_max_features"]),
             "SEQ_OVERLAP": str(rc["sequential_overlap"]),
             "VOCAB_WORDS": str(rc["vocab_tree_words"]),
+            "VOCAB_BRANCHING": str(rc["vocab_tree_branching"]),
             "VOCAB_MAX_IMAGES": str(rc["vocab_tree_max_images"]),
             "DEPTH_BA_ARGS": " ".join(shlex.quote(a)
                                       for a in rc["depth_ba_args"]),
@@ -477,7 +480,10 @@ def run_stage(stage, index, total, ws, tty):
         for line in proc.stdout:
             log.write(line)
             if line.startswith("error:"):
-                last_error = line.strip()
+                last_error = [line.strip()]
+            elif last_error is not None and len(last_error) < 6 and \
+                    not line.startswith("["):
+                last_error.append(line.rstrip())
             m = PROGRESS_RE.search(line)
             if m and int(m.group(2)) > 0:
                 k, n = int(m.group(1)), int(m.group(2))
@@ -504,7 +510,8 @@ def run_stage(stage, index, total, ws, tty):
         msg = ["error: stage %s failed (exit %d) after %s" %
                (stage.name, rc, fmt_time(dt))]
         if last_error:
-            msg.append("  the stage said: " + last_error)
+            msg.append("  the stage said: " + last_error[0])
+            msg += ["    " + l for l in last_error[1:]]
         else:
             with open(log_path, errors="replace") as f:
                 tail = [l.rstrip() for l in f.readlines()[-5:]]
@@ -521,6 +528,7 @@ def main():
     ap.add_argument("row")
     ap.add_argument("workspace")
     ap.add_argument("--from", dest="from_stage", help="re-run from STAGE on")
+    ap.add_argument("--to", dest="to_stage", help="stop after STAGE")
     ap.add_argument("--only", help="run only STAGE")
     ap.add_argument("--config", help="configuration file (default "
                     "WORKSPACE/config.json, written with the defaults)")
@@ -545,12 +553,13 @@ def main():
                     s.name, s.summary, " ".join(s.inputs),
                     " ".join(s.outputs) or "-"))
             return 0
-        for opt in (a.from_stage, a.only):
+        for opt in (a.from_stage, a.to_stage, a.only):
             if opt and opt not in names:
                 print("error: unknown stage '%s' (stages: %s)" %
                       (opt, ", ".join(names)), file=sys.stderr)
                 return 2
         first = names.index(a.from_stage) if a.from_stage else 0
+        last = names.index(a.to_stage) if a.to_stage else len(names) - 1
         timings_path = os.path.join(ws, "timings.json")
         timings = {}
         if os.path.exists(timings_path):
@@ -566,6 +575,8 @@ def main():
         for i, stage in enumerate(stages):
             if a.only and stage.name != a.only:
                 continue
+            if i > last:
+                break
             stamp = os.path.join(ws, ".treemorph", "stamps",
                                  stage.name + ".json")
             sig = stage.signature(cfg)

@@ -28,7 +28,8 @@ COLMAP=${COLMAP:-colmap}
 NUM_THREADS=${NUM_THREADS:-$(nproc)}
 SIFT_MAX_FEATURES=${SIFT_MAX_FEATURES:-4096}
 SEQ_OVERLAP=${SEQ_OVERLAP:-10}
-VOCAB_WORDS=${VOCAB_WORDS:-1024}
+VOCAB_WORDS=${VOCAB_WORDS:-512}
+VOCAB_BRANCHING=${VOCAB_BRANCHING:-8}
 VOCAB_MAX_IMAGES=${VOCAB_MAX_IMAGES:-100}
 TREEMORPH_PROGRESS=${TREEMORPH_PROGRESS:-0}
 export GLOG_logtostderr=1
@@ -80,17 +81,25 @@ stage feature_extractor "$COLMAP" feature_extractor --database_path "$DB" \
   --SiftExtraction.max_num_features "$SIFT_MAX_FEATURES"
 
 # Vocabulary tree from this side's own descriptors (none can be downloaded):
-# num_visual_words may not exceed the number of descriptors.
+# num_visual_words may not exceed the number of descriptors. 512 words with
+# branching 8 (three levels) train in seconds; COLMAP 3.8's builder took
+# 10x-15x the CPU time for 1024 words (measured on a 36-frame side: 3 s vs
+# 34-48 s of CPU), and retrieval within one side of a few hundred frames
+# does not need more words.
 NUM_DESC=$(sqlite3 "$DB" "SELECT COALESCE(SUM(rows),0) FROM descriptors;")
 WORDS=$VOCAB_WORDS
 if [ "$NUM_DESC" -lt "$WORDS" ]; then WORDS=$NUM_DESC; fi
-BRANCH=32
+BRANCH=$VOCAB_BRANCHING
 if [ "$WORDS" -lt "$BRANCH" ]; then BRANCH=$WORDS; fi
+# COLMAP refuses --max_num_images above the number of images.
+NUM_IMAGES=$(sqlite3 "$DB" "SELECT COUNT(*) FROM images;")
+VT_IMAGES=$VOCAB_MAX_IMAGES
+if [ "$VT_IMAGES" -lt 0 ] || [ "$VT_IMAGES" -gt "$NUM_IMAGES" ]; then VT_IMAGES=$NUM_IMAGES; fi
 LOOP_ARGS=(--SequentialMatching.loop_detection 0)
 if [ "$WORDS" -ge 64 ]; then
   stage vocab_tree_builder "$COLMAP" vocab_tree_builder --database_path "$DB" \
     --vocab_tree_path "$OUT/vocab_tree.bin" --num_visual_words "$WORDS" \
-    --branching "$BRANCH" --num_iterations 5 --max_num_images "$VOCAB_MAX_IMAGES"
+    --branching "$BRANCH" --num_iterations 5 --max_num_images "$VT_IMAGES"
   LOOP_ARGS=(--SequentialMatching.loop_detection 1
              --SequentialMatching.vocab_tree_path "$OUT/vocab_tree.bin")
 else

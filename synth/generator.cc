@@ -22,6 +22,15 @@
 namespace treemorph::synth {
 namespace {
 
+// Inside the walked x range (with 0.3 m margin): false only for the trees a
+// region-of-interest capture leaves out (ground truth "synth.captured").
+bool TreeInCapturedRange(const Scene& scene, const Tree& tree) {
+  double x0, x1;
+  CapturedRange(scene, &x0, &x1);
+  const double x = tree.axis_ground_point.x();
+  return x >= x0 - 0.3 && x <= x1 + 0.3;
+}
+
 constexpr double kPi = 3.14159265358979323846;
 using Vec3 = Eigen::Vector3d;
 using Json = nlohmann::json;
@@ -413,6 +422,9 @@ GenerateReport GenerateRow(
       std::map<int, LabelMeFile> files;
       for (size_t ti = 0; ti < scene.trees.size(); ++ti) {
         const Tree& tree = scene.trees[ti];
+        // Trees outside a region-of-interest capture are not annotated,
+        // even where they show at the edge of the first or last frames.
+        if (!TreeInCapturedRange(scene, tree)) continue;
         std::mt19937_64 rng(Hash(side_seed, 0xA770 + ti));
         std::uniform_real_distribution<double> u(0, 1);
         std::vector<TrunkView> cand;
@@ -510,12 +522,9 @@ GenerateReport GenerateRow(
                          {"semi_axes", Vec(e.semi_axes)},
                          {"rotation", r}});
       }
-      double x0, x1;
-      CapturedRange(scene, &x0, &x1);
-      const double x = t.axis_ground_point.x();
       Json extra = {
           {"synth",
-           {{"captured", x >= x0 - 0.3 && x <= x1 + 0.3},
+           {{"captured", TreeInCapturedRange(scene, t)},
             {"trunk_radius_at_measurement_m",
              t.RadiusAt(t.measurement_height_m)},
             {"trunk_taper_per_m", t.taper_per_m},

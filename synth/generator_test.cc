@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include "colmap_ext/error.h"
@@ -75,6 +76,87 @@ TEST(SynthGenerator, RefusesNonEmptyOutputUnlessOverwrite) {
   GenerateRow(MiniConfig(), out, true);
   EXPECT_FALSE(fs::exists(out + "/keep.txt"));
   EXPECT_TRUE(fs::exists(out + "/rig.json"));
+}
+
+// The loop trajectory (front then back in one walk, the paper's ORB-SLAM2
+// experiment): one continuous sequence split at the row end, stems numbered
+// on across the sides, no jump between the last front and first back pose.
+TEST(SynthGenerator, LoopIsOneContinuousSequence) {
+  test::TempDir dir("treemorph_synth_loop");
+  SynthConfig c = MiniConfig();
+  c.capture.high_pass = false;
+  c.capture.loop = true;
+  c.capture.frames_per_side = 12;
+  GenerateRow(c, dir / "row", false);
+  const RowDataset row = RowDataset::Load(dir / "row");
+  const auto& front = row.frames(Side::kFront);
+  const auto& back = row.frames(Side::kBack);
+  ASSERT_FALSE(front.empty());
+  ASSERT_FALSE(back.empty());
+  EXPECT_EQ(std::stoi(back.front().stem), std::stoi(front.back().stem) + 1);
+  const GroundTruth& gt = *row.ground_truth();
+  const auto& cf = gt.cameras.at("front");
+  const auto& cb = gt.cameras.at("back");
+  // Largest step between consecutive frames within the walk ...
+  double max_step = 0;
+  std::vector<Eigen::Vector3d> centres;
+  for (const auto& cam : cf) centres.push_back(cam.world_from_camera.translation);
+  for (const auto& cam : cb) centres.push_back(cam.world_from_camera.translation);
+  for (size_t i = 1; i < centres.size(); ++i) {
+    max_step = std::max(max_step, (centres[i] - centres[i - 1]).norm());
+  }
+  // ... is a walking step (frames at 5 fps, well under a metre), so the turn
+  // at the row end from +y to -y is walked, not jumped.
+  EXPECT_LT(max_step, 0.6);
+  EXPECT_GT(cf.front().world_from_camera.translation.y(), 0.5);
+  EXPECT_LT(cb.back().world_from_camera.translation.y(), -0.5);
+}
+
+// Region of interest: the end trees are in the scene (ground truth, marked
+// not captured), no annotation names them and the walk stays within the
+// captured trees (the hidden ones may show at the edges of the first and last
+// frames, as in a real capture of a middle section).
+TEST(SynthGenerator, RegionOfInterestHidesTheRowEnds) {
+  test::TempDir dir("treemorph_synth_roi");
+  SynthConfig c = MiniConfig();
+  c.scene.num_trees = 5;
+  c.capture.roi_hidden_trees = 1;
+  c.capture.frames_per_side = 10;
+  GenerateRow(c, dir / "row", false);
+  const RowDataset row = RowDataset::Load(dir / "row");
+  const GroundTruth& gt = *row.ground_truth();
+  ASSERT_EQ(gt.trees.size(), 5u);
+  std::set<std::string> hidden;
+  for (const GroundTruthTree& t : gt.trees) {
+    if (t.extra_json.find("\"captured\": false") != std::string::npos ||
+        t.extra_json.find("\"captured\":false") != std::string::npos) {
+      hidden.insert(t.id);
+    }
+  }
+  ASSERT_EQ(hidden.size(), 2u);
+  EXPECT_TRUE(hidden.count(gt.trees.front().id));
+  EXPECT_TRUE(hidden.count(gt.trees.back().id));
+  for (Side side : {Side::kFront, Side::kBack}) {
+    for (const Frame& f : row.frames(side)) {
+      const auto a = row.ReadAnnotation(f);
+      if (!a) continue;
+      for (const auto& shape : a->shapes) {
+        const std::string id = shape.label.substr(shape.label.find(':') + 1);
+        EXPECT_FALSE(hidden.count(id)) << shape.label << " in " << f.stem;
+      }
+    }
+  }
+  // No camera centre beyond the captured trees along the row (0.3 m margin
+  // plus the hand-held wobble).
+  const double x_first = gt.trees[1].trunk->base.x();
+  const double x_last = gt.trees[3].trunk->base.x();
+  for (const auto& [side, cams] : gt.cameras) {
+    for (const auto& cam : cams) {
+      const double x = cam.world_from_camera.translation.x();
+      EXPECT_GT(x, x_first - 0.5) << side << " " << cam.frame;
+      EXPECT_LT(x, x_last + 0.5) << side << " " << cam.frame;
+    }
+  }
 }
 
 TEST(SynthGenerator, BadConfigRejected) {
