@@ -218,4 +218,90 @@ struct CylinderBoundaryLineCost {
   double sqrt_lambda_;
 };
 
+// The 2D term of Eq. (4) for one observed trunk boundary SEGMENT, as
+// point-to-line distances in pixels: the signed distances of two points q+-
+// of the observed segment to the projected cylinder boundary (the one
+// closer to the observed line, l_alpha for l_a, l_beta for l_b), times
+// `weight`. The points are the two-point Gauss-Legendre nodes of the
+// segment, q+- = m +- (e - s) / (2 sqrt(3)) for ends s, e and middle m:
+// since the distance is linear along the segment,
+//   (d(q+)^2 + d(q-)^2) / 2 = mean over the segment of d^2
+// exactly, i.e. the term equals the squared distance of the whole observed
+// segment (all its edge pixels) to the projected boundary. Its position
+// and its direction are weighted as the edge pixels along the segment
+// determine them: the direction of a segment of length L is known only to
+// about sqrt(3) * 2 sigma / L, not to sigma / f as a comparison of the two
+// interpretation-plane normals (CylinderBoundaryLineCost) implies -- for a
+// short segment (tens of pixels) that comparison over-weights the
+// direction by (f / L)^2 and, through the convergence of the two lines,
+// the axis' tilt in depth. With weight = 1 / (sqrt(2) sigma_pos) the
+// segment's middle has standard deviation sigma_pos (pixels).
+//
+// The points are given in normalised camera coordinates (undistorted);
+// the distance of (x, y, 1) to the plane n is n.(x, y, 1) / |(n_x, n_y)|,
+// in normalised units, times `focal_px` for pixels.
+struct CylinderBoundarySegmentCost {
+  CylinderBoundarySegmentCost(const Eigen::Vector2d& start_normalized,
+                              const Eigen::Vector2d& end_normalized,
+                              const Eigen::Vector3d& observed_plane_normal,
+                              const Eigen::Vector3d& origin0,
+                              const Eigen::Vector3d& e1,
+                              const Eigen::Vector3d& e2, double focal_px,
+                              double weight)
+      : observed_(observed_plane_normal.normalized()),
+        origin0_(origin0),
+        e1_(e1),
+        e2_(e2),
+        scale_(focal_px * weight) {
+    const Eigen::Vector2d m = 0.5 * (start_normalized + end_normalized);
+    const Eigen::Vector2d h =
+        (end_normalized - start_normalized) / (2.0 * std::sqrt(3.0));
+    q_[0] = Eigen::Vector3d(m.x() + h.x(), m.y() + h.y(), 1.0);
+    q_[1] = Eigen::Vector3d(m.x() - h.x(), m.y() - h.y(), 1.0);
+  }
+
+  template <typename T>
+  bool operator()(const T* axis, const T* offset, const T* radius,
+                  T* residual) const {
+    T o[3];
+    CylinderOriginFromOffset(origin0_, e1_, e2_, offset, o);
+    const T norm =
+        ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
+    const T a[3] = {axis[0] / norm, axis[1] / norm, axis[2] / norm};
+    T np[3], nm[3];
+    if (!CylinderBoundaryPlanes(a, o, radius[0], np, nm)) return false;
+    T dp = T(0), dm = T(0);
+    for (int i = 0; i < 3; ++i) {
+      dp += np[i] * T(observed_(i));
+      dm += nm[i] * T(observed_(i));
+    }
+    const T* n = dp > dm ? np : nm;
+    const T s = ceres::sqrt(n[0] * n[0] + n[1] * n[1]);
+    for (int k = 0; k < 2; ++k) {
+      const T d = n[0] * T(q_[k].x()) + n[1] * T(q_[k].y()) + n[2];
+      residual[k] = T(scale_) * d / s;
+    }
+    return true;
+  }
+
+  static ceres::CostFunction* Create(const Eigen::Vector2d& start_normalized,
+                                     const Eigen::Vector2d& end_normalized,
+                                     const Eigen::Vector3d& observed,
+                                     const Eigen::Vector3d& origin0,
+                                     const Eigen::Vector3d& e1,
+                                     const Eigen::Vector3d& e2,
+                                     double focal_px, double weight) {
+    return new ceres::AutoDiffCostFunction<CylinderBoundarySegmentCost, 2, 3,
+                                           2, 1>(
+        new CylinderBoundarySegmentCost(start_normalized, end_normalized,
+                                        observed, origin0, e1, e2, focal_px,
+                                        weight));
+  }
+
+ private:
+  Eigen::Vector3d observed_, origin0_, e1_, e2_;
+  Eigen::Vector3d q_[2];
+  double scale_;
+};
+
 }  // namespace treemorph

@@ -36,17 +36,37 @@ TrunkBoundaryLine FitBoundary(const std::vector<EdgeSample>& samples,
   double best_score = -1.0;
   Eigen::Vector3d best = Eigen::Vector3d::Zero();
   const int min_dv = std::max(2, num_rows / 4);
+  const double cos_max =
+      std::cos(options.max_gradient_angle_deg * M_PI / 180.0);
+  int row_min = samples.front().row, row_max = samples.front().row;
+  for (const auto& s : samples) {
+    row_min = std::min(row_min, s.row);
+    row_max = std::max(row_max, s.row);
+  }
+  std::vector<double> row_best(row_max - row_min + 1, 0.0);
   for (int it = 0; it < options.ransac_iterations; ++it) {
     const EdgeSample& s1 = samples[pick(*rng)];
     const EdgeSample& s2 = samples[pick(*rng)];
     if (std::abs(s1.row - s2.row) < min_dv) continue;
     const Eigen::Vector2d d = (s2.p - s1.p).normalized();
     Eigen::Vector3d l(-d.y(), d.x(), 0.0);
+    // A trunk side is near-vertical: the line's normal must pass the same
+    // angle test as the edge pixels' gradients.
+    if (std::abs(l(0)) < cos_max) continue;
     l(2) = -(l(0) * s1.p.x() + l(1) * s1.p.y());
-    double score = 0.0;
+    // Score: per row the strongest inlier only, so that a line is rated by
+    // how many rows support it (a trunk side runs through all rows of the
+    // band; an oblique background edge crosses it in a few rows, where it
+    // may contribute several strong pixels).
+    std::fill(row_best.begin(), row_best.end(), 0.0);
     for (const auto& s : samples) {
-      if (LineDistance(l, s.p) < options.line_inlier_px) score += s.weight;
+      if (LineDistance(l, s.p) < options.line_inlier_px) {
+        double& b = row_best[s.row - row_min];
+        b = std::max(b, s.weight);
+      }
     }
+    double score = 0.0;
+    for (double b : row_best) score += b;
     if (score > best_score) {
       best_score = score;
       best = l;

@@ -78,8 +78,11 @@ struct Eq4Problem {
   double huber_m;       // Huber transition in metres
   double gate_m;        // points further from the start are left out
   bool use_lines;
+  bool use_a = true, use_b = true;  // per observed line
   Eigen::Vector3d n_a, n_b;
-  double sqrt_lambda;  // 1 / sigma_l
+  // Observed segments' ends, normalised camera coordinates.
+  Eigen::Vector2d a_start, a_end, b_start, b_end;
+  double line_weight;  // 1 / (sqrt(2) sigma_pos), per pixel
   double min_radius, max_radius;
   int max_iterations;
   bool estimate_shift = false;
@@ -116,12 +119,16 @@ bool SolveEq4(const Eq4Problem& p, Cylinder* cylinder, double* shift_px,
   }
   *num_used = used;
   if (used < 5) return false;
-  if (p.use_lines) {
+  if (p.use_lines && p.use_a) {
     problem.AddResidualBlock(
-        CylinderBoundaryLineCost::Create(p.n_a, origin0, e1, e2, p.sqrt_lambda),
+        CylinderBoundarySegmentCost::Create(p.a_start, p.a_end, p.n_a, origin0,
+                                            e1, e2, p.fx, p.line_weight),
         nullptr, axis, offset, &radius);
+  }
+  if (p.use_lines && p.use_b) {
     problem.AddResidualBlock(
-        CylinderBoundaryLineCost::Create(p.n_b, origin0, e1, e2, p.sqrt_lambda),
+        CylinderBoundarySegmentCost::Create(p.b_start, p.b_end, p.n_b, origin0,
+                                            e1, e2, p.fx, p.line_weight),
         nullptr, axis, offset, &radius);
   }
   problem.SetManifold(axis, new ceres::SphereManifold<3>());
@@ -175,6 +182,9 @@ void TrunkFitOptions::Check() const {
   Require(depth_effective_samples > 0.0, "depth_effective_samples",
           "must be > 0");
   Require(edge_sigma_px > 0.0, "edge_sigma_px", "must be > 0");
+  Require(line_max_angle_deg >= 0.0 && line_max_angle_deg < 90.0,
+          "line_max_angle_deg", "must be in [0, 90)");
+  Require(line_max_offset_px >= 0.0, "line_max_offset_px", "must be >= 0");
   Require(ransac_line_gate_px >= 0.0, "ransac_line_gate_px", "must be >= 0");
   Require(edge_margin_fraction >= 0.0 && edge_margin_fraction < 0.5,
           "edge_margin_fraction", "must be in [0, 0.5)");
@@ -405,7 +415,13 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
   problem.use_lines = options.use_2d_constraints;
   problem.n_a = n_a;
   problem.n_b = n_b;
-  problem.sqrt_lambda = focal / options.edge_sigma_px;
+  if (options.use_2d_constraints) {
+    problem.a_start = input.camera.CameraFromImage(result.lines.left.top);
+    problem.a_end = input.camera.CameraFromImage(result.lines.left.bottom);
+    problem.b_start = input.camera.CameraFromImage(result.lines.right.top);
+    problem.b_end = input.camera.CameraFromImage(result.lines.right.bottom);
+  }
+  problem.line_weight = 1.0 / (std::sqrt(2.0) * options.edge_sigma_px);
   problem.min_radius = ransac.min_radius_m;
   problem.max_radius = ransac.max_radius_m;
   problem.max_iterations = options.max_num_iterations;
@@ -432,6 +448,53 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
       std::max<double>(1.0, static_cast<double>(problem.points->size())));
   Cylinder cyl = rr.cylinder;
   double shift_px = 0.0;
+  if (options.use_2d_constraints) {
+    // Depth-only reference for the line test (all trunk points).
+    Eq4Problem depth = problem;
+    depth.use_lines = false;
+    depth.estimate_shift = false;
+    depth.points = &points;
+    depth.point_weight = 1.0 / sigma_d;
+    Cylinder ref = rr.cylinder;
+    double s0 = 0.0, c0 = 0.0;
+    int n0 = 0;
+    bool ok = true;
+    for (int round = 0; round < 2 && ok; ++round) {
+      ok = SolveEq4(depth, &ref, &s0, &c0, &n0);
+    }
+    Eigen::Vector3d np, nm;
+    if (ok && ProjectedCylinderBoundaries(ref, &np, &nm)) {
+      const double cos_max =
+          std::cos(options.line_max_angle_deg * M_PI / 180.0);
+      auto agrees = [&](const TrunkBoundaryLine& seg,
+                        const Eigen::Vector3d& n_obs) {
+        double d;
+        const Eigen::Vector3d l = PixelLineFromPlane(
+            input.camera, ClosestBoundary(np, nm, n_obs, &d) == 0 ? np : nm);
+        if (options.line_max_angle_deg > 0.0 &&
+            std::abs(l.head<2>().dot(seg.line.head<2>())) < cos_max) {
+          return false;
+        }
+        if (options.line_max_offset_px > 0.0) {
+          const Eigen::Vector2d m = 0.5 * (seg.top + seg.bottom);
+          const Eigen::Vector2d h =
+              (seg.bottom - seg.top) / (2.0 * std::sqrt(3.0));
+          for (const Eigen::Vector2d& q : {Eigen::Vector2d(m + h),
+                                           Eigen::Vector2d(m - h)}) {
+            if (std::abs(l(0) * q.x() + l(1) * q.y() + l(2)) >
+                options.line_max_offset_px) {
+              return false;
+            }
+          }
+        }
+        return true;
+      };
+      problem.use_a = agrees(result.lines.left, n_a);
+      problem.use_b = agrees(result.lines.right, n_b);
+    }
+  }
+  result.left_line_used = options.use_2d_constraints && problem.use_a;
+  result.right_line_used = options.use_2d_constraints && problem.use_b;
   // Two rounds: the second re-selects the points near the refined surface.
   for (int round = 0; round < 2; ++round) {
     if (!SolveEq4(problem, &cyl, &shift_px, &result.final_cost,

@@ -13,13 +13,19 @@
 //    "2D constraints integrated into the RANSAC scheme").
 // 3. Ceres refinement of Eq. (4):
 //      sum_p rho((e_d(X_p) / sigma_d)^2) / A
-//        + sum_{a,b} |l_hat_cyl - l_hat_obs|^2 / sigma_l^2,
-//    with A = N / n_eff, i.e. lambda = sigma_d^2 A / sigma_l^2 in the
-//    paper's form, where sigma_d is the depth noise at the trunk's
+//        + sum_{a,b} sum_{q = q+, q-} d_px(q, l_cyl)^2 / (2 sigma_px^2),
+//    with A = N / n_eff, where sigma_d is the depth noise at the trunk's
 //    distance, N the number of depth points, n_eff their effective number
-//    of independent measurements (depth_effective_samples), and sigma_l =
-//    edge_sigma_px / f the angular precision of a boundary line (unit
-//    interpretation-plane normals, trunk_cost_functions.h).
+//    of independent measurements (depth_effective_samples), d_px the
+//    distance in pixels of the observed segment's two Gauss-Legendre nodes
+//    q+- to the projected cylinder boundary (= the mean squared distance of
+//    the whole segment, CylinderBoundarySegmentCost in
+//    trunk_cost_functions.h) and sigma_px = edge_sigma_px the standard
+//    deviation of the segment's position at its middle. Both terms are
+//    chi-squares (metres / metres, pixels / pixels): the depth counts as
+//    n_eff measurements of sigma_d, each line as one position measurement
+//    of sigma_px plus the direction its length supports (sqrt(12) sigma_px
+//    / L), so a short segment no longer fixes the axis' tilt in depth.
 //
 // Camera frame: x right, y down, z forward; pixels in the OpenCV
 // convention; metres.
@@ -90,7 +96,8 @@ struct TrunkFitOptions {
   // essentially the range, as a silhouette-plus-range cylinder model should;
   // without them the weight cancels out.
   double depth_effective_samples = 4.0;
-  // Edge localisation noise (pixels) giving sigma_l = edge_sigma_px / f.
+  // Standard deviation (pixels) of a boundary segment's position at its
+  // middle (the 2D term's sigma_px).
   double edge_sigma_px = 1.0;
   // With 2D constraints, depth pixels closer to a boundary line than this
   // fraction of the trunk's image width are left out of the refinement:
@@ -103,6 +110,18 @@ struct TrunkFitOptions {
   // along the image rows (pixels) as a nuisance parameter (off by default:
   // with only the central depth pixels it trades off against the radius).
   bool estimate_registration_shift = false;
+  // With 2D constraints, a boundary line is used only when it agrees with
+  // the silhouette of the depth-only cylinder (the RANSAC cylinder refined
+  // on the depth points alone): its direction within line_max_angle_deg of
+  // that cylinder's projected boundary and the segment (its two Gauss
+  // points, see CylinderBoundarySegmentCost) within line_max_offset_px of
+  // it. A line that fails -- Canny picked a shadow, the ground line or a
+  // background stem instead of the trunk side -- is left out and the depth
+  // points carry that side. The angle test is insensitive to a
+  // depth-colour misregistration (a shift); the offset bound is loose for
+  // the same reason. 0 = no test.
+  double line_max_angle_deg = 0.0;
+  double line_max_offset_px = 0.0;
   // A RANSAC hypothesis must project within this angle (expressed in
   // pixels at the focal length) of both boundary lines; 0 = no gate.
   double ransac_line_gate_px = 0.0;
@@ -128,6 +147,9 @@ struct TrunkFitResult {
   double rms_distance_m = 0.0;  // over the inliers
   double depth_sigma_m = 0.0;   // sigma_d used
   TrunkBoundaryLines lines;     // observed l_a (left), l_b (right)
+  // Which observed lines passed the depth-silhouette test (line_max_*) and
+  // entered the refinement.
+  bool left_line_used = false, right_line_used = false;
   // Mean distance (pixels) of the observed segment ends to the projected
   // cylinder boundaries; negative when not available.
   double left_line_residual_px = -1.0;

@@ -55,7 +55,8 @@ struct SyntheticFrame {
 // The polygon spans rows 120-360 and is 4 px wider than the silhouette on
 // both sides (annotation slack that lets fattened pixels in).
 SyntheticFrame RenderTrunk(const Cylinder& truth, double fattening_px,
-                           unsigned seed) {
+                           unsigned seed, double row_top = 120,
+                           double row_bottom = 360) {
   const CameraIntrinsics cam = TestCamera();
   std::mt19937 rng(seed);
   std::normal_distribution<double> g(0.0, 1.0);
@@ -142,11 +143,12 @@ SyntheticFrame RenderTrunk(const Cylinder& truth, double fattening_px,
   auto x_at = [](const Eigen::Vector3d& l, double y) {
     return -(l(1) * y + l(2)) / l(0);
   };
-  if (x_at(l1, 240) > x_at(l2, 240)) std::swap(l1, l2);
-  f.input.polygon = {{x_at(l1, 120) - 4, 120},
-                     {x_at(l2, 120) + 4, 120},
-                     {x_at(l2, 360) + 4, 360},
-                     {x_at(l1, 360) - 4, 360}};
+  const double row_mid = 0.5 * (row_top + row_bottom);
+  if (x_at(l1, row_mid) > x_at(l2, row_mid)) std::swap(l1, l2);
+  f.input.polygon = {{x_at(l1, row_top) - 4, row_top},
+                     {x_at(l2, row_top) + 4, row_top},
+                     {x_at(l2, row_bottom) + 4, row_bottom},
+                     {x_at(l1, row_bottom) - 4, row_bottom}};
   return f;
 }
 
@@ -200,6 +202,46 @@ TEST(TrunkFitTest, SyntheticFrameWithAndWithout2dConstraints) {
   EXPECT_LT(full.height_m(), 0.35);
   EXPECT_GT(full.num_inliers, full.num_points / 2);
   EXPECT_LT(full.rms_distance_m, 3 * full.depth_sigma_m);
+}
+
+// A short trunk segment far below the image centre, as the synthetic rows'
+// trunks between the ground and the canopy (22 rows, 20 px wide): its two
+// boundary lines are almost parallel and their convergence, which is all
+// they tell about the axis' tilt in depth, is 0.3 px over the segment --
+// far below the edge noise. The 2D terms must then leave the tilt to the
+// depth points (and still fix the silhouette): the axis stays within a few
+// degrees and the diameter within a couple of millimetres of the truth.
+// A cost that weighs a segment's direction as if it were measured over the
+// focal length tilted the axis by tens of degrees here.
+TEST(TrunkFitTest, ShortSegmentKeepsTheAxis) {
+  Cylinder truth;
+  truth.point = Eigen::Vector3d(0.03, 0.27, 1.6);
+  // 12 degrees towards the camera (the synthetic rows' camera tilt) and
+  // 3 degrees sideways.
+  truth.axis = Eigen::Vector3d(std::sin(3 * M_PI / 180),
+                               -std::cos(12 * M_PI / 180),
+                               std::sin(12 * M_PI / 180))
+                   .normalized();
+  truth.radius = 0.03;
+  double sum_axis = 0.0, max_axis = 0.0, sum_diam = 0.0;
+  const int n = 4;
+  for (int seed = 0; seed < n; ++seed) {
+    const SyntheticFrame f = RenderTrunk(truth, 1.0, 20 + seed, 330, 352);
+    TrunkFitOptions opt;
+    const TrunkFitResult r = FitTrunkFrame(f.input, opt);
+    ASSERT_EQ(r.status, TrunkFitStatus::kOk) << r.message;
+    const double a = AngleDeg(r.cylinder.axis, truth.axis);
+    const double e = 1000 * (r.diameter_m() - 2 * truth.radius);
+    std::printf("[ short ] seed %d: axis %.2f deg, diameter %+.2f mm, lines "
+                "%.2f / %.2f px\n", seed, a, e, r.left_line_residual_px,
+                r.right_line_residual_px);
+    sum_axis += a;
+    max_axis = std::max(max_axis, a);
+    sum_diam += std::abs(e);
+  }
+  EXPECT_LT(sum_axis / n, 3.0);
+  EXPECT_LT(max_axis, 4.0);
+  EXPECT_LT(sum_diam / n, 2.5);
 }
 
 TEST(TrunkFitTest, CleanDepthDepthOnlyIsAccurate) {
@@ -311,6 +353,12 @@ TEST(TrunkFitTest, RejectsInvalidInput) {
   o = {};
   o.edge_sigma_px = 0;
   expect_field(o, "edge_sigma_px");
+  o = {};
+  o.line_max_angle_deg = 95;
+  expect_field(o, "line_max_angle_deg");
+  o = {};
+  o.line_max_offset_px = -1;
+  expect_field(o, "line_max_offset_px");
   o = {};
   o.min_points = 3;
   expect_field(o, "min_points");
