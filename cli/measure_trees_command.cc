@@ -1,5 +1,5 @@
 // treemorph measure_trees --trees_path trees.json
-//     (--points_path cloud.ply | --model_path MODEL) --output_path DIR
+//     (--points_path cloud.ply [--model_path MODEL] | --model_path MODEL)
 //
 // Per-tree morphology of a merged row (Sec. "Measuring Tree Morphology"):
 // segmentation, canopy volume (alpha shape, convex hull, cylinder model),
@@ -77,7 +77,8 @@ int RunMeasureTrees(int argc, char** argv) {
                         "morphology/tree_inputs.h)");
     options.Add("points_path", &points_path, "merged point cloud (PLY)");
     options.Add("model_path", &model_path,
-                "or: a COLMAP model folder (points3D + cameras)");
+                "a COLMAP model folder: its cameras (visibility) and, without "
+                "--points_path, its points3D as the cloud");
     options.AddRequired("output_path", &output_path, "output folder");
     options.Add("alpha_radius_m", &m.alpha.fixed_radius_m,
                 "alpha RADIUS in metres (CGAL alpha = radius^2; paper: 0.8); "
@@ -105,11 +106,12 @@ int RunMeasureTrees(int argc, char** argv) {
                 "tree height percentile of the alpha-shape points (100 = max)");
     options.Add("use_cameras", &use_cameras,
                 "with --model_path: observed share and top check from the "
-                "model's images");
+                "model's images (also when the cloud is --points_path)");
     if (!options.Parse(argc, argv)) return 0;
-    if (points_path.empty() == model_path.empty()) {
+    if (points_path.empty() && model_path.empty()) {
       throw std::invalid_argument(
-          "give exactly one of --points_path and --model_path");
+          "give --points_path (the cloud), --model_path (its points3D as the "
+          "cloud), or both (the cloud, and the model's cameras)");
     }
     m.Check();
 
@@ -119,6 +121,9 @@ int RunMeasureTrees(int argc, char** argv) {
     if (!points_path.empty()) {
       cloud = ReadPointCloudPly(points_path);
       RequireInput(cloud.size() > 0, points_path, "the point cloud is empty");
+      if (!model_path.empty() && use_cameras) {
+        cameras = CamerasOfModel(ReadModel(model_path), model_path);
+      }
     } else {
       const Reconstruction rec = ReadModel(model_path);
       for (const ModelPoint3D& p : rec.points3D) {

@@ -32,7 +32,8 @@ times, kept in WORKSPACE/.treemorph/stamps/). `--from STAGE` re-runs STAGE
 and everything after it; `--to STAGE` stops after STAGE; `--only STAGE`
 runs one stage (its inputs must
 exist). Each stage logs to WORKSPACE/logs/STAGE.log; WORKSPACE/timings.json
-holds every stage's wall time. The configuration is WORKSPACE/config.json,
+holds every stage's wall time and peak memory (resident set of its largest
+process). The configuration is WORKSPACE/config.json,
 written with the defaults on the first run (every key documented in it);
 edit it and run again: the stages whose part changed re-run.
 
@@ -103,7 +104,7 @@ DEFAULT_CONFIG = {
     "fuse_cloud": {
         "_doc": "merged dense cloud from the (refined) depth of every "
                 "registered frame, voxel-averaged",
-        "voxel_m": 0.01,
+        "voxel_m": 0.02,
         "args": [],
     },
     "build_trees": {"_doc": "two-sided trunk diameter, Eq. (8)", "args": []},
@@ -228,9 +229,13 @@ class Stage:
         self.summary = summary
 
     def signature(self, cfg):
+        # The programs' paths are left out (a rebuilt or moved binary does not
+        # invalidate finished work); their arguments, environment settings,
+        # configuration section and input files are in.
         h = hashlib.sha256()
-        h.update(json.dumps(self.argv).encode())
-        h.update(json.dumps(sorted(self.env.items())).encode())
+        h.update(json.dumps(self.argv[1:]).encode())
+        h.update(json.dumps(sorted((k, v) for k, v in self.env.items()
+                                   if k != "TREEMORPH")).encode())
         for k in self.config_keys:
             h.update(json.dumps(cfg.get(k), sort_keys=True).encode())
         for p in self.inputs:
@@ -501,7 +506,10 @@ def run_stage(stage, index, total, ws, tty):
                         print("  %3d%% (%s) %s" % (100 * frac,
                                                    fmt_time(time.time() - t0),
                                                    label), flush=True)
-        rc = proc.wait()
+        # wait4: the exit status and the resources of this stage's process
+        # tree (ru_maxrss: peak resident memory of its largest process, KiB).
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = rc = os.waitstatus_to_exitcode(status)
     if tty:
         sys.stdout.write("\r\x1b[K")
     os.replace(tmp_log, log_path)
@@ -518,7 +526,7 @@ def run_stage(stage, index, total, ws, tty):
             msg += ["  " + l for l in tail]
         msg.append("  log: " + log_path)
         raise StageError("\n".join(msg))
-    return dt
+    return dt, usage.ru_maxrss / 1024.0
 
 
 def main():
@@ -597,7 +605,7 @@ def main():
             if os.path.exists(stamp):
                 os.remove(stamp)
             try:
-                dt = run_stage(stage, i + 1, len(stages), ws, tty)
+                dt, peak_mb = run_stage(stage, i + 1, len(stages), ws, tty)
             except StageError:
                 timings[stage.name] = {"seconds": None, "status": "failed"}
                 write_json_atomically(timings_path, {
@@ -607,7 +615,8 @@ def main():
             # The signature of the inputs as they were when the stage ran.
             write_json_atomically(stamp, {"signature": sig, "seconds": dt,
                                           "finished": time.time()})
-            timings[stage.name] = {"seconds": round(dt, 3), "status": "ran"}
+            timings[stage.name] = {"seconds": round(dt, 3), "status": "ran",
+                                   "peak_rss_mb": round(peak_mb, 1)}
             write_json_atomically(timings_path, {
                 "stages": timings, "row": row,
                 "total_seconds_this_run": round(time.time() - t_start, 3)})
