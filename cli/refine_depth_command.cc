@@ -10,6 +10,7 @@
 // to write into the row's raw depth or colour folder. Prints the pixels each
 // filter removed, per frame and in total.
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -41,6 +42,8 @@ int RunRefineDepth(int argc, char** argv) {
     double sigma_disparity_px = 0.1;
     double relative_sigma = 0.01;
     bool allow_missing_depth = false;
+    std::string frames_mode = "all";
+    int annotated_neighbors = 2;
     Options options(
         "refine_depth",
         "Refines the depth frames of one side: TSDF fusion of the closest "
@@ -79,11 +82,28 @@ int RunRefineDepth(int argc, char** argv) {
                 "floating filter: neighbour radius");
     options.Add("floating_min_neighbors", &o.floating_min_neighbors,
                 "floating filter: minimum neighbours (0 = off)");
+    options.Add("floating_noise_sigmas", &o.floating_noise_sigmas,
+                "floating filter: radius at least this x sigma_z(z)");
+    options.Add("floating_pixel_footprints", &o.floating_pixel_footprints,
+                "floating filter: radius at least this many pixel footprints");
+    options.Add("frames", &frames_mode,
+                "all: TSDF-refine every registered frame; annotated: only the "
+                "annotated frames and their --annotated_neighbors neighbours "
+                "(what trunk fitting uses), the others get the floating "
+                "filter only");
+    options.Add("annotated_neighbors", &annotated_neighbors,
+                "with --frames annotated: neighbours on each side");
     options.Add("num_threads", &o.tsdf.num_threads, "worker threads");
     options.Add("allow_missing_depth", &allow_missing_depth,
                 "accept colour frames without depth (they are skipped)");
     if (!options.Parse(argc, argv)) return 0;
     o.Check();
+    if (frames_mode != "all" && frames_mode != "annotated") {
+      throw std::invalid_argument("--frames must be all or annotated");
+    }
+    if (annotated_neighbors < 0) {
+      throw std::invalid_argument("--annotated_neighbors must be >= 0");
+    }
     const Side side = ParseSide(side_name);
 
     RowLoadOptions load;
@@ -107,12 +127,28 @@ int RunRefineDepth(int argc, char** argv) {
     const std::vector<std::optional<Rigid3d>> all_poses =
         FramePosesFromModel(all_frames, model, input_path);
 
+    // Frames TSDF-refined: every registered one, or (--frames annotated)
+    // those within annotated_neighbors of an annotated frame.
+    std::vector<char> wanted(all_frames.size(), frames_mode == "all");
+    if (frames_mode == "annotated") {
+      for (size_t i = 0; i < all_frames.size(); ++i) {
+        if (all_frames[i].annotation_path.empty()) continue;
+        const size_t lo = i >= static_cast<size_t>(annotated_neighbors)
+                              ? i - annotated_neighbors
+                              : 0;
+        const size_t hi = std::min(all_frames.size() - 1,
+                                   i + static_cast<size_t>(annotated_neighbors));
+        for (size_t j = lo; j <= hi; ++j) wanted[j] = 1;
+      }
+    }
     std::vector<size_t> registered;  // indices into all_frames
     std::vector<Rigid3d> poses;
-    std::vector<size_t> unregistered;
+    std::vector<size_t> refined_index;  // into registered, TSDF-refined ones
+    std::vector<size_t> unregistered;   // floating filter only
     for (size_t i = 0; i < all_frames.size(); ++i) {
       if (all_frames[i].depth_path.empty()) continue;
       if (all_poses[i]) {
+        if (wanted[i]) refined_index.push_back(registered.size());
         registered.push_back(i);
         poses.push_back(*all_poses[i]);
       } else {
@@ -132,16 +168,28 @@ int RunRefineDepth(int argc, char** argv) {
     const Rig& rig = row.rig();
     const DepthNoiseModel noise =
         DepthNoiseModel::FromRig(rig, sigma_disparity_px, relative_sigma);
-    std::cout << "Refining " << registered.size() << " registered frames of "
+    // Registered frames not refined: floating filter only.
+    size_t num_floating_only_registered = 0;
+    for (size_t k = 0; k < registered.size(); ++k) {
+      if (std::find(refined_index.begin(), refined_index.end(), k) ==
+          refined_index.end()) {
+        unregistered.push_back(registered[k]);
+        ++num_floating_only_registered;
+      }
+    }
+    std::cout << "Refining " << refined_index.size() << " of "
+              << registered.size() << " registered frames of "
               << side_dir.string() << " (" << unregistered.size()
-              << " unregistered: floating filter only); noise model: "
+              << " frames, " << num_floating_only_registered
+              << " of them registered, floating filter only); noise model: "
               << (noise.stereo_baseline_m ? "stereo" : "relative") << "\n";
     DepthSequenceRefiner refiner(rig.color, noise, o, poses, [&](size_t k) {
       return row.ReadDepthMetres(all_frames[registered[k]]);
     });
     DepthRefinementReport total;
     const auto start = std::chrono::steady_clock::now();
-    for (size_t k = 0; k < registered.size(); ++k) {
+    for (size_t n = 0; n < refined_index.size(); ++n) {
+      const size_t k = refined_index[n];
       const Frame& frame = all_frames[registered[k]];
       DepthRefinementReport r;
       const cv::Mat refined = refiner.RefineFrame(k, &r);
@@ -152,7 +200,7 @@ int RunRefineDepth(int argc, char** argv) {
       std::snprintf(line, sizeof(line),
                     "[%zu/%zu] %s: fused %d, removed inconsistent %zu, no "
                     "surface %zu, floating %zu of %zu (%.2f s)",
-                    k + 1, registered.size(), frame.stem.c_str(),
+                    n + 1, refined_index.size(), frame.stem.c_str(),
                     r.num_fused_frames, r.num_removed_inconsistent,
                     r.num_removed_no_surface, r.num_removed_floating,
                     r.num_valid_input, r.fusion_seconds + r.filter_seconds);
@@ -161,16 +209,16 @@ int RunRefineDepth(int argc, char** argv) {
     size_t floating_only = 0;
     for (const size_t i : unregistered) {
       cv::Mat depth = row.ReadDepthMetres(all_frames[i]);
-      floating_only += RemoveFloatingPixels(refiner.rays(), o.floating_radius_m,
-                                            o.floating_min_neighbors, &depth,
-                                            o.tsdf.num_threads);
+      floating_only += RemoveFloatingPixels(
+          refiner.rays(), FloatingRadiusOf(noise, o), o.floating_min_neighbors,
+          &depth, o.tsdf.num_threads);
       WriteDepthPng((out_dir / (all_frames[i].stem + ".png")).string(), depth,
                     rig.depth_scale);
     }
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
             .count();
-    std::cout << "Frames written: " << registered.size() + unregistered.size()
+    std::cout << "Frames written: " << refined_index.size() + unregistered.size()
               << " into " << out_dir.string() << "\n"
               << "Valid input pixels: " << total.num_valid_input << "\n"
               << "Removed (fused depth inconsistent): "
@@ -178,13 +226,13 @@ int RunRefineDepth(int argc, char** argv) {
               << "Removed (no fused surface): " << total.num_removed_no_surface
               << "\n"
               << "Removed (floating): " << total.num_removed_floating << "\n"
-              << "Removed (floating, unregistered frames): " << floating_only
+              << "Removed (floating, frames not TSDF-refined): " << floating_only
               << "\n"
               << "Not checked (outside fusion depth range): "
               << total.num_unchecked_range << "\n"
               << "Time: " << seconds << " s ("
-              << seconds / std::max<size_t>(1, registered.size())
-              << " s per registered frame)" << std::endl;
+              << seconds / std::max<size_t>(1, refined_index.size())
+              << " s per refined frame)" << std::endl;
     return 0;
   });
 }

@@ -79,8 +79,12 @@ DEFAULT_CONFIG = {
     },
     "refine_depth": {
         "_doc": "TSDF fusion of the closest frames + floating-pixel filter; "
+                "frames: 'annotated' refines the annotated frames and their "
+                "neighbours (what trunk fitting uses; the other frames get "
+                "the floating-pixel filter only), 'all' every frame; "
                 "enabled=false uses the raw depth downstream",
         "enabled": True,
+        "frames": "annotated",
         "args": [],
     },
     "annotations": {
@@ -159,6 +163,9 @@ def check_config(cfg, path):
                     if not isinstance(vv, list) or not all(
                             isinstance(a, str) for a in vv):
                         fail("'%s.%s' must be a list of strings" % (k, kk))
+                elif isinstance(dv, str):
+                    if not isinstance(vv, str):
+                        fail("'%s.%s' must be a string" % (k, kk))
                 elif isinstance(dv, bool):
                     if not isinstance(vv, bool):
                         fail("'%s.%s' must be true or false" % (k, kk))
@@ -320,7 +327,9 @@ def build_stages(row, ws, cfg):
                 "refine_depth_" + side,
                 [tm, "refine_depth", "--row_path", row, "--side", side,
                  "--input_path", os.path.join(s, "metric"),
-                 "--output_path", depth_dirs[side]]
+                 "--output_path", depth_dirs[side],
+                 "--frames", cfg["refine_depth"]["frames"],
+                 "--num_threads", str(threads)]
                 + cfg["refine_depth"]["args"],
                 [os.path.join(s, "metric"), os.path.join(row, side, "depth")],
                 [depth_dirs[side]], ["refine_depth"],

@@ -1,6 +1,9 @@
 #include "semantic/depth_refinement.h"
 
 #include <algorithm>
+#include <functional>
+
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <numeric>
@@ -58,6 +61,11 @@ void DepthRefinementOptions::Check() const {
   Require(std::isfinite(floating_radius_m) && floating_radius_m > 0,
           "floating_radius_m", "positive");
   Require(floating_min_neighbors >= 0, "floating_min_neighbors", ">= 0");
+  Require(std::isfinite(floating_noise_sigmas) && floating_noise_sigmas >= 0,
+          "floating_noise_sigmas", ">= 0");
+  Require(std::isfinite(floating_pixel_footprints) &&
+              floating_pixel_footprints >= 0,
+          "floating_pixel_footprints", ">= 0");
 }
 
 DepthRefinementReport& DepthRefinementReport::operator+=(
@@ -99,6 +107,17 @@ std::vector<size_t> SelectFusionFrames(
   std::vector<size_t> out;
   for (size_t i = 0; i < n; ++i) out.push_back(dist[i].second);
   return out;
+}
+
+FloatingRadius FloatingRadiusOf(const DepthNoiseModel& noise,
+                                const DepthRefinementOptions& options) {
+  const double r0 = options.floating_radius_m;
+  const double k_sigma = options.floating_noise_sigmas;
+  const double k_pixel = options.floating_pixel_footprints;
+  return [noise, r0, k_sigma, k_pixel](float z, float pixel_m) {
+    return static_cast<float>(std::max({r0, k_sigma * noise.SigmaZ(z),
+                                        k_pixel * static_cast<double>(pixel_m)}));
+  };
 }
 
 double ConsistencyThreshold(double z_m, const DepthNoiseModel& noise,
@@ -158,89 +177,70 @@ cv::Mat RemoveInconsistentPixels(const cv::Mat& raw, const cv::Mat& fused,
 size_t RemoveFloatingPixels(const CameraRays& rays, double radius_m,
                             int min_neighbors, cv::Mat* depth_m,
                             int num_threads) {
+  if (!(radius_m > 0)) {
+    throw std::invalid_argument("RemoveFloatingPixels: radius_m must be > 0");
+  }
+  const float r = static_cast<float>(radius_m);
+  return RemoveFloatingPixels(
+      rays, [r](float, float) { return r; }, min_neighbors, depth_m,
+      num_threads);
+}
+
+size_t RemoveFloatingPixels(const CameraRays& rays,
+                            const FloatingRadius& radius_of, int min_neighbors,
+                            cv::Mat* depth_m, int num_threads) {
   if (depth_m == nullptr || depth_m->type() != CV_32F ||
       depth_m->cols != rays.width() || depth_m->rows != rays.height()) {
     throw std::invalid_argument(
         "RemoveFloatingPixels: depth must be CV_32F of the camera's size");
   }
-  if (!(radius_m > 0)) {
-    throw std::invalid_argument("RemoveFloatingPixels: radius_m must be > 0");
-  }
   if (min_neighbors <= 0) return 0;
-  struct Point {
-    Eigen::Vector3f x;
-    int64_t cell;
-    int pixel;
-  };
-  const float inv_r = static_cast<float>(1.0 / radius_m);
-  const float r2 = static_cast<float>(radius_m * radius_m);
-  auto cell_key = [](int64_t cx, int64_t cy, int64_t cz) {
-    constexpr int64_t kOff = int64_t{1} << 20;
-    constexpr int64_t kMask = (int64_t{1} << 21) - 1;
-    return ((cx + kOff) & kMask) << 42 | ((cy + kOff) & kMask) << 21 |
-           ((cz + kOff) & kMask);
-  };
-  std::vector<Point> points;
-  points.reserve(static_cast<size_t>(depth_m->total()));
-  for (int v = 0; v < depth_m->rows; ++v) {
-    const float* row = depth_m->ptr<float>(v);
-    for (int u = 0; u < depth_m->cols; ++u) {
-      const float z = row[u];
-      if (!(z > 0) || !std::isfinite(z)) continue;
-      const Eigen::Vector2f& r = rays.ray(u, v);
-      Point p;
-      p.x = Eigen::Vector3f(r.x() * z, r.y() * z, z);
-      p.cell = cell_key(static_cast<int64_t>(std::floor(p.x.x() * inv_r)),
-                        static_cast<int64_t>(std::floor(p.x.y() * inv_r)),
-                        static_cast<int64_t>(std::floor(p.x.z() * inv_r)));
-      p.pixel = v * depth_m->cols + u;
-      points.push_back(p);
-    }
-  }
-  std::sort(points.begin(), points.end(),
-            [](const Point& a, const Point& b) { return a.cell < b.cell; });
-  // cell -> [begin, end) in the sorted points.
-  std::unordered_map<int64_t, std::pair<int, int>> cells;
-  cells.reserve(points.size() / 4 + 1);
-  for (int i = 0; i < static_cast<int>(points.size());) {
-    int j = i;
-    while (j < static_cast<int>(points.size()) &&
-           points[j].cell == points[i].cell) {
-      ++j;
-    }
-    cells.emplace(points[i].cell, std::make_pair(i, j));
-    i = j;
-  }
-  std::vector<char> floating(points.size(), 0);
-  ParallelFor(
-      static_cast<int>(points.size()), num_threads,
-      [&](int, int begin, int end) {
-        for (int i = begin; i < end; ++i) {
-          const Eigen::Vector3f& x = points[i].x;
-          const int64_t cx = static_cast<int64_t>(std::floor(x.x() * inv_r));
-          const int64_t cy = static_cast<int64_t>(std::floor(x.y() * inv_r));
-          const int64_t cz = static_cast<int64_t>(std::floor(x.z() * inv_r));
-          int count = 0;
-          for (int dz = -1; dz <= 1 && count < min_neighbors; ++dz) {
-            for (int dy = -1; dy <= 1 && count < min_neighbors; ++dy) {
-              for (int dx = -1; dx <= 1 && count < min_neighbors; ++dx) {
-                const auto it = cells.find(cell_key(cx + dx, cy + dy, cz + dz));
-                if (it == cells.end()) continue;
-                for (int j = it->second.first;
-                     j < it->second.second && count < min_neighbors; ++j) {
-                  if (j != i && (points[j].x - x).squaredNorm() <= r2) ++count;
-                }
-              }
-            }
+  // The 3D neighbours of a pixel's point on any surface seen by this camera
+  // project next to it, so the search runs over an image window whose
+  // half-size covers the radius at the pixel's depth (one pixel spans
+  // z * |ray(u+1, v) - ray(u, v)| metres), capped at kMaxHalfWindow pixels.
+  constexpr int kMaxHalfWindow = 5;
+  const int w = depth_m->cols, h = depth_m->rows;
+  const cv::Mat in = depth_m->clone();
+  std::vector<char> floating(static_cast<size_t>(w) * h, 0);
+  ParallelFor(h, num_threads, [&](int, int v_begin, int v_end) {
+    for (int v = v_begin; v < v_end; ++v) {
+      for (int u = 0; u < w; ++u) {
+        const float z = in.at<float>(v, u);
+        if (!(z > 0) || !std::isfinite(z)) continue;
+        const Eigen::Vector2f& ray = rays.ray(u, v);
+        const Eigen::Vector3f x(ray.x() * z, ray.y() * z, z);
+        const int un = u + 1 < w ? u + 1 : u - 1;
+        const float pixel_m = z * (rays.ray(un, v) - ray).norm();
+        const float radius = radius_of(z, pixel_m);
+        const float r2 = radius * radius;
+        const int half = std::clamp(
+            static_cast<int>(std::ceil(radius / std::max(pixel_m, 1e-9f))), 1,
+            kMaxHalfWindow);
+        int count = 0;
+        for (int dv = -half; dv <= half && count < min_neighbors; ++dv) {
+          const int vv = v + dv;
+          if (vv < 0 || vv >= h) continue;
+          const float* row = in.ptr<float>(vv);
+          for (int du = -half; du <= half && count < min_neighbors; ++du) {
+            const int uu = u + du;
+            if (uu < 0 || uu >= w || (du == 0 && dv == 0)) continue;
+            const float zn = row[uu];
+            if (!(zn > 0)) continue;
+            const Eigen::Vector2f& rn = rays.ray(uu, vv);
+            const Eigen::Vector3f xn(rn.x() * zn, rn.y() * zn, zn);
+            if ((xn - x).squaredNorm() <= r2) ++count;
           }
-          floating[i] = count < min_neighbors;
         }
-      });
+        floating[static_cast<size_t>(v) * w + u] = count < min_neighbors;
+      }
+    }
+  });
   size_t removed = 0;
   float* data = depth_m->ptr<float>();
-  for (size_t i = 0; i < points.size(); ++i) {
+  for (size_t i = 0; i < floating.size(); ++i) {
     if (floating[i]) {
-      data[points[i].pixel] = 0;
+      data[i] = 0;
       ++removed;
     }
   }
@@ -311,8 +311,8 @@ cv::Mat DepthSequenceRefiner::RefineFrame(size_t index,
   cv::Mat refined =
       RemoveInconsistentPixels(Depth(index), fused, noise_, options_, &local);
   local.num_removed_floating = RemoveFloatingPixels(
-      rays_, options_.floating_radius_m, options_.floating_min_neighbors,
-      &refined, options_.tsdf.num_threads);
+      rays_, FloatingRadiusOf(noise_, options_),
+      options_.floating_min_neighbors, &refined, options_.tsdf.num_threads);
   local.num_valid_output = static_cast<size_t>(cv::countNonZero(refined > 0));
   local.filter_seconds = Seconds(start);
   if (report != nullptr) *report = local;

@@ -75,8 +75,16 @@ struct DepthRefinementOptions {
   double min_consistency_threshold_m = 0.02;
   // Drop a checked pixel whose ray meets no fused surface.
   bool drop_pixels_without_fused_surface = true;
-  // Floating-pixel filter (disabled when floating_min_neighbors is 0).
+  // Floating-pixel filter (disabled when floating_min_neighbors is 0): a
+  // pixel is floating when fewer than floating_min_neighbors other points
+  // lie within r(z) = max(floating_radius_m, floating_noise_sigmas *
+  // sigma_z(z), floating_pixel_footprints * z / f) of its point. A fixed
+  // radius below the depth noise would call most far pixels floating (at
+  // 2 m a 320x240 stereo sensor has sigma_z ~ 2 cm); a flying pixel between
+  // surfaces lies many sigma from both.
   double floating_radius_m = 0.02;
+  double floating_noise_sigmas = 3.0;
+  double floating_pixel_footprints = 2.0;
   int floating_min_neighbors = 5;
 
   // Throws std::invalid_argument naming the bad field.
@@ -127,6 +135,16 @@ cv::Mat RemoveInconsistentPixels(const cv::Mat& raw, const cv::Mat& fused,
 size_t RemoveFloatingPixels(const CameraRays& rays, double radius_m,
                             int min_neighbors, cv::Mat* depth_m,
                             int num_threads = 2);
+// The same with a radius per pixel: radius(z, pixel_m), where pixel_m is the
+// footprint of one pixel at depth z (metres). Neighbours are searched in an
+// image window covering the radius (at most 11 x 11 pixels).
+using FloatingRadius = std::function<float(float z_m, float pixel_m)>;
+size_t RemoveFloatingPixels(const CameraRays& rays,
+                            const FloatingRadius& radius, int min_neighbors,
+                            cv::Mat* depth_m, int num_threads = 2);
+// The radius of DepthRefinementOptions' floating filter.
+FloatingRadius FloatingRadiusOf(const DepthNoiseModel& noise,
+                                const DepthRefinementOptions& options);
 
 // Refines the frames of one side. Depth maps are loaded on demand through
 // `load_depth(i)` (CV_32F metres of the colour camera's size, registered to
