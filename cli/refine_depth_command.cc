@@ -43,7 +43,7 @@ int RunRefineDepth(int argc, char** argv) {
     double relative_sigma = 0.01;
     bool allow_missing_depth = false;
     std::string frames_mode = "all";
-    int annotated_neighbors = 2;
+    int annotated_neighbors = 0;
     Options options(
         "refine_depth",
         "Refines the depth frames of one side: TSDF fusion of the closest "
@@ -92,7 +92,9 @@ int RunRefineDepth(int argc, char** argv) {
                 "(what trunk fitting uses), the others get the floating "
                 "filter only");
     options.Add("annotated_neighbors", &annotated_neighbors,
-                "with --frames annotated: neighbours on each side");
+                "with --frames annotated: neighbours on each side also "
+                "refined (0: the trunk fit uses the annotated frame's depth "
+                "and only the neighbours' polygons)");
     options.Add("num_threads", &o.tsdf.num_threads, "worker threads");
     options.Add("allow_missing_depth", &allow_missing_depth,
                 "accept colour frames without depth (they are skipped)");

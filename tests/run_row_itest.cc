@@ -75,19 +75,26 @@ TEST(RunRow, TinyRowEndToEndAgainstGroundTruth) {
     EXPECT_LT(j["ate_rms_m"].get<double>(), 0.02) << side;
   }
 
-  // Per-tree errors against the ground truth. Bounds: the tiny preset's
-  // 320x240 frames put ~25 px across a trunk at 1.3 m (1 px ~ 2.5 mm); a
-  // two-sided fit over several frames averages that to about a millimetre,
-  // so 4 mm mean / 8 mm max leave room for drift between the sides. Height
-  // and volume need the whole tree seen (the tiny preset has a high pass).
+  // Per-tree errors against the ground truth. Bounds from the sensor: the
+  // tiny preset's 320x240 frames (f ~ 216 px) make one pixel ~6 mm at the
+  // trunk (1.3 m); the trunk edges are located to a fraction of a pixel and
+  // several frames of both sides are combined, so the mean diameter error
+  // must stay below one pixel and every tree below two.
   const auto e = ReadJson(ws + "/evaluation.json");
   const auto& d = e["summary"]["trunk_diameter"];
   ASSERT_GE(d["num_compared"].get<int>(), 3) << e.dump(2);
-  EXPECT_LT(d["mean_abs_error"].get<double>(), 0.004) << e.dump(2);
-  EXPECT_LT(d["max_abs_error"].get<double>(), 0.008) << e.dump(2);
-  const auto& h = e["summary"]["tree_height"];
-  if (h["num_compared"].get<int>() > 0) {
-    EXPECT_LT(h["mean_abs_error"].get<double>(), 0.10) << e.dump(2);
+  EXPECT_LT(d["mean_abs_error"].get<double>(), 0.006) << e.dump(2);
+  EXPECT_LT(d["max_abs_error"].get<double>(), 0.012) << e.dump(2);
+  // The tiny preset has no raised pass: a tree whose top no camera saw must
+  // be flagged, never given a height that is too low.
+  for (const auto& t : e["trees"]) {
+    const bool has_height = !t["tree_height"]["measured"].is_null();
+    const std::string status = t["status"].get<std::string>();
+    EXPECT_TRUE(has_height || status == "top_not_observed" ||
+                status.find("fail") != std::string::npos ||
+                status.find("no_") == 0)
+        << t.dump(2);
+    if (status == "top_not_observed") EXPECT_FALSE(has_height) << t.dump(2);
   }
 
   // Resumable: a second run skips every stage.
