@@ -75,6 +75,19 @@ TEST(RunRow, TinyRowEndToEndAgainstGroundTruth) {
     EXPECT_LT(j["ate_rms_m"].get<double>(), 0.02) << side;
   }
 
+  // Merge (Eqs. (5)-(7), (9)): at least two trees seen from both sides; the
+  // semantic BA must not leave the trunks worse aligned than the initial
+  // transformation, and within two pixel footprints (12 mm, see below).
+  const auto alignment = ReadJson(ws + "/alignment.json");
+  const auto& before = alignment["summary"]["initial"];
+  const auto& after = alignment["summary"]["semantic_ba"];
+  ASSERT_GE(after["num_trees"].get<int>(), 2) << alignment.dump(2);
+  EXPECT_LE(after["mean_m"].get<double>(),
+            before["mean_m"].get<double>() + 0.0005)
+      << alignment["summary"].dump(2);
+  EXPECT_LT(after["mean_m"].get<double>(), 0.012)
+      << alignment["summary"].dump(2);
+
   // Per-tree errors against the ground truth. Bounds from the sensor: the
   // tiny preset's 320x240 frames (f ~ 216 px) make one pixel ~6 mm at the
   // trunk (1.3 m); the trunk edges are located to a fraction of a pixel and
