@@ -114,9 +114,11 @@ DEFAULT_CONFIG = {
     "build_trees": {"_doc": "two-sided trunk diameter, Eq. (8)", "args": []},
     "measure_trees": {
         "_doc": "segmentation, canopy volume (alpha shape / convex hull / "
-                "cylinder), height; alpha_radius_m 0 = automatic (no "
-                "interior holes), the paper's fixed value is 0.8",
-        "alpha_radius_m": 0.0,
+                "cylinder), height; alpha_radius_m: the paper's fixed 0.8 m "
+                "(default), or 0 = automatic (smallest radius whose shape is "
+                "one solid without interior voids; it fails on canopies seen "
+                "as an open shell, where a thin shell already has no voids)",
+        "alpha_radius_m": 0.8,
         "args": [],
     },
     "report": {"_doc": "report.html (matplotlib figures)", "enabled": True},
