@@ -66,7 +66,12 @@ def last_error(log):
             lines = [l.strip() for l in f if l.strip()]
     except OSError:
         return ""
+    # run_row.sh prints "error: stage S failed ..." and, indented below it,
+    # "the stage said: error: <file>: <problem>": show both.
     errs = [l for l in lines if l.startswith("error:")]
+    said = [l for l in lines if l.startswith("the stage said:")]
+    if errs and said:
+        return errs[-1] + "; " + said[-1]
     return (errs[-1] if errs else (lines[-1] if lines else ""))
 
 
