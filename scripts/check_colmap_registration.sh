@@ -35,9 +35,11 @@ for SIDE in $SIDES; do
     --image_path "$ROW/$SIDE/color" --ImageReader.camera_model PINHOLE \
     --ImageReader.single_camera 1 --ImageReader.camera_params "$PARAMS" \
     --SiftExtraction.use_gpu 0 > "$D/extract.log" 2>&1
+  N_IMG=$(ls "$ROW/$SIDE/color" | wc -l)
+  VT_IMG=$(( N_IMG < 100 ? N_IMG : 100 ))
   $COLMAP vocab_tree_builder --database_path "$D/db.db" \
-    --vocab_tree_path "$D/vt.bin" --num_visual_words 1024 --branching 32 \
-    --num_iterations 5 > "$D/vocab.log" 2>&1
+    --vocab_tree_path "$D/vt.bin" --num_visual_words 512 --branching 8 \
+    --num_iterations 5 --max_num_images "$VT_IMG" > "$D/vocab.log" 2>&1
   $COLMAP sequential_matcher --database_path "$D/db.db" \
     --SiftMatching.use_gpu 0 --SequentialMatching.overlap 10 \
     --SequentialMatching.loop_detection 1 \
