@@ -57,6 +57,13 @@ int RunDepthBa(int argc, char** argv) {
   options.Add("huber_depth_px", &ba_options.huber_depth_px,
               "Huber threshold of E_i (IR pixels)");
   options.Add("depth_weight", &ba_options.depth_weight, "weight of E_i");
+  options.Add("depth_gate_sigmas", &ba_options.depth_gate_sigmas,
+              "E_i association gate: drop a depth observation farther than "
+              "this x sigma_z from its point's model depth (0 = off)");
+  options.Add("depth_gate_min_m", &ba_options.depth_gate_min_m,
+              "E_i association gate: at least this (metres)");
+  options.Add("sigma_disparity_px", &ba_options.sigma_disparity_px,
+              "stereo disparity noise of the gate's sigma_z");
   options.Add("use_depth", &ba_options.use_depth,
               "0: plain reprojection BA after the metric scale");
   options.Add("max_num_iterations", &ba_options.max_num_iterations,
@@ -140,6 +147,7 @@ int RunDepthBa(int argc, char** argv) {
       j["num_reprojection_residuals"] = report.num_reprojection_residuals;
       j["num_depth_residuals"] = report.num_depth_residuals;
       j["num_depth_rejected"] = report.num_depth_rejected;
+      j["num_depth_gated"] = report.num_depth_gated;
       j["num_depth_invalid"] = stats.num_invalid;
       j["num_depth_flying"] = stats.num_flying;
       j["depth_residual_kind"] = report.depth_residual_kind;

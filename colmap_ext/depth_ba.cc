@@ -102,6 +102,12 @@ void DepthBundleAdjustmentOptions::Check() const {
   if (!(huber_depth_px > 0)) {
     throw std::invalid_argument("huber_depth_px must be positive");
   }
+  if (!(depth_gate_sigmas >= 0) || !(depth_gate_min_m >= 0) ||
+      !(sigma_disparity_px > 0)) {
+    throw std::invalid_argument(
+        "depth_gate_sigmas and depth_gate_min_m must be >= 0, "
+        "sigma_disparity_px > 0");
+  }
   if (!(depth_weight >= 0)) {
     throw std::invalid_argument("depth_weight must be non-negative");
   }
@@ -300,10 +306,30 @@ DepthBundleAdjustmentReport DepthBundleAdjust(
   }
   report.num_reprojection_residuals = residuals.size();
   if (options.use_depth) {
+    const double f_ir = rig.has_ir ? rig.ir.FocalX() : rig.color.FocalX();
+    auto sigma_z = [&](double z) {
+      if (rig.stereo_baseline_m && *rig.stereo_baseline_m > 0 && f_ir > 0) {
+        return z * z * options.sigma_disparity_px /
+               (f_ir * *rig.stereo_baseline_m);
+      }
+      return 0.01 * z;
+    };
     for (const auto& o : obs) {
       const auto it = point_index.find(o.point3D_id);
       if (it == point_index.end() || o.image_index >= rec->images.size()) {
         continue;
+      }
+      if (options.depth_gate_sigmas > 0) {
+        const double z_model =
+            (rec->images[o.image_index].cam_from_world * points[it->second])
+                .z();
+        const double gate = std::max(options.depth_gate_sigmas *
+                                         sigma_z(o.depth_m),
+                                     options.depth_gate_min_m);
+        if (!(std::abs(z_model - o.depth_m) <= gate)) {
+          ++report.num_depth_gated;
+          continue;
+        }
       }
       residuals.push_back({MakeDepthCost(depth_model, o), o.image_index,
                            it->second, true, o.depth_m});
@@ -433,6 +459,8 @@ std::string DepthBundleAdjustmentReport::ToString() const {
     << "\ndepth residuals used: " << num_depth_residuals << " ("
     << depth_residual_kind << ")"
     << "\ndepth observations rejected: " << num_depth_rejected
+    << "\ndepth observations gated (not the point's surface): "
+    << num_depth_gated
     << "\nRMS reprojection error (px): " << rms_reprojection_px_initial
     << " -> " << rms_reprojection_px
     << "\nRMS depth residual (IR px): " << rms_depth_px_initial << " -> "

@@ -107,6 +107,16 @@ struct DepthBundleAdjustmentOptions {
   double huber_reprojection_px = 1.0;  // Huber threshold of E_o (colour px)
   double huber_depth_px = 1.0;         // Huber threshold of E_i (IR px)
   double depth_weight = 1.0;           // multiplies the E_i residual
+  // Association gate of E_i: a depth observation whose measured depth
+  // differs from the (scaled) model's depth of its 3D point by more than
+  // max(depth_gate_sigmas * sigma_z(z), depth_gate_min_m) is not the same
+  // surface (a keypoint on a silhouette whose depth pixel is the other
+  // surface, a wrong track) and is left out of E_i. sigma_z(z) = z^2
+  // sigma_disparity_px / (f_ir b) with the rig's stereo baseline, else
+  // 0.01 z. depth_gate_sigmas 0 disables the gate.
+  double depth_gate_sigmas = 3.0;
+  double depth_gate_min_m = 0.03;
+  double sigma_disparity_px = 0.1;
   bool use_depth = true;               // false: plain reprojection BA
   bool refine_intrinsics = false;      // intrinsics fixed by default
   int max_num_iterations = 100;        // 0: only evaluate the residuals
@@ -122,6 +132,7 @@ struct DepthBundleAdjustmentReport {
   size_t num_reprojection_residuals = 0;
   size_t num_depth_residuals = 0;
   size_t num_depth_rejected = 0;    // invalid + flying
+  size_t num_depth_gated = 0;       // failed the association gate
   std::string depth_residual_kind;  // "ir_reprojection" or "point_3d"
   double rms_reprojection_px_initial = 0, rms_reprojection_px = 0;
   double rms_depth_px_initial = 0, rms_depth_px = 0;  // E_i residual

@@ -280,6 +280,46 @@ TEST(DepthBa, RecoversMetricScaleAndPoses) {
   EXPECT_NEAR(ScaleOf(s.sfm) / true_length, 1.0, 0.003);
 }
 
+// A keypoint on a silhouette whose depth pixel belongs to the surface behind
+// (or a wrong track) is not evidence about its 3D point: the association gate
+// must leave it out of E_i, so that 10 % such observations, 0.6-1.2 m behind,
+// neither bias the scale nor the poses.
+TEST(DepthBa, AssociationGateDropsDepthOfAnotherSurface) {
+  SyntheticSide s = MakeSide(/*depth_sigma_m=*/0.003, 5);
+  const double true_length = ScaleOf(s.truth);
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> uni(0, 1);
+  size_t corrupted = 0;
+  for (DepthObservation& o : s.obs) {
+    if (uni(rng) >= 0.1) continue;
+    const double behind = 0.6 + 0.6 * uni(rng);
+    o.x_color *= (o.depth_m + behind) / o.depth_m;
+    o.depth_m += behind;
+    ++corrupted;
+  }
+  ASSERT_GT(corrupted, 100u);
+  const MetricScaleReport scale = EstimateMetricScale(s.sfm, s.obs);
+  ApplySimilarity(scale.world_metric_from_world_model, &s.sfm);
+  Reconstruction ungated = s.sfm;
+
+  DepthBundleAdjustmentOptions options;
+  options.print_progress = false;
+  const DepthBundleAdjustmentReport report =
+      DepthBundleAdjust(s.rig, s.obs, options, &s.sfm);
+  // Every corrupted observation is gated (its error is > 0.6 m, the gate at
+  // 3 m is 9 cm) and few good ones (the gate is > 3 sigma of the noise).
+  EXPECT_GE(report.num_depth_gated, corrupted);
+  EXPECT_LT(report.num_depth_gated, corrupted + s.obs.size() / 50);
+  EXPECT_NEAR(ScaleOf(s.sfm) / true_length, 1.0, 0.003);
+
+  options.depth_gate_sigmas = 0;  // the gate off: the same data biases E_i
+  const DepthBundleAdjustmentReport r0 =
+      DepthBundleAdjust(s.rig, s.obs, options, &ungated);
+  EXPECT_EQ(r0.num_depth_gated, 0u);
+  EXPECT_GT(std::abs(ScaleOf(ungated) / true_length - 1.0),
+            std::abs(ScaleOf(s.sfm) / true_length - 1.0));
+}
+
 TEST(DepthBa, OptionsChecked) {
   DepthBundleAdjustmentOptions o;
   o.huber_depth_px = 0;
