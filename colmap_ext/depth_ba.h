@@ -120,7 +120,7 @@ struct DepthBundleAdjustmentOptions {
   bool use_depth = true;               // false: plain reprojection BA
   bool refine_intrinsics = false;      // intrinsics fixed by default
   int max_num_iterations = 100;        // 0: only evaluate the residuals
-  double function_tolerance = 1e-7;
+  double function_tolerance = 1e-6;  // Ceres default
   int num_threads = 2;
   bool print_progress = true;  // one line per iteration to stdout
   void Check() const;
