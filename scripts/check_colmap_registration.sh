@@ -7,6 +7,7 @@
 #
 #   scripts/check_colmap_registration.sh ROW [WORK_DIR] [SIDES]
 #
+# SIFT_MAX_FEATURES (default 4096, as scripts/reconstruct_side.sh).
 # ROW: a row dataset (rig.json, front/, back/); WORK_DIR (default
 # ROW.colmap) receives the databases and sparse models; SIDES defaults to
 # "front back".
@@ -34,7 +35,8 @@ for SIDE in $SIDES; do
   $COLMAP feature_extractor --database_path "$D/db.db" \
     --image_path "$ROW/$SIDE/color" --ImageReader.camera_model PINHOLE \
     --ImageReader.single_camera 1 --ImageReader.camera_params "$PARAMS" \
-    --SiftExtraction.use_gpu 0 > "$D/extract.log" 2>&1
+    --SiftExtraction.use_gpu 0 \
+    --SiftExtraction.max_num_features "${SIFT_MAX_FEATURES:-4096}" > "$D/extract.log" 2>&1
   N_IMG=$(ls "$ROW/$SIDE/color" | wc -l)
   VT_IMG=$(( N_IMG < 100 ? N_IMG : 100 ))
   $COLMAP vocab_tree_builder --database_path "$D/db.db" \
