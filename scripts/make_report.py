@@ -1080,7 +1080,10 @@ def build_report(args, tmp_dir, files_name):
     fig_dir = os.path.join(tmp_dir, files_name)
     os.makedirs(fig_dir)
 
-    n_ok = sum(t["status"] == "ok" for t in trees)
+    # A tree whose top no camera saw is measured (diameter, volumes) but has
+    # no height: it counts as measured, and the header says how many.
+    n_ok = sum(t["status"] in ("ok", "top_not_observed") for t in trees)
+    n_no_top = sum(t["status"] == "top_not_observed" for t in trees)
     n_failed = len(trees) - n_ok
     row_name = args.row_name or default_row_name(args)
     measured_at = datetime.datetime.fromtimestamp(
@@ -1096,9 +1099,12 @@ def build_report(args, tmp_dir, files_name):
         'data-failed="%d"><b>%d measured</b>, %s</td></tr>'
         '<tr><td>Tool version</td><td id="version">treemorph %s</td></tr>'
         '<tr><td>Results folder</td><td><code>%s</code></td></tr></table>\n' %
-        (measured_at, now, n_ok, n_failed, n_ok,
-         ('<span class="bad">%d failed</span>' % n_failed) if n_failed
-         else "0 failed", esc(version), esc(os.path.abspath(results))))
+        (measured_at, now, n_ok, n_failed,
+         n_ok, (('<span class="bad">%d failed</span>' % n_failed) if n_failed
+                else "0 failed") +
+         ((", %d without a height (top never seen)" % n_no_top)
+          if n_no_top else ""),
+         esc(version), esc(os.path.abspath(results))))
     parts.append(HOWTO)
 
     body = main_table(trees, all(c in header for c in EXTRA_COLUMNS))
