@@ -68,6 +68,9 @@ int RunDepthBa(int argc, char** argv) {
               "0: plain reprojection BA after the metric scale");
   options.Add("max_num_iterations", &ba_options.max_num_iterations,
               "Levenberg-Marquardt iterations");
+  options.Add("function_tolerance", &ba_options.function_tolerance,
+              "Ceres: stop when the cost decreases by less than this "
+              "fraction in an iteration");
   options.Add("num_threads", &ba_options.num_threads, "Ceres threads");
   options.Add("print_progress", &ba_options.print_progress, "one line per iteration");
   return RunGuarded("depth_ba", [&]() -> int {

@@ -113,9 +113,14 @@ struct DepthBundleAdjustmentOptions {
   // surface (a keypoint on a silhouette whose depth pixel is the other
   // surface, a wrong track) and is left out of E_i. sigma_z(z) = z^2
   // sigma_disparity_px / (f_ir b) with the rig's stereo baseline, else
-  // 0.01 z. depth_gate_sigmas 0 disables the gate.
+  // 0.01 z. depth_gate_sigmas 0 disables the gate. The floor must exceed
+  // the error of the median-scaled SfM model itself, or the gate confirms
+  // the model's own errors by dropping the depths that would correct them:
+  // with 3 cm it raised the tiny row's back-side scale error from 0.49 % to
+  // 1.78 %; with 10 cm it still removes the other-surface tail of the
+  // default row (front ATE 6.4 -> 2.0 mm).
   double depth_gate_sigmas = 3.0;
-  double depth_gate_min_m = 0.03;
+  double depth_gate_min_m = 0.10;
   double sigma_disparity_px = 0.1;
   bool use_depth = true;               // false: plain reprojection BA
   bool refine_intrinsics = false;      // intrinsics fixed by default

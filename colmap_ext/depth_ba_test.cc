@@ -306,8 +306,9 @@ TEST(DepthBa, AssociationGateDropsDepthOfAnotherSurface) {
   options.print_progress = false;
   const DepthBundleAdjustmentReport report =
       DepthBundleAdjust(s.rig, s.obs, options, &s.sfm);
-  // Every corrupted observation is gated (its error is > 0.6 m, the gate at
-  // 3 m is 9 cm) and few good ones (the gate is > 3 sigma of the noise).
+  // Every corrupted observation is gated (its error is > 0.6 m, the gate is
+  // at most max(9 cm, 10 cm) up to 3 m) and few good ones (the gate is > 3
+  // sigma of the noise).
   EXPECT_GE(report.num_depth_gated, corrupted);
   EXPECT_LT(report.num_depth_gated, corrupted + s.obs.size() / 50);
   EXPECT_NEAR(ScaleOf(s.sfm) / true_length, 1.0, 0.003);
