@@ -125,7 +125,12 @@ struct DepthBundleAdjustmentOptions {
   bool use_depth = true;               // false: plain reprojection BA
   bool refine_intrinsics = false;      // intrinsics fixed by default
   int max_num_iterations = 100;        // 0: only evaluate the residuals
-  double function_tolerance = 1e-6;  // Ceres default
+  // Relative cost decrease at which the solve stops. 1e-5: on the default
+  // row's two sides (bench/single_side.md) the Ceres default 1e-6 ran 23 and
+  // 73 iterations where 1e-5 stopped after 9 and 11 with the same camera
+  // error (ATE 1.99 / 1.99 mm front, 3.80 / 3.81 mm back, scale errors
+  // within 0.0001 %): the tail is the row's soft bending mode creeping.
+  double function_tolerance = 1e-5;
   int num_threads = 2;
   bool print_progress = true;  // one line per iteration to stdout
   void Check() const;

@@ -286,8 +286,31 @@ void FitOneSide(const TwoSidedTrunkSideInput& in, const Plane& ground, double h,
       SolveSharedRadius({&block}, &radius, ground, h, o.initial_gate_m, o);
   if (r.ok && o.use_edges && !in.frames.empty()) {
     block.cylinder.radius = radius;
-    block.frames =
-        GateEdgeFrames(in.frames, block.cylinder, o, &out->num_edge_rejected);
+    // The lines are gated against the depth-only cylinder. A depth-only fit
+    // from one side's central arc is poorly conditioned in its radius; when
+    // it runs off, NO line agrees with it, which would leave it
+    // unconstrained. Then the lines are gated against the side's initial
+    // cylinder instead (the per-frame fits of Eq. (4), which used the
+    // lines), if more of them agree with that. (Only then: choosing the
+    // gate that keeps more lines whenever they differ let a stray line in
+    // on the synthetic rows, 9.4 -> 15.5 mm on one tree.)
+    int rejected_depth = 0, rejected_initial = 0;
+    block.frames = GateEdgeFrames(in.frames, block.cylinder, o, &rejected_depth);
+    Cylinder initial = *in.initial;
+    initial.axis.normalize();
+    if (initial.axis.dot(ground.normal) < 0.0) initial.axis = -initial.axis;
+    if (block.frames.empty() && initial.radius > 0.0) {
+      std::vector<TrunkEdgeFrame> by_initial =
+          GateEdgeFrames(in.frames, initial, o, &rejected_initial);
+      if (rejected_initial < rejected_depth) {
+        block.frames = std::move(by_initial);
+        block.cylinder = initial;
+        radius = std::clamp(initial.radius, o.min_radius_m, o.max_radius_m);
+        out->edges_gated_by_initial = true;
+        rejected_depth = rejected_initial;
+      }
+    }
+    out->num_edge_rejected += rejected_depth;
     if (!block.frames.empty()) {
       r = SolveSharedRadius({&block}, &radius, ground, h,
                             o.gate_sigmas * o.point_sigma_m, o);

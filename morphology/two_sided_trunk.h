@@ -46,7 +46,8 @@
 //
 // Procedure: each side alone first (the same problem with one side: the
 // "one side only" diameters; depth terms only, then with the boundary lines
-// that agree with that depth-only cylinder, see edge_gate_m), then the
+// that agree with that depth-only cylinder, see edge_gate_m, or, when none
+// does, with the side's initial cylinder), then the
 // joint problem started from them (shared radius = mean of the two) with
 // the lines each side kept. Every solve runs `num_rounds`
 // rounds; each round re-selects the slice and the gate from the current
@@ -164,6 +165,10 @@ struct TwoSidedTrunkSideResult {
   int num_slice_points = 0;   // in the last round of the single fit
   int num_edge_terms = 0;     // lines used
   int num_edge_rejected = 0;  // lines failing the gate
+  // No line agreed with the depth-only fit, more agreed with the side's
+  // initial cylinder: the lines were gated against that, which then
+  // started the fit with lines.
+  bool edges_gated_by_initial = false;
   double rms_m = 0.0;         // slice points, single fit
   double rms_edge_px = -1.0;  // line misfit (single fit), pixels
 };

@@ -416,6 +416,54 @@ TEST(TwoSidedTrunkTest, GrossLineFailuresAreGatedOut) {
   EXPECT_LT(r.front.rms_edge_px, 0.5);
 }
 
+// One side sees only a narrow arc (+-20 degrees) of its trunk: its depth
+// cannot tell the true radius from a cylinder twice as wide touching the
+// same arc (they differ by < 1 mm there). Here the points lie on that wide
+// cylinder, so the depth-only fit runs off to 2 r, and no boundary line
+// agrees with it. The side's initial cylinder (the per-frame fits, which
+// used the lines) does agree with them: the lines are gated against it, and
+// they bring the radius back.
+TEST(TwoSidedTrunkTest, LinesGatedByTheInitialCylinderWhenTheDepthFitRunsOff) {
+  const Cylinder truth = TrueTrunk();
+  const Eigen::Vector3d cam = CameraCentre(1.0);
+  const Eigen::Vector3d to_cam = cam - truth.point;
+  const Eigen::Vector3d view =
+      (to_cam - to_cam.dot(truth.axis) * truth.axis).normalized();
+  const Eigen::Vector3d side_dir = truth.axis.cross(view);
+  // The wide cylinder: radius 2 r, its front-most line = the truth's.
+  const double wide_r = 2.0 * kRadius;
+  const Eigen::Vector3d wide_centre = truth.point - kRadius * view;
+  TwoSidedTrunkInput in;
+  in.ground = FlatGround();
+  in.measurement_height_m = kHeight;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double half_arc = kRadius * (20.0 * M_PI / 180.0);  // arc length
+  for (int i = 0; i < 4000; ++i) {
+    const double phi = (2.0 * u(rng) - 1.0) * half_arc / wide_r;
+    const double s = 0.1 + 0.4 * u(rng);
+    in.front.points.push_back(
+        wide_centre + s * truth.axis +
+        wide_r * (std::cos(phi) * view + std::sin(phi) * side_dir));
+  }
+  Cylinder initial = truth;
+  initial.point += Eigen::Vector3d(0.002, -0.002, 0.0);
+  initial.radius = kRadius * 1.1;
+  in.front.initial = initial;
+  AddEdgeFrames(truth, 1.0, &in.front);
+  TwoSidedTrunkOptions o;
+  o.point_sigma_m = 0.0015;
+  const TwoSidedTrunkResult r = FitTwoSidedTrunk(in, o);
+  ASSERT_EQ(r.status, "one_side_only");
+  EXPECT_TRUE(r.front.edges_gated_by_initial);
+  EXPECT_EQ(r.front.num_edge_terms, 6);
+  EXPECT_NEAR(r.radius_m, kRadius, 0.1 * kRadius);
+  // Without the lines the same side gives the wide cylinder.
+  o.use_edges = false;
+  const TwoSidedTrunkResult depth_only = FitTwoSidedTrunk(in, o);
+  EXPECT_NEAR(depth_only.radius_m, wide_r, 0.1 * kRadius);
+}
+
 TEST(TwoSidedTrunkTest, MissingSideGivesOneSideOnly) {
   std::mt19937_64 rng(3);
   SideSpec f;

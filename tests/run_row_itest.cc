@@ -1,4 +1,5 @@
-// The main job end to end on the `tiny` synthetic preset:
+// The main job end to end on a small synthetic row (the `tiny` preset's 4
+// trees at the 640x480 of a RealSense colour stream, 20 frames per side):
 // scripts/run_row.sh (stock COLMAP SfM and depth-aware BA per side, depth
 // refinement, annotations, trunk and ground fitting, initial transformation,
 // semantic BA, merged cloud, Eq. (8), morphology, report, evaluation), then
@@ -36,13 +37,23 @@ std::string RunRow(const std::string& row, const std::string& ws,
          ShellQuote(row) + " " + ShellQuote(ws) + extra;
 }
 
-TEST(RunRow, TinyRowEndToEndAgainstGroundTruth) {
+// Why 640x480 and not the tiny preset's 320x240: at 320x240 a trunk is
+// 8-14 px wide and one pixel is ~6 mm at the trunk, so single-side fits are
+// at the resolution limit and repeated runs of the same row (stock COLMAP
+// is not deterministic with threads) spread from 3 to 18 mm of mean
+// diameter error, with one side's fit of one tree off by a factor of two;
+// a test with bounds that admit that checks nothing. At 640x480 repeated
+// runs of this row agree to 0.1 mm (1.46 / 1.43 mm mean, 2.39 / 2.34 mm
+// max; scale errors 0.04-0.06 %, ATE 1-2.4 mm), so the bounds below are
+// about twice what was observed and still test the accuracy.
+TEST(RunRow, SmallRowEndToEndAgainstGroundTruth) {
   if (test::ColmapExecutable().empty()) GTEST_SKIP() << "colmap not found";
   test::TempDir dir("treemorph_run_row");
   const std::string row = dir / "row", ws = dir / "ws";
-  const auto synth = RunCommand(ShellQuote(test::TreemorphExecutable()) +
-                                " synth --preset tiny --seed 2 --output " +
-                                ShellQuote(row));
+  const auto synth = RunCommand(
+      ShellQuote(test::TreemorphExecutable()) +
+      " synth --preset tiny --width 640 --height 480 --frames_per_side 20"
+      " --seed 2 --output " + ShellQuote(row));
   ASSERT_EQ(synth.exit_code, 0) << synth.output;
   const auto run = RunCommand(RunRow(row, ws));
   ASSERT_EQ(run.exit_code, 0) << run.output;
@@ -71,42 +82,34 @@ TEST(RunRow, TinyRowEndToEndAgainstGroundTruth) {
         " --alignment se3 --output " + ShellQuote(out));
     ASSERT_EQ(eval.exit_code, 0) << eval.output;
     const auto j = ReadJson(out);
-    // 320x240 depth (sigma_z 2.2 cm at 2 m) and ~36 frames per side: runs
-    // on this row gave scale errors of -0.7 .. +1.8 % and ATE 1.3-3.1 cm
-    // (stock COLMAP is not deterministic with threads); the bounds are a
-    // smoke test, the metric accuracy is benchmarked on 640x480 rows
-    // (bench/single_side.md: 0.02 %, 1.9 mm).
-    EXPECT_LT(std::abs(j["scale_error_percent"].get<double>()), 3.0) << side;
-    EXPECT_LT(j["ate_rms_m"].get<double>(), 0.05) << side;
+    // Observed: scale errors 0.04-0.06 %, ATE 1.1-2.4 mm.
+    EXPECT_LT(std::abs(j["scale_error_percent"].get<double>()), 0.3) << side;
+    EXPECT_LT(j["ate_rms_m"].get<double>(), 0.006) << side;
   }
 
-  // Merge (Eqs. (5)-(7), (9)): at least two trees seen from both sides; the
+  // Merge (Eqs. (5)-(7), (9)): all four trees seen from both sides; the
   // semantic BA must not leave the trunks worse aligned than the initial
-  // transformation, and within two pixel footprints (12 mm, see below).
+  // transformation (0.5 mm slack), and within 4 mm.
   const auto alignment = ReadJson(ws + "/alignment.json");
   const auto& before = alignment["summary"]["initial"];
   const auto& after = alignment["summary"]["semantic_ba"];
-  ASSERT_GE(after["num_trees"].get<int>(), 2) << alignment.dump(2);
-  // (observed on this row: 11.7 -> 6.7, 8.2 -> 7.4 and 6.8 -> 7.3 mm over
-  // two trees whose single-frame fits are at the resolution limit)
+  ASSERT_EQ(after["num_trees"].get<int>(), 4) << alignment.dump(2);
+  // (observed on this row: 3.17 -> 1.95 and 2.72 -> 2.16 mm; seed 1 of the
+  // same preset: 5.68 -> 1.71 mm)
   EXPECT_LE(after["mean_m"].get<double>(),
-            before["mean_m"].get<double>() + 0.002)
+            before["mean_m"].get<double>() + 0.0005)
       << alignment["summary"].dump(2);
-  EXPECT_LT(after["mean_m"].get<double>(), 0.012)
+  EXPECT_LT(after["mean_m"].get<double>(), 0.004)
       << alignment["summary"].dump(2);
 
-  // Per-tree errors against the ground truth. Bounds from the sensor: the
-  // tiny preset's 320x240 frames (f ~ 216 px) make one pixel ~6 mm at the
-  // trunk (1.3 m) and a trunk only 8-14 px wide, so a side's fit is good to
-  // about a pixel per edge; runs of stock COLMAP differ (threads), and on
-  // this row repeated runs gave 3.1-9.7 mm mean and up to 29 mm on one
-  // tree. The bounds are 2 px mean and 6 px for any tree: a smoke test of
-  // the chain; the accuracy itself is benchmarked on 640x480 rows.
+  // Per-tree diameters (Eq. (8)) against the ground truth: every tree
+  // measured; observed 1.43-1.46 mm mean, 2.34-2.39 mm max (one pixel is
+  // ~3 mm at the trunk). The paper's field figure is 4.9 mm mean.
   const auto e = ReadJson(ws + "/evaluation.json");
   const auto& d = e["summary"]["trunk_diameter"];
-  ASSERT_GE(d["num_compared"].get<int>(), 2) << e.dump(2);
-  EXPECT_LT(d["mean_abs_error"].get<double>(), 0.012) << e.dump(2);
-  EXPECT_LT(d["max_abs_error"].get<double>(), 0.036) << e.dump(2);
+  ASSERT_EQ(d["num_compared"].get<int>(), 4) << e.dump(2);
+  EXPECT_LT(d["mean_abs_error"].get<double>(), 0.003) << e.dump(2);
+  EXPECT_LT(d["max_abs_error"].get<double>(), 0.005) << e.dump(2);
   // The tiny preset has no raised pass: a tree whose top no camera saw must
   // be flagged, never given a height that is too low.
   for (const auto& t : e["trees"]) {
