@@ -3,6 +3,8 @@
 #
 #   scripts/bench_single_side.sh [OUT_DIR] [PRESETS] [SEED]
 #   defaults: OUT_DIR=bench/single_side_work  PRESETS="default row30"  SEED=1
+#   REUSE_SFM=1: a side whose OUT_DIR/ws/PRESET-sSEED/SIDE/sparse/0 exists
+#   (with its timings.txt) keeps that stock SfM; only depth_ba runs again.
 #
 # For each preset: synthesise a row, reconstruct both sides with
 # scripts/reconstruct_side.sh (stock COLMAP + treemorph depth_ba), then
@@ -35,8 +37,21 @@ for preset in $PRESETS; do
     echo "synth $preset: $(( $(now_ms) - t0 )) ms"
   fi
   for side in front back; do
-    "$HERE/scripts/reconstruct_side.sh" "$ROW" "$side" "$WS"
     S=$WS/$side
+    if [ -n "${REUSE_SFM:-}" ] && [ -f "$S/sparse/0/images.bin" ]; then
+      # The stock SfM of an earlier run (its timings.txt kept): only the
+      # treemorph step of reconstruct_side.sh, depth_ba -> metric/.
+      echo "bench_single_side: $preset $side: reusing $S/sparse/0 (REUSE_SFM)"
+      mkdir -p "$S/logs"
+      t0=$(now_ms)
+      "$TREEMORPH" depth_ba --row_path "$ROW" --side "$side" --input_path "$S/sparse/0" \
+        --output_path "$S/metric" --report_path "$S/depth_ba_report.json" \
+        --print_progress 0 > "$S/logs/depth_ba.log"
+      sed -i '/^depth_ba /d' "$S/timings.txt" 2>/dev/null || true
+      echo "depth_ba $(( ($(now_ms) - t0) / 1000 ))" >> "$S/timings.txt"
+    else
+      "$HERE/scripts/reconstruct_side.sh" "$ROW" "$side" "$WS"
+    fi
     "$TREEMORPH" evaluate_trajectory --ground_truth "$ROW/ground_truth.json" \
       --input_path "$S/sparse/0" --side "$side" --alignment sim3 --output "$S/eval_stock_sim3.json"
     "$TREEMORPH" depth_ba --row_path "$ROW" --side "$side" --input_path "$S/sparse/0" \

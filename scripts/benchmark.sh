@@ -60,8 +60,14 @@ for spec in $ACCURACY; do
   run accuracy "$preset-s$seed" --preset "$preset" --seed "$seed"
 done
 for n in $SCALING; do
-  run scaling "scale-$n" --preset default --seed 1 --trees "$n" \
-    --frames_per_side $(( n * FRAMES_PER_TREE ))
+  if [ "$n" = 8 ] && [ "$FRAMES_PER_TREE" = 25 ]; then
+    # 8 trees x 25 frames is the default preset itself: the same row (and,
+    # when the accuracy list has default:1, the same finished workspace).
+    run scaling default-s1 --preset default --seed 1
+  else
+    run scaling "scale-$n" --preset default --seed 1 --trees "$n" \
+      --frames_per_side $(( n * FRAMES_PER_TREE ))
+  fi
 done
 
 /usr/bin/python3 - "$RESULTS" "$HERE/bench/RESULTS.md" "ACCURACY=\"$ACCURACY\" SCALING=\"$SCALING\" scripts/benchmark.sh" <<'PYEOF'

@@ -2,6 +2,7 @@
 
 #include <ceres/ceres.h>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <exception>
 #include <nlohmann/json.hpp>
@@ -13,6 +14,7 @@
 #include "semantic/cylinder.h"
 #include "semantic/parallel.h"
 #include "semantic/trunk_cost_functions.h"
+#include "semantic/world_boundary_cost_functions.h"
 
 namespace treemorph {
 
@@ -130,69 +132,6 @@ struct JointFrame {
   double sqrt_lambda = 0;  // f / edge_sigma_px
 };
 
-// The 2D term of Eq. (4) for a cylinder in world coordinates seen by a
-// camera with a fixed pose, as the angular distance (sine, ~ pixels / f) of
-// the two ends of an observed boundary segment from the cylinder's boundary
-// plane (the one closer to the observed line's plane). With the segment's
-// ends rather than the unit line normals, a short segment (a 6-10 cm band
-// is 10-40 rows) carries little direction: its direction error is ~1 px /
-// its length, which the line-normal difference would weigh like a position
-// error of the full line.
-struct WorldBoundaryLineCost {
-  WorldBoundaryLineCost(const Rigid3d& cam_from_world,
-                        const Eigen::Vector3d& observed,
-                        const Eigen::Vector3d& ray1,
-                        const Eigen::Vector3d& ray2,
-                        const Eigen::Vector3d& origin0,
-                        const Eigen::Vector3d& e1, const Eigen::Vector3d& e2,
-                        double sqrt_lambda)
-      : r_(cam_from_world.RotationMatrix()),
-        t_(cam_from_world.translation),
-        observed_(observed.normalized()),
-        ray1_(ray1.normalized()),
-        ray2_(ray2.normalized()),
-        origin0_(origin0),
-        e1_(e1),
-        e2_(e2),
-        sqrt_lambda_(sqrt_lambda) {}
-  template <typename T>
-  bool operator()(const T* axis, const T* offset, const T* radius,
-                  T* residual) const {
-    T ow[3];
-    CylinderOriginFromOffset(origin0_, e1_, e2_, offset, ow);
-    const T norm =
-        ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
-    T a[3], o[3];
-    for (int i = 0; i < 3; ++i) {
-      a[i] = T(0);
-      o[i] = T(t_(i));
-      for (int j = 0; j < 3; ++j) {
-        a[i] += T(r_(i, j)) * axis[j] / norm;
-        o[i] += T(r_(i, j)) * ow[j];
-      }
-    }
-    T np[3], nm[3];
-    if (!CylinderBoundaryPlanes(a, o, radius[0], np, nm)) return false;
-    T dp = T(0), dm = T(0);
-    for (int i = 0; i < 3; ++i) {
-      dp += np[i] * T(observed_(i));
-      dm += nm[i] * T(observed_(i));
-    }
-    const T* n = dp > dm ? np : nm;
-    T s1 = T(0), s2 = T(0);
-    for (int i = 0; i < 3; ++i) {
-      s1 += n[i] * T(ray1_(i));
-      s2 += n[i] * T(ray2_(i));
-    }
-    residual[0] = T(sqrt_lambda_) * s1;
-    residual[1] = T(sqrt_lambda_) * s2;
-    return true;
-  }
-  Eigen::Matrix3d r_;
-  Eigen::Vector3d t_, observed_, ray1_, ray2_, origin0_, e1_, e2_;
-  double sqrt_lambda_;
-};
-
 // Eq. (4) over several frames at once, in world coordinates: the point
 // terms of every frame (Huber at 2 sigma_d as in the single-frame fit) and,
 // with use_lines, the boundary-line terms of every frame (Cauchy loss at
@@ -225,13 +164,14 @@ bool JointRefit(const std::vector<JointFrame>& frames, bool use_lines,
       }
       if (!use_lines || !f.has_lines) continue;
       for (int side = 0; side < 2; ++side) {
+        // The 2D term of Eq. (4) in world coordinates, by the segment's
+        // ends (world_boundary_cost_functions.h).
         problem.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<WorldBoundaryLineCost, 2, 3, 2, 1>(
-                new WorldBoundaryLineCost(f.cam_from_world,
-                                          side == 0 ? f.n_a : f.n_b,
-                                          side == 0 ? f.a_top : f.b_top,
-                                          side == 0 ? f.a_bottom : f.b_bottom,
-                                          cur.point, e1, e2, f.sqrt_lambda)),
+            WorldCylinderBoundaryEndsCost::Create(
+                side == 0 ? f.n_a : f.n_b,
+                side == 0 ? std::array<Eigen::Vector3d, 2>{f.a_top, f.a_bottom}
+                          : std::array<Eigen::Vector3d, 2>{f.b_top, f.b_bottom},
+                f.cam_from_world, cur.point, e1, e2, f.sqrt_lambda),
             new ceres::CauchyLoss(kLineLossScale), axis, offset, &radius);
       }
     }
