@@ -95,9 +95,9 @@ int RunMeasureTrees(int argc, char** argv) {
                 "one canopy point per voxel before the alpha shape (0 = all)");
     options.Add("ground_band_m", &m.segmentation.ground_band_m,
                 "points below this height over the local ground are ground");
-    options.Add("max_across_half_width_m",
-                &m.segmentation.max_across_half_width_m,
-                "cuboid half-width across the row");
+    options.Add("cuboid_half_width_m", &m.segmentation.cuboid_half_width_m,
+                "cuboid half-width across the row (0 = the distance from the "
+                "trunk to the cutting plane, the paper's square)");
     options.Add("end_half_length_m", &m.segmentation.end_half_length_m,
                 "end trees: half-length beyond the trunk (0 = mirrored)");
     options.Add("detect_pole", &m.segmentation.detect_pole,

@@ -99,8 +99,8 @@ void SegmentationOptions::Check() const {
   Require(end_half_length_m >= 0, "end_half_length_m", "must be >= 0");
   Require(single_tree_half_length_m > 0, "single_tree_half_length_m",
           "must be > 0");
-  Require(max_across_half_width_m > 0, "max_across_half_width_m",
-          "must be > 0");
+  Require(cuboid_half_width_m >= 0, "cuboid_half_width_m",
+          "must be >= 0 (0 = the distance to the cutting plane)");
   Require(pole_search_max_height_m > pole_search_min_height_m,
           "pole_search_max_height_m", "must be > pole_search_min_height_m");
   Require(pole_min_distance_m >= 0, "pole_min_distance_m", "must be >= 0");
@@ -522,9 +522,11 @@ Segmentation SegmentTrees(const PointCloud& cloud,
       const Region& r = region[i];
       if ((x - r.before_point).dot(r.before_normal) < 0) continue;
       if ((x - r.after_point).dot(r.after_normal) >= 0) continue;
-      if (std::abs((x - base[i]).dot(r.across)) >
-          options.max_across_half_width_m)
-        continue;
+      const double half_width =
+          options.cuboid_half_width_m > 0
+              ? options.cuboid_half_width_m
+              : ((x - base[i]).dot(r.along) < 0 ? r.d_before : r.d_after);
+      if (std::abs((x - base[i]).dot(r.across)) > half_width) continue;
       owner = static_cast<int>(i);
     }
     if (owner < 0 && options.use_half_cylinders) {

@@ -18,9 +18,15 @@
 //    passes through its midpoint. End trees get a mirrored plane at the same
 //    distance beyond their trunk (or at `end_half_length_m` when > 0; a row
 //    of one tree uses `single_tree_half_length_m`).
-//  * Cuboid: between the tree's two cutting planes, within
-//    `max_across_half_width_m` of the track line through b_s (horizontal
-//    distance across the row), from the ground band up.
+//  * Cuboid: between the tree's two cutting planes, within d_s of the track
+//    line through b_s (horizontal distance across the row; d_s of the half,
+//    before or after the trunk, the point is in), from the ground band up:
+//    in the top view each half is the square whose far corners (+-d_s,
+//    +-d_s) the half-cylinder of radius sqrt(2) d_s passes through, as in
+//    the paper's figure. `cuboid_half_width_m` > 0 fixes the half-width
+//    instead. (A wider cuboid takes the weeds and clutter of the alleys
+//    into the tree: with 2.5 m the convex hulls of the default synthetic
+//    row were 183 % too large on average.)
 //  * Half-cylinders: on each side of the trunk (towards each cutting plane)
 //    the half-disc centred at b_s of radius R_s = sqrt(2) d_s, where d_s is
 //    the horizontal distance from b_s to that side's cutting plane; it
@@ -99,7 +105,7 @@ struct SegmentationOptions {
   double ground_band_m = 0.05;
   double end_half_length_m = 0.0;  // 0 = mirrored half-spacing
   double single_tree_half_length_m = 1.5;
-  double max_across_half_width_m = 2.5;
+  double cuboid_half_width_m = 0.0;  // 0 = d_s (see above)
   bool use_half_cylinders = true;
   // Pole.
   bool remove_pole = true;

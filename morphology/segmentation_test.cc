@@ -193,7 +193,7 @@ TEST(SegmentationTest, CuboidAndHalfCylinders) {
   };
   cloud.positions = probes;
   SegmentationOptions options;
-  options.max_across_half_width_m = 0.5;
+  options.cuboid_half_width_m = 0.5;
   options.remove_pole = false;
   options.remove_small_components = false;
   const Segmentation seg = SegmentTrees(cloud, trees, options);
@@ -208,6 +208,23 @@ TEST(SegmentationTest, CuboidAndHalfCylinders) {
   options.end_half_length_m = 1.6;
   const Segmentation ends = SegmentTrees(cloud, trees, options);
   EXPECT_EQ(ends.labels[5], 0);
+
+  // The default cuboid is the paper's square: half-width d_s (= 1 here),
+  // inside the half-cylinders' circle. A point 1.05 m across the row and
+  // 0.95 m along is outside both (1.416 > sqrt(2)); a wider fixed cuboid
+  // takes it.
+  PointCloud alley;
+  alley.positions = {{-0.95, 1.05, 1.0}, {-0.95, 0.95, 1.0}, {0.3, 0.99, 1.0}};
+  SegmentationOptions square;
+  square.remove_pole = false;
+  square.remove_small_components = false;
+  square.use_half_cylinders = false;
+  EXPECT_EQ(SegmentTrees(alley, trees, square).labels,
+            (std::vector<int>{kLabelUnassigned, 0, 0}));
+  square.use_half_cylinders = true;
+  EXPECT_EQ(SegmentTrees(alley, trees, square).labels[0], kLabelUnassigned);
+  square.cuboid_half_width_m = 1.2;
+  EXPECT_EQ(SegmentTrees(alley, trees, square).labels[0], 0);
 }
 
 TEST(SegmentationTest, TreeWithoutGroundIsReportedOthersSegmented) {

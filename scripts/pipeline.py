@@ -29,7 +29,9 @@ Stages (in order; `--list` prints them with their inputs and outputs):
 A finished stage is skipped when its inputs, its command and its part of the
 configuration are unchanged (a signature of file sizes and modification
 times, kept in WORKSPACE/.treemorph/stamps/). `--from STAGE` re-runs STAGE
-and everything after it; `--to STAGE` stops after STAGE; `--only STAGE`
+and everything after it, and never runs a stage before it (their outputs
+must exist: e.g. your own COLMAP models in WORKSPACE/SIDE/sparse/0 and
+metric/); `--to STAGE` stops after STAGE; `--only STAGE`
 runs one stage (its inputs must
 exist). Each stage logs to WORKSPACE/logs/STAGE.log; WORKSPACE/timings.json
 holds every stage's wall time and peak memory (resident set of its largest
@@ -596,6 +598,20 @@ def main():
                 continue
             if i > last:
                 break
+            if a.from_stage and i < first:
+                # Before --from: never run (its outputs may come from an
+                # earlier run, or from the user's own COLMAP models), but
+                # they must exist.
+                missing = [o for o in stage.outputs if not os.path.exists(o)]
+                if missing:
+                    print("error: --from %s: the earlier stage %s has not "
+                          "produced %s; run without --from, or --from %s" %
+                          (a.from_stage, stage.name, missing[0], stage.name),
+                          file=sys.stderr)
+                    return 1
+                print("[%d/%d] %s: before --from, kept" %
+                      (i + 1, len(stages), stage.name))
+                continue
             stamp = os.path.join(ws, ".treemorph", "stamps",
                                  stage.name + ".json")
             sig = stage.signature(cfg)

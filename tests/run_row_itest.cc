@@ -164,5 +164,27 @@ TEST(RunRow, CorruptedDepthFrameFailsNamingTheFileAndTheStage) {
   EXPECT_NE(cfg_run.output.find("sift_max_features"), std::string::npos);
 }
 
+// --from never runs an earlier stage (a run that reached semantic_ba once
+// re-reconstructed a side whose stage had no stamp): it keeps their outputs
+// when they exist, and names the first one missing when not.
+TEST(RunRow, FromNeverRunsEarlierStagesAndNamesAMissingOutput) {
+  test::TempDir dir("treemorph_run_row_from");
+  const std::string row = dir / "row", ws = dir / "ws";
+  const auto synth = RunCommand(ShellQuote(test::TreemorphExecutable()) +
+                                " synth --preset tiny --seed 2 --frames_per_side 8"
+                                " --output " + ShellQuote(row));
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  const auto run = RunCommand(RunRow(row, ws, " --from semantic_ba"));
+  EXPECT_EQ(run.exit_code, 1) << run.output;
+  EXPECT_NE(run.output.find("the earlier stage reconstruct_front has not "
+                            "produced"),
+            std::string::npos)
+      << run.output;
+  EXPECT_NE(run.output.find("front/sparse/0"), std::string::npos)
+      << run.output;
+  EXPECT_FALSE(fs::exists(ws + "/front/database.db")) << "a stage ran";
+  EXPECT_FALSE(fs::exists(ws + "/logs/reconstruct_front.log"));
+}
+
 }  // namespace
 }  // namespace treemorph
