@@ -102,6 +102,11 @@ int RunMeasureTrees(int argc, char** argv) {
                 "end trees: half-length beyond the trunk (0 = mirrored)");
     options.Add("detect_pole", &m.segmentation.detect_pole,
                 "detect the trellis pole near each trunk when not given");
+    options.Add("remove_wires", &m.segmentation.remove_wires,
+                "remove trellis-wire points (linear along the row) before "
+                "the per-tree assignment");
+    options.Add("wire_radius_m", &m.segmentation.wire_radius_m,
+                "neighbourhood radius of the wire test");
     options.Add("top_percentile", &m.height.top_percentile,
                 "tree height percentile of the alpha-shape points (100 = max)");
     options.Add("use_cameras", &use_cameras,

@@ -118,6 +118,14 @@ void SegmentationOptions::Check() const {
           "must be >= 0");
   Require(pole_track_slice_m > 0, "pole_track_slice_m", "must be > 0");
   Require(pole_ransac_iterations > 0, "pole_ransac_iterations", "must be > 0");
+  Require(wire_radius_m > 0, "wire_radius_m", "must be > 0");
+  Require(wire_min_neighbors >= 3, "wire_min_neighbors", "must be >= 3");
+  Require(wire_max_neighbors > wire_min_neighbors, "wire_max_neighbors",
+          "must be > wire_min_neighbors");
+  Require(wire_min_linearity > 1.0 / 3.0 && wire_min_linearity <= 1.0,
+          "wire_min_linearity", "must be in (1/3, 1]");
+  Require(wire_max_angle_deg >= 0 && wire_max_angle_deg < 90,
+          "wire_max_angle_deg", "must be in [0, 90)");
   Require(component_voxel_m > 0, "component_voxel_m", "must be > 0");
   Require(min_component_fraction >= 0 && min_component_fraction <= 1,
           "min_component_fraction", "must be in [0, 1]");
@@ -363,6 +371,75 @@ void TrackAndRemovePole(const PointCloud& cloud, const Eigen::Vector3d& up,
 
 }  // namespace
 
+std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions,
+                                   const Eigen::Vector3d& along,
+                                   const Eigen::Vector3d& up,
+                                   const SegmentationOptions& options,
+                                   const std::vector<bool>* candidates) {
+  options.Check();
+  const auto use = [&](size_t i) {
+    return positions[i].allFinite() && (!candidates || (*candidates)[i]);
+  };
+  const double r = options.wire_radius_m, r2 = r * r;
+  // Exact fixed-radius search on a hash of cells of size r.
+  const auto cell = [r](const Eigen::Vector3d& x) {
+    return Eigen::Vector3i(static_cast<int>(std::floor(x.x() / r)),
+                           static_cast<int>(std::floor(x.y() / r)),
+                           static_cast<int>(std::floor(x.z() / r)));
+  };
+  const auto key = [](const Eigen::Vector3i& c) {
+    return (static_cast<uint64_t>(c.x() & 0x1fffff) << 42) |
+           (static_cast<uint64_t>(c.y() & 0x1fffff) << 21) |
+           static_cast<uint64_t>(c.z() & 0x1fffff);
+  };
+  std::unordered_map<uint64_t, std::vector<size_t>> grid;
+  for (size_t i = 0; i < positions.size(); ++i) {
+    if (use(i)) grid[key(cell(positions[i]))].push_back(i);
+  }
+  Eigen::Vector3d dir = along - along.dot(up) * up;  // horizontal track
+  dir.normalize();
+  const double min_cos = std::cos(options.wire_max_angle_deg * M_PI / 180.0);
+  std::vector<bool> wire(positions.size(), false);
+  for (size_t i = 0; i < positions.size(); ++i) {
+    const Eigen::Vector3d& x = positions[i];
+    if (!use(i)) continue;
+    const Eigen::Vector3i c = cell(x);
+    // Moments of the neighbourhood, relative to x.
+    int count = 0;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
+    // A neighbourhood denser than wire_max_neighbors is a surface or a
+    // volume (crown, trunk), not a wire: the scan stops there.
+    for (int dx = -1; dx <= 1 && count <= options.wire_max_neighbors; ++dx)
+      for (int dy = -1; dy <= 1 && count <= options.wire_max_neighbors; ++dy)
+        for (int dz = -1; dz <= 1 && count <= options.wire_max_neighbors;
+             ++dz) {
+          const auto it = grid.find(key(c + Eigen::Vector3i(dx, dy, dz)));
+          if (it == grid.end()) continue;
+          for (size_t j : it->second) {
+            const Eigen::Vector3d d = positions[j] - x;
+            if (d.squaredNorm() > r2) continue;
+            ++count;
+            sum += d;
+            outer.noalias() += d * d.transpose();
+          }
+        }
+    if (count < options.wire_min_neighbors + 1 ||
+        count > options.wire_max_neighbors) {
+      continue;
+    }
+    const Eigen::Vector3d mean = sum / count;
+    const Eigen::Matrix3d cov = outer / count - mean * mean.transpose();
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
+    const double trace = es.eigenvalues().sum();
+    if (!(trace > 0)) continue;
+    if (es.eigenvalues()(2) < options.wire_min_linearity * trace) continue;
+    if (std::abs(es.eigenvectors().col(2).dot(dir)) < min_cos) continue;
+    wire[i] = true;
+  }
+  return wire;
+}
+
 Segmentation SegmentTrees(const PointCloud& cloud,
                           const std::vector<TreeSeed>& trees,
                           const SegmentationOptions& options) {
@@ -499,8 +576,8 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     ts.half_length_after_m = r.d_after;
   }
 
-  // Assign every point.
-  const double kSqrt2 = std::sqrt(2.0);
+  // Ground first: the local ground of the nearest trunk.
+  std::vector<bool> above_ground(cloud.size(), false);
   for (size_t p = 0; p < cloud.size(); ++p) {
     const Eigen::Vector3d& x = cloud.positions[p];
     size_t nearest = 0;
@@ -515,6 +592,25 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     if (ground[nearest].SignedDistance(x) < options.ground_band_m) {
       seg.labels[p] = kLabelGround;
       ++seg.num_ground_points;
+    } else {
+      above_ground[p] = true;
+    }
+  }
+  // Wires, on the whole cloud above the ground (they cross every segment).
+  std::vector<bool> wire;
+  if (options.remove_wires) {
+    wire = DetectWirePoints(cloud.positions, row_dir, up, options,
+                            &above_ground);
+  }
+
+  // Assign every point.
+  const double kSqrt2 = std::sqrt(2.0);
+  for (size_t p = 0; p < cloud.size(); ++p) {
+    if (!above_ground[p]) continue;
+    const Eigen::Vector3d& x = cloud.positions[p];
+    if (!wire.empty() && wire[p]) {
+      seg.labels[p] = kLabelWire;
+      ++seg.num_wire_points;
       continue;
     }
     int owner = -1;

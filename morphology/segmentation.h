@@ -54,6 +54,19 @@
 //    one in each slice, as poles stand plumb while "up" follows the ground,
 //    and may lean), removing the points within radius + margin of each
 //    slice's centre; its reported axis is the line through the centres.
+//  * Trellis wires (not in the paper; they run along the row through every
+//    segment, and their points outside the crowns stretched each tree's
+//    hull to the full segment length: the default synthetic row's hulls
+//    came out twice their true volume): a point whose neighbours within
+//    `wire_radius_m` (at least `wire_min_neighbors`, at most
+//    `wire_max_neighbors`) are spread along one
+//    line (largest covariance eigenvalue >= `wire_min_linearity` of the
+//    trace) that is within `wire_max_angle_deg` of the row's horizontal
+//    track direction is a wire point, removed before the assignment.
+//    Inside a crown the leaves around a wire make its neighbourhood not
+//    linear, so only the wire outside the crowns goes, which is the part
+//    that distorts the hull. A branch growing horizontally along the row
+//    would be removed too (documented failure).
 //  * Small isolated components: the tree's remaining points are voxelised
 //    (`component_voxel_m`); voxels are 26-connected; components with fewer
 //    than `min_component_fraction` of the largest component's points are
@@ -127,6 +140,15 @@ struct SegmentationOptions {
   int pole_ransac_iterations = 500;
   uint64_t seed = 1;
   // Components.
+  // Wires.
+  bool remove_wires = true;
+  double wire_radius_m = 0.08;
+  int wire_min_neighbors = 5;
+  // More neighbours than this: not a wire (a wire of a cloud with 2 cm
+  // point spacing has about 2 r / 2 cm = 8; a crown or a trunk hundreds).
+  int wire_max_neighbors = 40;
+  double wire_min_linearity = 0.9;
+  double wire_max_angle_deg = 15.0;
   bool remove_small_components = true;
   double component_voxel_m = 0.05;
   double min_component_fraction = 0.05;
@@ -138,6 +160,7 @@ inline constexpr int kLabelUnassigned = -1;  // outside every tree region
 inline constexpr int kLabelGround = -2;
 inline constexpr int kLabelPole = -3;
 inline constexpr int kLabelSmallComponent = -4;
+inline constexpr int kLabelWire = -5;
 
 struct TreeSegment {
   std::string id;
@@ -160,7 +183,19 @@ struct Segmentation {
   Eigen::Vector3d up = Eigen::Vector3d::UnitZ();  // row up
   std::vector<size_t> track_order;  // tree indices along the track
   size_t num_ground_points = 0;
+  size_t num_wire_points = 0;
 };
+
+// Wire detection alone (exposed for tests): per point of `positions`, true
+// when it is a wire point as defined above (`along`: the row's horizontal
+// track direction, `up`: row up). `candidates` (optional, one per point)
+// restricts both the points tested and their neighbours (SegmentTrees
+// passes the points above the ground).
+std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions,
+                                   const Eigen::Vector3d& along,
+                                   const Eigen::Vector3d& up,
+                                   const SegmentationOptions& options,
+                                   const std::vector<bool>* candidates = nullptr);
 
 // Requires at least one tree with a ground plane (std::invalid_argument
 // otherwise, as for bad options). Trees without a ground get status

@@ -227,6 +227,56 @@ TEST(SegmentationTest, CuboidAndHalfCylinders) {
   EXPECT_EQ(SegmentTrees(alley, trees, square).labels[0], 0);
 }
 
+// Wires: a wire along the row (2 cm point spacing, 3 mm noise) through a
+// crown; a branch rising at 40 degrees; a horizontal bar ACROSS the row.
+// Only the wire outside the crown is a wire; the crown, the branch and the
+// bar are not.
+TEST(SegmentationTest, WirePointsAlongTheRowOutsideTheCrowns) {
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> n(0.0, 0.003);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Eigen::Vector3d> pts;
+  // 0 wire clear of the crown (by more than the search radius) and of its
+  // own ends, 1 wire inside the crown, 2 crown, 3 branch, 4 bar across,
+  // 5 wire near the crown's surface or its ends (not checked).
+  std::vector<int> kind;
+  for (double x = -1.0; x <= 1.0 + 1e-9; x += 0.02) {
+    const double ax = std::abs(x);
+    pts.emplace_back(x + n(rng), 0.02 + n(rng), 1.5 + n(rng));
+    kind.push_back(ax < 0.3 ? 1 : (ax > 0.44 && ax < 0.91 ? 0 : 5));
+  }
+  for (int i = 0; i < 6000; ++i) {  // crown: filled ball of radius 0.35
+    Eigen::Vector3d d(u(rng), u(rng), u(rng));
+    if (d.norm() > 1.0) continue;
+    pts.push_back(Eigen::Vector3d(0, 0, 1.5) + 0.35 * d);
+    kind.push_back(2);
+  }
+  const Eigen::Vector3d bdir =
+      Eigen::Vector3d(std::cos(40 * M_PI / 180), 0, std::sin(40 * M_PI / 180));
+  for (double s = 0.0; s <= 0.6; s += 0.02) {
+    pts.push_back(Eigen::Vector3d(1.5, 0.3, 0.6) + s * bdir +
+                  Eigen::Vector3d(n(rng), n(rng), n(rng)));
+    kind.push_back(3);
+  }
+  for (double y = -0.5; y <= 0.5; y += 0.02) {
+    pts.emplace_back(-1.6 + n(rng), y + n(rng), 1.0 + n(rng));
+    kind.push_back(4);
+  }
+  SegmentationOptions o;
+  const std::vector<bool> wire = DetectWirePoints(
+      pts, Eigen::Vector3d(1, 0.05, 0).normalized(), Eigen::Vector3d::UnitZ(), o);
+  int count[6] = {0, 0, 0, 0, 0, 0}, flagged[6] = {0, 0, 0, 0, 0, 0};
+  for (size_t i = 0; i < pts.size(); ++i) {
+    ++count[kind[i]];
+    flagged[kind[i]] += wire[i];
+  }
+  EXPECT_GE(flagged[0], 0.95 * count[0]) << count[0];
+  EXPECT_LE(flagged[1], 0.2 * count[1]);
+  EXPECT_LE(flagged[2], 0.001 * count[2]);
+  EXPECT_EQ(flagged[3], 0);
+  EXPECT_EQ(flagged[4], 0);
+}
+
 TEST(SegmentationTest, TreeWithoutGroundIsReportedOthersSegmented) {
   Scene s = MakeScene(44);
   s.trees[2].ground.reset();
