@@ -55,7 +55,8 @@ NUMERIC_COLUMNS = [c for c in REQUIRED_COLUMNS + EXTRA_COLUMNS
                    if c not in ("tree_id", "status", "top_observed")]
 
 # Segmentation labels of merged_cloud.ply (morphology/segmentation.h).
-LABEL_UNASSIGNED, LABEL_GROUND, LABEL_POLE, LABEL_SMALL = -1, -2, -3, -4
+LABEL_UNASSIGNED, LABEL_GROUND, LABEL_POLE, LABEL_SMALL, LABEL_WIRE = (
+    -1, -2, -3, -4, -5)
 
 STATUS_TEXT = {
     "ok": "measured",
@@ -513,6 +514,7 @@ def label_colours(labels):
     col[labels == LABEL_GROUND] = (0.80, 0.74, 0.62, 1)
     col[labels == LABEL_POLE] = (0, 0, 0, 1)
     col[labels == LABEL_SMALL] = (0.95, 0.3, 0.9, 1)
+    col[labels == LABEL_WIRE] = (0.15, 0.35, 0.75, 1)
     from matplotlib.colors import to_rgba
     for k in np.unique(labels[labels >= 0]):
         col[labels == k] = to_rgba(TREE_COLOURS[k % len(TREE_COLOURS)])
@@ -521,8 +523,9 @@ def label_colours(labels):
 
 def draw_order(labels):
     """Ground and unassigned first, then small/pole, trees on top."""
-    rank = np.where(labels >= 0, 3, np.where(labels == LABEL_POLE, 2,
-                    np.where(labels == LABEL_SMALL, 1, 0)))
+    rank = np.where(labels >= 0, 3, np.where(
+        (labels == LABEL_POLE) | (labels == LABEL_WIRE), 2,
+        np.where(labels == LABEL_SMALL, 1, 0)))
     return np.argsort(rank, kind="stable")
 
 
@@ -562,6 +565,8 @@ def figure_segmentation(cloud, labels, frame, trees, details, hulls,
         Line2D([], [], ls="", marker="s", color=(0.87, 0.87, 0.87),
                label="not assigned"),
         Line2D([], [], ls="", marker="s", color="k", label="trellis pole"),
+        Line2D([], [], ls="", marker="s", color=(0.15, 0.35, 0.75),
+               label="trellis wire"),
         Line2D([], [], ls="", marker="s", color=(0.95, 0.3, 0.9),
                label="small detached cluster"),
         Line2D([], [], ls="", marker="+", color="k", ms=10, mew=2,
