@@ -330,10 +330,41 @@ void TrackAndRemovePole(const PointCloud& cloud, const Eigen::Vector3d& up,
       }
     }
   };
+  // The centre predicted for a slice: the least-squares line c(h) of the
+  // centres found so far (a plumb pole drifts against "up", which follows
+  // the ground slope, by up to 7 cm per metre at 4 degrees; where the crown
+  // hides the pole for a few slices, holding the last centre lost the pole
+  // above the crown: its top became the "tree height", 31 cm too high on
+  // the default row).
+  const auto predict = [&](double h, const Eigen::Vector2d& fallback) {
+    if (centres.size() < 2) return fallback;
+    double mh = 0;
+    Eigen::Vector2d mc = Eigen::Vector2d::Zero();
+    for (const auto& hc : centres) {
+      mh += hc.first;
+      mc += hc.second;
+    }
+    mh /= centres.size();
+    mc /= centres.size();
+    double shh = 0;
+    Eigen::Vector2d shc = Eigen::Vector2d::Zero();
+    for (const auto& hc : centres) {
+      shh += (hc.first - mh) * (hc.first - mh);
+      shc += (hc.first - mh) * (hc.second - mc);
+    }
+    if (!(shh > 1e-6)) return fallback;
+    return Eigen::Vector2d(mc + (h - mh) * shc / shh);
+  };
   Eigen::Vector2d c = c0;
-  for (long k = 0; k <= slices.rbegin()->first; ++k) process(k, &c);
-  c = c0;
-  for (long k = -1; k >= slices.begin()->first; --k) process(k, &c);
+  for (long k = 0; k <= slices.rbegin()->first; ++k) {
+    c = predict(h0 + (k + 0.5) * slice, c);
+    process(k, &c);
+  }
+  c = predict(h0 - 0.5 * slice, c0);
+  for (long k = -1; k >= slices.begin()->first; --k) {
+    c = predict(h0 + (k + 0.5) * slice, c);
+    process(k, &c);
+  }
 
   std::vector<size_t> kept;
   for (size_t j = 0; j < idx->size(); ++j) {

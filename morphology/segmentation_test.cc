@@ -151,6 +151,43 @@ TEST(SegmentationTest, OverlappingCrownsPoleAndClutter) {
   for (const TreeSegment& t : seg.trees) EXPECT_EQ(t.status, "ok");
 }
 
+// The pole stands plumb while "up" follows the 3.8 degree ground slope, and
+// the crown hides it from 0.8 to 1.9 m: above the crown it is 7+ cm off
+// where it was last seen. Tracked along the line of its centres, its top
+// (to 3.0 m, above the crowns) goes too and cannot become a tree's height.
+TEST(SegmentationTest, PoleHiddenByTheCrownIsTrackedAboveIt) {
+  Scene s = MakeScene(42);
+  Scene hidden;
+  for (size_t i = 0; i < s.cloud.size(); ++i) {
+    const double z = s.cloud.positions[i].z();
+    if (s.truth[i] == kPoleTruth && z > 0.8 && z < 1.9) continue;
+    hidden.cloud.positions.push_back(s.cloud.positions[i]);
+    hidden.cloud.colors.push_back(s.cloud.colors[i]);
+    hidden.truth.push_back(s.truth[i]);
+  }
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int i = 0; i < 600; ++i) {
+    const double a = 2 * M_PI * u(rng), h = 2.2 + 0.8 * u(rng);
+    hidden.cloud.positions.push_back(
+        s.pole_point + Eigen::Vector3d(s.pole_radius * std::cos(a),
+                                       s.pole_radius * std::sin(a), h));
+    hidden.cloud.colors.push_back({0, 0, 0});
+    hidden.truth.push_back(kPoleTruth);
+  }
+  const Segmentation seg = SegmentTrees(hidden.cloud, s.trees);
+  ASSERT_TRUE(seg.trees[1].pole_detected);
+  size_t above = 0, above_in_tree = 0;
+  for (size_t i = 0; i < hidden.cloud.size(); ++i) {
+    if (hidden.truth[i] != kPoleTruth || hidden.cloud.positions[i].z() < 1.9)
+      continue;
+    ++above;
+    above_in_tree += seg.labels[i] >= 0;
+  }
+  EXPECT_GT(above, 500u);
+  EXPECT_EQ(above_in_tree, 0u);
+}
+
 TEST(SegmentationTest, GivenPoleIsRemovedWithoutDetection) {
   const Scene s = MakeScene(43);
   std::vector<TreeSeed> trees = s.trees;
