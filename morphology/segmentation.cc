@@ -122,10 +122,12 @@ void SegmentationOptions::Check() const {
   Require(wire_min_neighbors >= 3, "wire_min_neighbors", "must be >= 3");
   Require(wire_max_neighbors > wire_min_neighbors, "wire_max_neighbors",
           "must be > wire_min_neighbors");
-  Require(wire_min_linearity > 1.0 / 3.0 && wire_min_linearity <= 1.0,
-          "wire_min_linearity", "must be in (1/3, 1]");
+  Require(wire_min_linearity > 0.5 && wire_min_linearity <= 1.0,
+          "wire_min_linearity", "must be in (1/2, 1]");
   Require(wire_max_angle_deg >= 0 && wire_max_angle_deg < 90,
           "wire_max_angle_deg", "must be in [0, 90)");
+  Require(wire_extend_m >= 0, "wire_extend_m", "must be >= 0");
+  Require(wire_extend_tube_m > 0, "wire_extend_tube_m", "must be > 0");
   Require(component_voxel_m > 0, "component_voxel_m", "must be > 0");
   Require(min_component_fraction >= 0 && min_component_fraction <= 1,
           "min_component_fraction", "must be in [0, 1]");
@@ -431,6 +433,7 @@ std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions
   dir.normalize();
   const double min_cos = std::cos(options.wire_max_angle_deg * M_PI / 180.0);
   std::vector<bool> wire(positions.size(), false);
+  std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> lines;  // centre, dir
   for (size_t i = 0; i < positions.size(); ++i) {
     const Eigen::Vector3d& x = positions[i];
     if (!use(i)) continue;
@@ -464,9 +467,44 @@ std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(cov);
     const double trace = es.eigenvalues().sum();
     if (!(trace > 0)) continue;
-    if (es.eigenvalues()(2) < options.wire_min_linearity * trace) continue;
+    if (es.eigenvalues()(2) <
+        options.wire_min_linearity *
+            (es.eigenvalues()(2) + es.eigenvalues()(1))) {
+      continue;
+    }
     if (std::abs(es.eigenvectors().col(2).dot(dir)) < min_cos) continue;
     wire[i] = true;
+    lines.push_back({x + mean, es.eigenvectors().col(2)});
+  }
+  // Into the crowns: the points within wire_extend_tube_m of a detected
+  // wire's local line, up to wire_extend_m along it (where the leaves around
+  // it hide its linearity; over a low crown's top it would otherwise set
+  // the tree's height).
+  if (options.wire_extend_m > 0) {
+    const double tube2 = options.wire_extend_tube_m * options.wire_extend_tube_m;
+    std::vector<bool> extended = wire;
+    for (const auto& [p0, d] : lines) {
+      for (double s = -options.wire_extend_m; s <= options.wire_extend_m;
+           s += r) {
+        const Eigen::Vector3i c = cell(p0 + s * d);
+        for (int dx = -1; dx <= 1; ++dx)
+          for (int dy = -1; dy <= 1; ++dy)
+            for (int dz = -1; dz <= 1; ++dz) {
+              const auto it = grid.find(key(c + Eigen::Vector3i(dx, dy, dz)));
+              if (it == grid.end()) continue;
+              for (size_t j : it->second) {
+                if (extended[j]) continue;
+                const Eigen::Vector3d v = positions[j] - p0;
+                const double along_line = v.dot(d);
+                if (std::abs(along_line) > options.wire_extend_m) continue;
+                if ((v - along_line * d).squaredNorm() <= tube2) {
+                  extended[j] = true;
+                }
+              }
+            }
+      }
+    }
+    wire.swap(extended);
   }
   return wire;
 }

@@ -60,13 +60,20 @@
 //    came out twice their true volume): a point whose neighbours within
 //    `wire_radius_m` (at least `wire_min_neighbors`, at most
 //    `wire_max_neighbors`) are spread along one
-//    line (largest covariance eigenvalue >= `wire_min_linearity` of the
-//    trace) that is within `wire_max_angle_deg` of the row's horizontal
-//    track direction is a wire point, removed before the assignment.
+//    line (largest covariance eigenvalue >= `wire_min_linearity` of the sum
+//    of the two largest) that is within `wire_max_angle_deg` of the row's
+//    horizontal track direction is a wire point, removed before the
+//    assignment. The sum of the two largest, not the trace: in a fused
+//    cloud a wire 2 m from the camera is a ribbon (its depth smeared along
+//    the viewing rays), measured on the default row at 0.64-0.81 of the two
+//    largest; crown neighbourhoods are at 0.56 (median), 0.67 (90 %).
 //    Inside a crown the leaves around a wire make its neighbourhood not
-//    linear, so only the wire outside the crowns goes, which is the part
-//    that distorts the hull. A branch growing horizontally along the row
-//    would be removed too (documented failure).
+//    linear; from every wire point its local line is followed
+//    `wire_extend_m` into the crown and the points within
+//    `wire_extend_tube_m` of it go too (a wire passing over a low crown
+//    set its height otherwise: +8.8 cm on the default row). A branch
+//    growing horizontally along the row would be removed (documented
+//    failure), and leaves touching a wire lose the points within 1.5 cm.
 //  * Small isolated components: the tree's remaining points are voxelised
 //    (`component_voxel_m`); voxels are 26-connected; components with fewer
 //    than `min_component_fraction` of the largest component's points are
@@ -145,10 +152,15 @@ struct SegmentationOptions {
   double wire_radius_m = 0.08;
   int wire_min_neighbors = 5;
   // More neighbours than this: not a wire (a wire of a cloud with 2 cm
-  // point spacing has about 2 r / 2 cm = 8; a crown or a trunk hundreds).
-  int wire_max_neighbors = 40;
-  double wire_min_linearity = 0.9;
+  // point spacing has about 2 r / 2 cm = 8, a ribbon 30-50; a crown or a
+  // trunk hundreds).
+  int wire_max_neighbors = 80;
+  double wire_min_linearity = 0.7;
   double wire_max_angle_deg = 15.0;
+  // Each wire point's local line is followed this far (either way) into
+  // the crowns, taking the points within wire_extend_tube_m of it.
+  double wire_extend_m = 0.5;
+  double wire_extend_tube_m = 0.015;
   bool remove_small_components = true;
   double component_voxel_m = 0.05;
   double min_component_fraction = 0.05;

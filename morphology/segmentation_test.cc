@@ -308,8 +308,17 @@ TEST(SegmentationTest, WirePointsAlongTheRowOutsideTheCrowns) {
     flagged[kind[i]] += wire[i];
   }
   EXPECT_GE(flagged[0], 0.95 * count[0]) << count[0];
-  EXPECT_LE(flagged[1], 0.2 * count[1]);
-  EXPECT_LE(flagged[2], 0.001 * count[2]);
+  // Inside the crown (|x| < 0.3, within wire_extend_m = 0.5 of the wire
+  // found outside it): followed in; of the crown only the points within
+  // the 1.5 cm tube around the wire go.
+  EXPECT_GE(flagged[1], 0.9 * count[1]);
+  EXPECT_LE(flagged[2], 0.02 * count[2]);
+  o.wire_extend_m = 0;
+  const std::vector<bool> not_followed = DetectWirePoints(
+      pts, Eigen::Vector3d(1, 0.05, 0).normalized(), Eigen::Vector3d::UnitZ(), o);
+  int inside = 0;
+  for (size_t i = 0; i < pts.size(); ++i) inside += kind[i] == 1 && not_followed[i];
+  EXPECT_LE(inside, 0.2 * count[1]);
   EXPECT_EQ(flagged[3], 0);
   EXPECT_EQ(flagged[4], 0);
 }
