@@ -131,7 +131,10 @@ TEST(RunRow, SmallRowEndToEndAgainstGroundTruth) {
   const auto from = RunCommand(RunRow(row, ws, " --from measure_trees"));
   ASSERT_EQ(from.exit_code, 0) << from.output;
   EXPECT_NE(from.output.find("measure_trees: done in"), std::string::npos);
-  EXPECT_NE(from.output.find("semantic_ba: up to date"), std::string::npos);
+  EXPECT_NE(from.output.find("semantic_ba: before --from, kept"),
+            std::string::npos)
+      << from.output;
+  EXPECT_EQ(from.output.find("build_trees: done in"), std::string::npos);
 }
 
 TEST(RunRow, CorruptedDepthFrameFailsNamingTheFileAndTheStage) {
