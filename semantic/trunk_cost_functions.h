@@ -167,6 +167,25 @@ bool CylinderBoundaryPlanes(const T* axis_unit, const T* origin,
   return true;
 }
 
+// The one of the cylinder's two boundary planes (CylinderBoundaryPlanes)
+// whose unit normal is closer to `observed` (camera frame): the boundary an
+// observed line is compared with. False when the camera is inside.
+template <typename T>
+bool NearerCylinderBoundary(const T* axis_unit, const T* origin,
+                            const T& radius, const Eigen::Vector3d& observed,
+                            T* n_out) {
+  T np[3], nm[3];
+  if (!CylinderBoundaryPlanes(axis_unit, origin, radius, np, nm)) return false;
+  T dp = T(0), dm = T(0);
+  for (int i = 0; i < 3; ++i) {
+    dp += np[i] * T(observed(i));
+    dm += nm[i] * T(observed(i));
+  }
+  const T* n = dp > dm ? np : nm;
+  for (int i = 0; i < 3; ++i) n_out[i] = n[i];
+  return true;
+}
+
 // sqrt(lambda) (l_hat_cylinder - l_hat_observed): the 2D term of Eq. (4) for
 // one observed trunk boundary. Of the cylinder's two boundaries the one
 // closer to the observed line is used (l_alpha for l_a, l_beta for l_b).
@@ -189,14 +208,8 @@ struct CylinderBoundaryLineCost {
     const T norm =
         ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
     const T a[3] = {axis[0] / norm, axis[1] / norm, axis[2] / norm};
-    T np[3], nm[3];
-    if (!CylinderBoundaryPlanes(a, o, radius[0], np, nm)) return false;
-    T dp = T(0), dm = T(0);
-    for (int i = 0; i < 3; ++i) {
-      dp += np[i] * T(observed_(i));
-      dm += nm[i] * T(observed_(i));
-    }
-    const T* n = dp > dm ? np : nm;
+    T n[3];
+    if (!NearerCylinderBoundary(a, o, radius[0], observed_, n)) return false;
     for (int i = 0; i < 3; ++i) {
       residual[i] = T(sqrt_lambda_) * (n[i] - T(observed_(i)));
     }
@@ -268,14 +281,8 @@ struct CylinderBoundarySegmentCost {
     const T norm =
         ceres::sqrt(axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]);
     const T a[3] = {axis[0] / norm, axis[1] / norm, axis[2] / norm};
-    T np[3], nm[3];
-    if (!CylinderBoundaryPlanes(a, o, radius[0], np, nm)) return false;
-    T dp = T(0), dm = T(0);
-    for (int i = 0; i < 3; ++i) {
-      dp += np[i] * T(observed_(i));
-      dm += nm[i] * T(observed_(i));
-    }
-    const T* n = dp > dm ? np : nm;
+    T n[3];
+    if (!NearerCylinderBoundary(a, o, radius[0], observed_, n)) return false;
     const T s = ceres::sqrt(n[0] * n[0] + n[1] * n[1]);
     for (int k = 0; k < 2; ++k) {
       const T d = n[0] * T(q_[k].x()) + n[1] * T(q_[k].y()) + n[2];

@@ -49,16 +49,7 @@ bool NearerWorldCylinderBoundary(const Eigen::Matrix3d& r,
       o[i] += T(r(i, k)) * o_w[k];
     }
   }
-  T np[3], nm[3];
-  if (!CylinderBoundaryPlanes(a, o, radius[0], np, nm)) return false;
-  T dp = T(0), dm = T(0);
-  for (int i = 0; i < 3; ++i) {
-    dp += np[i] * T(observed(i));
-    dm += nm[i] * T(observed(i));
-  }
-  const T* n = dp > dm ? np : nm;
-  for (int i = 0; i < 3; ++i) n_out[i] = n[i];
-  return true;
+  return NearerCylinderBoundary(a, o, radius[0], observed, n_out);
 }
 
 // sqrt(lambda) (c_d l_hat - c l_hat_obs): the difference of the unit
