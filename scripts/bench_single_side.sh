@@ -5,6 +5,8 @@
 #   defaults: OUT_DIR=bench/single_side_work  PRESETS="default row30"  SEED=1
 #   REUSE_SFM=1: a side whose OUT_DIR/ws/PRESET-sSEED/SIDE/sparse/0 exists
 #   (with its timings.txt) keeps that stock SfM; only depth_ba runs again.
+#   SIDES="front" (default "front back"): the sides to run (a 600-frame
+#   row30 side takes over an hour of SfM on 2 cores).
 #
 # For each preset: synthesise a row, reconstruct both sides with
 # scripts/reconstruct_side.sh (stock COLMAP + treemorph depth_ba), then
@@ -36,7 +38,7 @@ for preset in $PRESETS; do
     "$TREEMORPH" synth --preset "$preset" --seed "$SEED" --output "$ROW"
     echo "synth $preset: $(( $(now_ms) - t0 )) ms"
   fi
-  for side in front back; do
+  for side in ${SIDES:-front back}; do
     S=$WS/$side
     if [ -n "${REUSE_SFM:-}" ] && [ -f "$S/sparse/0/images.bin" ]; then
       # The stock SfM of an earlier run (its timings.txt kept): only the
