@@ -13,8 +13,14 @@
 // voxel of edge voxel_m), streamed frame by frame into an open-addressing
 // hash of voxels, so memory follows the number of occupied voxels (20-byte
 // slots at <= 70% load, then the output cloud) and never holds more than
-// one frame's images. Written as a
-// binary PLY (x y z float, red green blue uchar; morphology/ply_io.h).
+// one frame's images. A second pass over the same depth maps (every
+// --free_space_stride-th frame) removes the voxels that the frames of
+// either side see through (semantic/free_space_filter.h): on the default
+// synthetic row they are the mixed pixels that each side's camera records
+// through the gaps of a crown, a few centimetres outside its far side, and
+// they inflated every canopy hull (mean hull error +29 % -> +18 %, alpha
+// shape |13.6| -> |9.7| %, bench/RESULTS.md). Written as a binary PLY
+// (x y z float, red green blue uchar; morphology/ply_io.h).
 
 #include <algorithm>
 #include <array>
@@ -33,6 +39,7 @@
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
 #include "morphology/ply_io.h"
+#include "semantic/free_space_filter.h"
 #include "semantic/tsdf.h"
 
 namespace treemorph::cli {
@@ -168,17 +175,28 @@ class VoxelAccumulator {
   size_t num_out_of_range_ = 0;
 };
 
+// The registered frames of one side of the merged model, in name order.
+struct SideFrames {
+  Side side;
+  std::vector<std::pair<const Frame*, const ModelImage*>> registered;
+  fs::path refined_dir;
+  bool use_refined = false;
+};
+
 int RunFuseCloud(int argc, char** argv) {
   return RunGuarded("fuse_cloud", [&] {
     std::string row_path, workspace, output, depth_subdir = "depth_refined";
     double voxel_m = 0.01, max_depth_m = 4.0, min_depth_m = 0.1;
-    int frame_stride = 1;
-    bool allow_missing_depth = false;
+    int frame_stride = 1, free_space_stride = 1;
+    bool allow_missing_depth = false, free_space = true;
+    FreeSpaceFilterOptions fs_options;
     Options options("fuse_cloud",
                     "Back-projects every registered frame's depth (refined "
                     "when WORKSPACE/SIDE/<depth_subdir> exists) with its "
-                    "merged pose; coloured, voxel-averaged; writes a PLY for "
-                    "measure_trees --points_path.");
+                    "merged pose; coloured, voxel-averaged; removes the "
+                    "points that the cameras see through (free-space "
+                    "violations); writes a PLY for measure_trees "
+                    "--points_path.");
     options.AddRequired("row_path", &row_path, "row dataset (rig.json, sides)");
     options.AddRequired("workspace", &workspace,
                         "workspace holding merged/ (treemorph semantic_ba)");
@@ -194,13 +212,29 @@ int RunFuseCloud(int argc, char** argv) {
                 "farther depth pixels are skipped");
     options.Add("allow_missing_depth", &allow_missing_depth,
                 "accept frames without depth (they are skipped)");
+    options.Add("free_space_filter", &free_space,
+                "remove points that the frames of either side see through "
+                "(semantic/free_space_filter.h)");
+    options.Add("free_space_stride", &free_space_stride,
+                "test against every n-th fused frame");
+    options.Add("free_space_margin_m", &fs_options.margin_m,
+                "seen-through margin at depth 0 (metres)");
+    options.Add("free_space_margin_per_m", &fs_options.margin_per_m,
+                "margin growth per metre of depth");
+    options.Add("free_space_min_violations", &fs_options.min_violations,
+                "views that must see through a point to remove it");
     if (!options.Parse(argc, argv)) return 0;
     if (!(voxel_m > 0.0)) throw std::invalid_argument("--voxel_m must be > 0");
     if (frame_stride < 1)
       throw std::invalid_argument("--frame_stride must be >= 1");
+    if (free_space_stride < 1)
+      throw std::invalid_argument("--free_space_stride must be >= 1");
     if (!(min_depth_m >= 0.0) || !(max_depth_m > min_depth_m)) {
       throw std::invalid_argument("--max_depth_m must be > --min_depth_m >= 0");
     }
+    fs_options.min_depth_m = min_depth_m;
+    fs_options.max_depth_m = max_depth_m;
+    fs_options.Check();
     if (output.empty()) output = workspace + "/merged_cloud.ply";
     const auto t0 = std::chrono::steady_clock::now();
 
@@ -212,14 +246,13 @@ int RunFuseCloud(int argc, char** argv) {
     const CameraIntrinsics& color = row.rig().color;
     const CameraRays rays(color);
 
-    VoxelAccumulator voxels(voxel_m);
-    size_t points_in = 0;
+    std::vector<SideFrames> sides;
     for (Side side : {Side::kFront, Side::kBack}) {
+      SideFrames s;
+      s.side = side;
       const std::string name = SideName(side);
       std::map<std::string, const Frame*> frames;  // by stem
       for (const Frame& f : row.frames(side)) frames[f.stem] = &f;
-      // The side's registered frames in name order.
-      std::vector<std::pair<const Frame*, const ModelImage*>> registered;
       for (const ModelImage& image : model.images) {
         const fs::path p(image.name);
         if (p.parent_path().string() != name) continue;
@@ -227,32 +260,42 @@ int RunFuseCloud(int argc, char** argv) {
         RequireInput(it != frames.end(), model_path,
                      "image '" + image.name + "' is not a frame of " +
                          row.SideDir(side));
-        registered.emplace_back(it->second, &image);
+        s.registered.emplace_back(it->second, &image);
       }
-      std::sort(registered.begin(), registered.end(),
+      std::sort(s.registered.begin(), s.registered.end(),
                 [](const auto& a, const auto& b) {
                   return a.first->stem < b.first->stem;
                 });
-      const fs::path refined_dir = fs::path(workspace) / name / depth_subdir;
-      const bool use_refined =
-          !depth_subdir.empty() && fs::is_directory(refined_dir);
+      s.refined_dir = fs::path(workspace) / name / depth_subdir;
+      s.use_refined = !depth_subdir.empty() && fs::is_directory(s.refined_dir);
+      sides.push_back(std::move(s));
+    }
+    // The depth fused for a frame: refined when there, else raw; empty when
+    // the frame has none. `raw_fallback` counts refined-missing frames.
+    auto load_depth = [&](const SideFrames& s, const Frame& frame,
+                          size_t* raw_fallback) {
+      const fs::path refined = s.refined_dir / (frame.stem + ".png");
+      if (s.use_refined && fs::exists(refined)) {
+        return ReadDepthPng(refined.string(), row.rig().depth_scale,
+                            cv::Size(color.width, color.height));
+      }
+      if (frame.depth_path.empty()) return cv::Mat();
+      if (s.use_refined && raw_fallback) ++*raw_fallback;
+      return row.ReadDepthMetres(frame);
+    };
+
+    VoxelAccumulator voxels(voxel_m);
+    size_t points_in = 0;
+    for (const SideFrames& s : sides) {
       size_t used = 0, raw_fallback = 0, no_depth = 0;
-      for (size_t k = 0; k < registered.size(); k += frame_stride) {
-        const Frame& frame = *registered[k].first;
+      for (size_t k = 0; k < s.registered.size(); k += frame_stride) {
+        const Frame& frame = *s.registered[k].first;
         const Rigid3d world_from_cam =
-            registered[k].second->cam_from_world.Inverse();
-        cv::Mat depth;
-        const fs::path refined = refined_dir / (frame.stem + ".png");
-        if (use_refined && fs::exists(refined)) {
-          depth = ReadDepthPng(refined.string(), row.rig().depth_scale,
-                               cv::Size(color.width, color.height));
-        } else {
-          if (frame.depth_path.empty()) {
-            ++no_depth;
-            continue;
-          }
-          if (use_refined) ++raw_fallback;
-          depth = row.ReadDepthMetres(frame);
+            s.registered[k].second->cam_from_world.Inverse();
+        const cv::Mat depth = load_depth(s, frame, &raw_fallback);
+        if (depth.empty()) {
+          ++no_depth;
+          continue;
         }
         const cv::Mat bgr = row.ReadColor(frame);
         const Eigen::Matrix3d r = world_from_cam.RotationMatrix();
@@ -272,10 +315,10 @@ int RunFuseCloud(int argc, char** argv) {
         }
         ++used;
       }
-      std::cout << "fuse_cloud: " << name << ": " << used << " of "
-                << registered.size() << " registered frames ("
-                << (use_refined ? "refined depth " + refined_dir.string()
-                                : std::string("raw depth"))
+      std::cout << "fuse_cloud: " << SideName(s.side) << ": " << used
+                << " of " << s.registered.size() << " registered frames ("
+                << (s.use_refined ? "refined depth " + s.refined_dir.string()
+                                  : std::string("raw depth"))
                 << (raw_fallback ? ", " + std::to_string(raw_fallback) +
                                        " frames fell back to raw depth"
                                  : std::string())
@@ -288,7 +331,34 @@ int RunFuseCloud(int argc, char** argv) {
                  "no depth point of any registered frame");
     const size_t hash_mb = voxels.bytes() >> 20;
     const size_t num_dropped = voxels.num_out_of_range();
-    const PointCloud cloud = voxels.TakeCloud();
+    PointCloud cloud = voxels.TakeCloud();
+    const size_t num_fused = cloud.size();
+
+    if (free_space) {
+      // Second pass over the same depth maps: every fused point against
+      // every view of both sides.
+      FreeSpaceFilter filter(&cloud.positions, fs_options);
+      const int stride = frame_stride * free_space_stride;
+      for (const SideFrames& s : sides) {
+        for (size_t k = 0; k < s.registered.size(); k += stride) {
+          const cv::Mat depth = load_depth(s, *s.registered[k].first, nullptr);
+          if (depth.empty()) continue;
+          filter.AddView(rays, s.registered[k].second->cam_from_world, depth);
+        }
+      }
+      const std::vector<bool> keep = filter.Keep();
+      PointCloud kept;
+      for (size_t i = 0; i < keep.size(); ++i) {
+        if (!keep[i]) continue;
+        kept.positions.push_back(cloud.positions[i]);
+        kept.colors.push_back(cloud.colors[i]);
+      }
+      std::cout << "fuse_cloud: free-space filter: " << filter.num_views()
+                << " views, " << (num_fused - kept.size()) << " of "
+                << num_fused << " points seen through and removed"
+                << std::endl;
+      cloud = std::move(kept);
+    }
     WritePointCloudPly(output, cloud);
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
@@ -309,7 +379,8 @@ int RunFuseCloud(int argc, char** argv) {
 
 TREEMORPH_REGISTER_COMMAND("fuse_cloud",
                            "merged dense cloud: every registered frame's depth "
-                           "with its merged pose, voxel-averaged -> PLY",
+                           "with its merged pose, voxel-averaged, free-space "
+                           "filtered -> PLY",
                            RunFuseCloud);
 
 }  // namespace treemorph::cli

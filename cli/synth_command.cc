@@ -9,6 +9,7 @@
 #include "cli/command_registry.h"
 #include "cli/options.h"
 #include "colmap_ext/atomic_file.h"
+#include "colmap_ext/error.h"
 #include "synth/generator.h"
 #include "synth/synth_config.h"
 
@@ -43,14 +44,15 @@ int RunSynth(int argc, char** argv) {
     if (!noise.empty()) synth::ApplyNoiseLevel(noise, &config);
     if (!view.empty()) synth::ApplyView(view, &config);
 
-    std::string output, write_config;
+    std::string output, write_config, truth_clouds;
     bool overwrite = false;
     Options options("synth",
                     "Renders a synthetic two-sided orchard row (RGB-D frames, "
                     "LabelMe annotations, exact ground truth) as a row "
                     "dataset. Every config field is a flag; see "
                     "synth/README.md.");
-    options.AddRequired("output", &output, "row folder to write");
+    options.Add("output", &output,
+                "row folder to write (required unless --truth_clouds)");
     options.Add("preset", &preset, "tiny | default | row30");
     options.Add("config", &config_path,
                 "JSON config file (fields as written by --write_config)");
@@ -61,6 +63,10 @@ int RunSynth(int argc, char** argv) {
     options.Add(
         "write_config", &write_config,
         "also write the effective config JSON to this file (outside the row)");
+    options.Add("truth_clouds", &truth_clouds,
+                "also write each tree's exact trunk/branch/foliage vertices "
+                "to DIR/T-NN.ply (outside the row); without --output only "
+                "these are written (no rendering)");
     for (const synth::ConfigField& f : synth::ConfigFields(&config)) {
       if (f.flag.empty()) continue;
       const std::string help = "config field " + f.name;
@@ -73,6 +79,14 @@ int RunSynth(int argc, char** argv) {
     config.Check();
     if (!write_config.empty()) {
       WriteStringAtomically(write_config, synth::ConfigToJson(config) + "\n");
+    }
+    if (output.empty() && truth_clouds.empty()) {
+      throw InputError("--output", "required (or --truth_clouds alone)");
+    }
+    if (!truth_clouds.empty()) {
+      const int n = synth::WriteTruthClouds(config, truth_clouds);
+      std::printf("wrote %d truth clouds to %s\n", n, truth_clouds.c_str());
+      if (output.empty()) return 0;
     }
     const synth::GenerateReport report = synth::GenerateRow(
         config, output, overwrite,

@@ -109,7 +109,9 @@ DEFAULT_CONFIG = {
                     "args": []},
     "fuse_cloud": {
         "_doc": "merged dense cloud from the (refined) depth of every "
-                "registered frame, voxel-averaged",
+                "registered frame, voxel-averaged, without the points that "
+                "the frames see through (args e.g. --free_space_filter 0, "
+                "--free_space_stride 2; treemorph fuse_cloud --help)",
         "voxel_m": 0.02,
         "args": [],
     },

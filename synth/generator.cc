@@ -568,4 +568,39 @@ GenerateReport GenerateRow(
   return report;
 }
 
+int WriteTruthClouds(const SynthConfig& config, const std::string& dir) {
+  const Scene scene = BuildScene(config);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  RequireInput(!ec && fs::is_directory(dir), dir, "cannot create the folder");
+  for (size_t i = 0; i < scene.trees.size(); ++i) {
+    std::vector<std::pair<Eigen::Vector3f, uint8_t>> points;
+    for (const Mesh& mesh : scene.meshes) {
+      if (mesh.tree != static_cast<int>(i)) continue;
+      if (mesh.part != Part::kTrunk && mesh.part != Part::kLeader &&
+          mesh.part != Part::kBranch && mesh.part != Part::kFoliage) {
+        continue;
+      }
+      for (const Eigen::Vector3f& p : mesh.positions) {
+        points.emplace_back(p, static_cast<uint8_t>(mesh.part));
+      }
+    }
+    WriteFileAtomically(
+        dir + "/" + scene.trees[i].id + ".ply", [&](std::ostream& out) {
+          out << "ply\nformat binary_little_endian 1.0\n"
+              << "comment treemorph synth truth cloud of " << scene.trees[i].id
+              << " (world frame, rest positions; part: 1 trunk, 2 leader, "
+                 "3 branch, 4 foliage)\n"
+              << "element vertex " << points.size() << "\n"
+              << "property float x\nproperty float y\nproperty float z\n"
+              << "property uchar part\nend_header\n";
+          for (const auto& [p, part] : points) {
+            out.write(reinterpret_cast<const char*>(p.data()), 12);
+            out.write(reinterpret_cast<const char*>(&part), 1);
+          }
+        });
+  }
+  return static_cast<int>(scene.trees.size());
+}
+
 }  // namespace treemorph::synth

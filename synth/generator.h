@@ -40,4 +40,12 @@ GenerateReport GenerateRow(
     const SynthConfig& config, const std::string& output_dir, bool overwrite,
     const std::function<void(const std::string&)>& progress = nullptr);
 
+// Writes, per tree, the rest positions of the tree's mesh vertices (world
+// frame, metres) as `dir/T-NN.ply` with a `part` property (1 lower trunk,
+// 2 leader, 3 branch, 4 foliage: synth::Part): the exact geometry behind the
+// ground truth's convex hull (foliage vertices) and height, for evaluating a
+// segmentation point by point. Kept outside the row dataset, which holds
+// only what a real recording could. Returns the number of trees written.
+int WriteTruthClouds(const SynthConfig& config, const std::string& dir);
+
 }  // namespace treemorph::synth

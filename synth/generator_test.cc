@@ -167,6 +167,45 @@ TEST(SynthGenerator, BadConfigRejected) {
   EXPECT_FALSE(fs::exists(dir / "row"));
 }
 
+TEST(SynthGenerator, TruthCloudsHoldTheGeometryBehindTheGroundTruth) {
+  test::TempDir dir("synth_truth_clouds");
+  const SynthConfig c = MiniConfig();
+  const Scene scene = BuildScene(c);
+  ASSERT_EQ(WriteTruthClouds(c, dir / "clouds"),
+            static_cast<int>(scene.trees.size()));
+  for (const Tree& tree : scene.trees) {
+    const std::string path = dir / "clouds" + "/" + tree.id + ".ply";
+    std::ifstream in(path, std::ios::binary);
+    ASSERT_TRUE(in) << path;
+    std::string line;
+    size_t n = 0;
+    while (std::getline(in, line) && line != "end_header") {
+      if (line.rfind("element vertex ", 0) == 0) n = std::stoul(line.substr(15));
+    }
+    ASSERT_GT(n, 0u);
+    std::vector<Eigen::Vector3d> foliage;
+    double top = -1e9;
+    for (size_t i = 0; i < n; ++i) {
+      float xyz[3];
+      uint8_t part = 0;
+      in.read(reinterpret_cast<char*>(xyz), 12);
+      in.read(reinterpret_cast<char*>(&part), 1);
+      ASSERT_TRUE(in) << path << ": truncated at vertex " << i;
+      const Eigen::Vector3d p(xyz[0], xyz[1], xyz[2]);
+      ASSERT_GE(part, static_cast<uint8_t>(Part::kTrunk));
+      ASSERT_LE(part, static_cast<uint8_t>(Part::kFoliage));
+      if (part == static_cast<uint8_t>(Part::kFoliage)) foliage.push_back(p);
+      top = std::max(top, tree.local_ground.SignedDistance(p));
+    }
+    // The ground truth's hull and height come from exactly these vertices
+    // (float storage: relative 1e-5).
+    EXPECT_NEAR(ComputeConvexHull(foliage).volume, tree.convex_hull_volume_m3,
+                1e-4 * tree.convex_hull_volume_m3)
+        << tree.id;
+    EXPECT_NEAR(top, tree.height_m, 1e-5) << tree.id;
+  }
+}
+
 // Distance along the ray c + t d (|d| = 1) to the tapered trunk surface.
 bool RayTrunk(const Tree& tree, const Eigen::Vector3d& c,
               const Eigen::Vector3d& d, double* t_hit) {
