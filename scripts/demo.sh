@@ -1,16 +1,23 @@
 #!/usr/bin/env bash
 # The main job on a built-in synthetic row, from a fresh clone:
-# installs the dependencies (Debian packages), builds, synthesises the
-# `default` row (8 apple trees, both sides, with exact ground truth), runs
-# scripts/run_row.sh on it and prints the per-tree table beside the ground
-# truth and the path of report.html.
+# installs the dependencies (Debian packages), builds, synthesises a row
+# (both sides, with exact ground truth), runs scripts/run_row.sh on it and
+# prints the per-tree table beside the ground truth and the path of
+# report.html.
 #   scripts/demo.sh [DEMO_DIR]        (default: ./demo)
-# Environment: PRESET (default `default`), SEED (1), BUILD_DIR, JOBS.
+# Environment: PRESET, SEED (1), BUILD_DIR, JOBS.
+#   PRESET=quick (default): the `tiny` preset's 4 trees at 640x480, 20 frames
+#     per side: the whole demo, build included, fits in about 15 minutes on
+#     2 cores;
+#   PRESET=default: the `default` row (8 trees, 200 frames per side), the
+#     benchmark's row: its stock COLMAP SfM alone takes 12-21 minutes per
+#     side on 2 cores (bench/RESULTS.md), about 45 minutes in all;
+#   PRESET=tiny | row30: those presets as they are.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$(pwd)
 DEMO=$(realpath -m "${1:-$ROOT/demo}")
-PRESET=${PRESET:-default}
+PRESET=${PRESET:-quick}
 SEED=${SEED:-1}
 BUILD_DIR=${BUILD_DIR:-$ROOT/build}
 export BUILD_DIR
@@ -24,7 +31,12 @@ ROW=$DEMO/row-$PRESET-s$SEED
 WS=$DEMO/workspace-$PRESET-s$SEED
 if [ ! -f "$ROW/ground_truth.json" ]; then
   echo "demo: synthesising the $PRESET row (seed $SEED) into $ROW"
-  "$TREEMORPH" synth --preset "$PRESET" --seed "$SEED" --output "$ROW"
+  if [ "$PRESET" = quick ]; then
+    SYNTH=(--preset tiny --width 640 --height 480 --frames_per_side 20)
+  else
+    SYNTH=(--preset "$PRESET")
+  fi
+  "$TREEMORPH" synth "${SYNTH[@]}" --seed "$SEED" --output "$ROW"
 fi
 scripts/run_row.sh "$ROW" "$WS"
 
