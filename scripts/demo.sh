@@ -8,7 +8,9 @@
 # Environment: PRESET, SEED (1), BUILD_DIR, JOBS.
 #   PRESET=quick (default): the `tiny` preset's 4 trees at 640x480, 20 frames
 #     per side: the whole demo, build included, fits in about 15 minutes on
-#     2 cores;
+#     2 cores. Its camera passes low only, so no tree top is seen: heights
+#     are reported as top_not_observed and canopy volumes are partial (a
+#     high pass with 24 frames per side left the mapper without a model);
 #   PRESET=default: the `default` row (8 trees, 200 frames per side), the
 #     benchmark's row: its stock COLMAP SfM alone takes 12-21 minutes per
 #     side on 2 cores (bench/RESULTS.md), about 45 minutes in all;
@@ -44,6 +46,11 @@ echo
 echo "demo: per-tree measurements against the ground truth"
 "$TREEMORPH" evaluate_measurements --measurements "$WS/measurements.csv" \
   --ground_truth "$ROW/ground_truth.json"
+if [ "$PRESET" = quick ]; then
+  echo "demo: (the quick row's low camera never sees the tree tops: heights are"
+  echo "demo:  flagged top_not_observed, volumes cover the observed canopy only;"
+  echo "demo:  PRESET=default scripts/demo.sh measures all of it, in about 45 min)"
+fi
 echo
 echo "demo: report: $WS/report.html"
 echo "demo: measurements: $WS/measurements.csv"
