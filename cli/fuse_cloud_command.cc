@@ -337,7 +337,7 @@ int RunFuseCloud(int argc, char** argv) {
     if (free_space) {
       // Second pass over the same depth maps: every fused point against
       // every view of both sides.
-      FreeSpaceFilter filter(&cloud.positions, fs_options);
+      FreeSpaceFilter filter(cloud.positions, fs_options);
       const int stride = frame_stride * free_space_stride;
       for (const SideFrames& s : sides) {
         for (size_t k = 0; k < s.registered.size(); k += stride) {

@@ -35,11 +35,10 @@ void FreeSpaceFilterOptions::Check() const {
   require(num_threads >= 1, "num_threads", ">= 1");
 }
 
-FreeSpaceFilter::FreeSpaceFilter(const std::vector<Eigen::Vector3d>* points,
+FreeSpaceFilter::FreeSpaceFilter(const std::vector<Eigen::Vector3d>& pts,
                                  const FreeSpaceFilterOptions& options)
-    : points_(points), options_(options) {
+    : options_(options) {
   options_.Check();
-  const std::vector<Eigen::Vector3d>& pts = *points_;
   if (pts.size() > std::numeric_limits<uint32_t>::max()) {
     throw std::invalid_argument("FreeSpaceFilter: more than 2^32 points");
   }
@@ -149,7 +148,7 @@ void FreeSpaceFilter::AddView(const CameraRays& rays,
 }
 
 std::vector<bool> FreeSpaceFilter::Keep() const {
-  std::vector<bool> keep(points_->size(), true);
+  std::vector<bool> keep(order_.size(), true);
   for (size_t i = 0; i < order_.size(); ++i) {
     const int v = violations_[i];
     keep[order_[i]] = !(v >= options_.min_violations &&

@@ -20,7 +20,8 @@
 // max_violation_ratio * support (Merrell et al. 2007 call this a free-space
 // violation in their stability-based fusion). The window makes a point at a
 // silhouette safe: some pixel of the window sees the surface itself. Views
-// are streamed (AddView), so memory is the cloud plus two counters per point.
+// are streamed (AddView), so memory is a float copy of the cloud (sorted,
+// below) with its order and axis keys, and two counters per point.
 // The points are ordered along their principal axis (the row), and a view
 // visits only those whose coordinate on that axis lies within the view's
 // frustum (up to max_depth_m), so the cost of a row grows with its length
@@ -59,7 +60,9 @@ struct FreeSpaceFilterOptions {
 
 class FreeSpaceFilter {
  public:
-  FreeSpaceFilter(const std::vector<Eigen::Vector3d>* points,
+  // Copies what it needs of `points` (the filter does not refer to them
+  // afterwards); indices of Keep() and the counters follow their order.
+  FreeSpaceFilter(const std::vector<Eigen::Vector3d>& points,
                   const FreeSpaceFilterOptions& options);
 
   // One view: CV_32F depth in metres (0 = none) of a camera with per-pixel
@@ -75,7 +78,6 @@ class FreeSpaceFilter {
   int num_views() const { return num_views_; }
 
  private:
-  const std::vector<Eigen::Vector3d>* points_;
   FreeSpaceFilterOptions options_;
   Eigen::Vector3d axis_ = Eigen::Vector3d::UnitX();
   // The points sorted along axis_ (a copy, so that a view reads them

@@ -30,7 +30,7 @@ struct WallAndBall {
   }
   // Runs the filter over every camera; `blank` clears a pixel box of
   // every depth map (no measurement there).
-  FreeSpaceFilter Run(const std::vector<Eigen::Vector3d>* points,
+  FreeSpaceFilter Run(const std::vector<Eigen::Vector3d>& points,
                       const FreeSpaceFilterOptions& options,
                       const cv::Rect& blank = cv::Rect()) const {
     FreeSpaceFilter filter(points, options);
@@ -58,7 +58,7 @@ TEST(FreeSpaceFilter, RemovesPointsTheCamerasSeeThroughAndKeepsSurfaces) {
       Eigen::Vector3d(-0.4, -0.1, 1.0),  // 7: floating in front of the wall
   };
   FreeSpaceFilterOptions options;
-  const FreeSpaceFilter filter = s.Run(&points, options);
+  const FreeSpaceFilter filter = s.Run(points, options);
   const std::vector<bool> keep = filter.Keep();
   const std::vector<uint16_t> violations = filter.violations();
   const std::vector<uint16_t> support = filter.support();
@@ -89,7 +89,7 @@ TEST(FreeSpaceFilter, UnmeasuredPixelsAreNoEvidence) {
       Eigen::Vector3d(0.5, 0.2, 1.85)};
   FreeSpaceFilterOptions options;
   const FreeSpaceFilter filter =
-      s.Run(&points, options, cv::Rect(0, 0, 320, 240));
+      s.Run(points, options, cv::Rect(0, 0, 320, 240));
   EXPECT_TRUE(filter.Keep()[0]);
   EXPECT_EQ(filter.violations()[0], 0);
   EXPECT_EQ(filter.support()[0], 0);
@@ -101,11 +101,11 @@ TEST(FreeSpaceFilter, NeedsMinViolationsAndMoreViolationsThanSupport) {
       Eigen::Vector3d(0.5, 0.2, 1.85)};
   FreeSpaceFilterOptions options;
   options.min_violations = 6;  // five views only
-  EXPECT_TRUE(s.Run(&points, options).Keep()[0]);
+  EXPECT_TRUE(s.Run(points, options).Keep()[0]);
   options.min_violations = 5;
-  EXPECT_FALSE(s.Run(&points, options).Keep()[0]);
+  EXPECT_FALSE(s.Run(points, options).Keep()[0]);
   // A point supported as often as violated stays (ratio 1).
-  FreeSpaceFilter filter(&points, FreeSpaceFilterOptions());
+  FreeSpaceFilter filter(points, FreeSpaceFilterOptions());
   const CameraRays rays(s.camera);
   for (int i = 0; i < 2; ++i) {
     cv::Mat depth;
@@ -126,7 +126,7 @@ TEST(FreeSpaceFilter, PointsOutsideEveryFrustumAreUntouched) {
   for (int i = 0; i < 200; ++i) {  // a 20 m line of floating points
     points.emplace_back(-10.0 + 0.1 * i, 0.2, 1.85);
   }
-  const FreeSpaceFilter filter = s.Run(&points, FreeSpaceFilterOptions());
+  const FreeSpaceFilter filter = s.Run(points, FreeSpaceFilterOptions());
   const std::vector<bool> keep = filter.Keep();
   const std::vector<uint16_t> v = filter.violations();
   int removed = 0;
