@@ -50,6 +50,7 @@
 #include <vector>
 
 #include "cli/command_registry.h"
+#include "cli/merged_side.h"
 #include "cli/options.h"
 #include "colmap_ext/atomic_file.h"
 #include "colmap_ext/error.h"
@@ -77,32 +78,22 @@ SideSemantics ReadSide(const std::string& path, const std::string& expected) {
   return s;
 }
 
-// One side of the row in the merged frame: its registered frames (stem
-// order) with their merged poses, and depth loading.
+// One side of the row in the merged frame (cli/merged_side.h) with its
+// merged camera poses inverted once, frame lookup by stem, and the depth
+// maps cached as they are read.
 struct SideContext {
-  Side side = Side::kFront;
-  const RowDataset* row = nullptr;
-  std::vector<const Frame*> frames;
+  MergedSide merged;
   std::vector<Rigid3d> world_from_cameras;
   std::map<std::string, size_t> index_of_stem;
-  fs::path refined_dir;
-  bool use_refined = false;
   std::map<size_t, cv::Mat> depth_cache;
 
   const cv::Mat& Depth(size_t i) {
     auto it = depth_cache.find(i);
     if (it != depth_cache.end()) return it->second;
-    cv::Mat d;
-    const fs::path refined = refined_dir / (frames[i]->stem + ".png");
-    if (use_refined && fs::exists(refined)) {
-      d = ReadDepthPng(
-          refined.string(), row->rig().depth_scale,
-          cv::Size(row->rig().color.width, row->rig().color.height));
-    } else if (!frames[i]->depth_path.empty()) {
-      d = row->ReadDepthMetres(*frames[i]);
-    } else {
-      d = cv::Mat::zeros(row->rig().color.height, row->rig().color.width,
-                         CV_32F);
+    cv::Mat d = merged.Depth(i);
+    if (d.empty()) {
+      const CameraIntrinsics& color = merged.row->rig().color;
+      d = cv::Mat::zeros(color.height, color.width, CV_32F);
     }
     return depth_cache.emplace(i, d).first->second;
   }
@@ -114,31 +105,12 @@ SideContext MakeSideContext(const RowDataset& row, Side side,
                             const std::string& workspace,
                             const std::string& depth_subdir) {
   SideContext ctx;
-  ctx.side = side;
-  ctx.row = &row;
-  const std::string name = SideName(side);
-  std::map<std::string, const Frame*> by_stem;
-  for (const Frame& f : row.frames(side)) by_stem[f.stem] = &f;
-  std::vector<std::pair<const Frame*, Rigid3d>> reg;
-  for (const ModelImage& image : merged.images) {
-    const fs::path p(image.name);
-    if (p.parent_path().string() != name) continue;
-    const auto it = by_stem.find(p.stem().string());
-    RequireInput(
-        it != by_stem.end(), model_path,
-        "image '" + image.name + "' is not a frame of " + row.SideDir(side));
-    reg.emplace_back(it->second, image.cam_from_world.Inverse());
+  ctx.merged =
+      LoadMergedSide(row, side, merged, model_path, workspace, depth_subdir);
+  for (size_t i = 0; i < ctx.merged.frames.size(); ++i) {
+    ctx.index_of_stem[ctx.merged.frames[i]->stem] = i;
+    ctx.world_from_cameras.push_back(ctx.merged.cam_from_worlds[i].Inverse());
   }
-  std::sort(reg.begin(), reg.end(), [](const auto& a, const auto& b) {
-    return a.first->stem < b.first->stem;
-  });
-  for (const auto& [f, pose] : reg) {
-    ctx.index_of_stem[f->stem] = ctx.frames.size();
-    ctx.frames.push_back(f);
-    ctx.world_from_cameras.push_back(pose);
-  }
-  ctx.refined_dir = fs::path(workspace) / name / depth_subdir;
-  ctx.use_refined = !depth_subdir.empty() && fs::is_directory(ctx.refined_dir);
   return ctx;
 }
 
@@ -181,7 +153,7 @@ std::vector<AnnotatedFrame> AnnotatedFrames(SideContext* ctx,
   std::vector<AnnotatedFrame> frames;
   for (auto& [i, a] : out) {
     const std::optional<LabelMeFile> ann =
-        ctx->row->ReadAnnotation(*ctx->frames[i]);
+        ctx->merged.row->ReadAnnotation(*ctx->merged.frames[i]);
     if (ann) {
       const LabelMeShape* best = nullptr;
       for (const LabelMeShape* s : ann->ShapesOfKind(AnnotationKind::kTrunk)) {
@@ -261,7 +233,7 @@ TwoSidedTrunkSideInput SideInput(SideContext* ctx, const TrunkObject& trunk,
   in.initial = trunk.cylinder;
   const std::vector<AnnotatedFrame> annotated =
       AnnotatedFrames(ctx, trunk, num_unregistered);
-  const CameraIntrinsics& camera = ctx->row->rig().color;
+  const CameraIntrinsics& camera = ctx->merged.row->rig().color;
   const cv::Size size(camera.width, camera.height);
 
   std::optional<TsdfVolume> volume;
@@ -329,14 +301,14 @@ TwoSidedTrunkSideInput SideInput(SideContext* ctx, const TrunkObject& trunk,
       }
     }
     if (bo.use_edges && has_polygon) {
-      const cv::Mat color = ctx->row->ReadColor(*ctx->frames[a.index]);
+      const cv::Mat color = ctx->merged.row->ReadColor(*ctx->merged.frames[a.index]);
       const TrunkBoundaryLines lines =
           DetectTrunkBoundaryLines(color, a.polygon, bo.edges);
       Eigen::Vector2d inside = Eigen::Vector2d::Zero();
       for (const auto& p : a.polygon) inside += p;
       inside /= static_cast<double>(a.polygon.size());
       TrunkEdgeFrame f;
-      f.image_name = ctx->frames[a.index]->stem;
+      f.image_name = ctx->merged.frames[a.index]->stem;
       f.cam_from_world = wfc.Inverse();
       f.focal_px = 0.5 * (camera.FocalX() + camera.FocalY());
       for (const TrunkBoundaryLine* l : {&lines.left, &lines.right}) {
@@ -460,11 +432,11 @@ int RunBuildTrees(int argc, char** argv) {
     SideContext ctx_b = MakeSideContext(row, Side::kBack, merged, model_path,
                                         workspace, depth_subdir);
     const CameraRays rays(row.rig().color);
-    std::cout << "build_trees: " << ctx_f.frames.size() << " front and "
-              << ctx_b.frames.size() << " back registered frames; trunk "
+    std::cout << "build_trees: " << ctx_f.merged.frames.size() << " front and "
+              << ctx_b.merged.frames.size() << " back registered frames; trunk "
               << "points: " << bo.trunk_points << " ("
-              << (ctx_f.use_refined ? "refined" : "raw") << " front depth, "
-              << (ctx_b.use_refined ? "refined" : "raw") << " back depth)"
+              << (ctx_f.merged.use_refined ? "refined" : "raw") << " front depth, "
+              << (ctx_b.merged.use_refined ? "refined" : "raw") << " back depth)"
               << std::endl;
 
     // Tree ids: the front's in file order, then those only the back has.

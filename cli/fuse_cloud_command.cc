@@ -29,11 +29,11 @@
 #include <cstdint>
 #include <filesystem>
 #include <iostream>
-#include <map>
 #include <string>
 #include <vector>
 
 #include "cli/command_registry.h"
+#include "cli/merged_side.h"
 #include "cli/options.h"
 #include "colmap_ext/error.h"
 #include "colmap_ext/model_io.h"
@@ -175,14 +175,6 @@ class VoxelAccumulator {
   size_t num_out_of_range_ = 0;
 };
 
-// The registered frames of one side of the merged model, in name order.
-struct SideFrames {
-  Side side;
-  std::vector<std::pair<const Frame*, const ModelImage*>> registered;
-  fs::path refined_dir;
-  bool use_refined = false;
-};
-
 int RunFuseCloud(int argc, char** argv) {
   return RunGuarded("fuse_cloud", [&] {
     std::string row_path, workspace, output, depth_subdir = "depth_refined";
@@ -246,53 +238,20 @@ int RunFuseCloud(int argc, char** argv) {
     const CameraIntrinsics& color = row.rig().color;
     const CameraRays rays(color);
 
-    std::vector<SideFrames> sides;
+    std::vector<MergedSide> sides;
     for (Side side : {Side::kFront, Side::kBack}) {
-      SideFrames s;
-      s.side = side;
-      const std::string name = SideName(side);
-      std::map<std::string, const Frame*> frames;  // by stem
-      for (const Frame& f : row.frames(side)) frames[f.stem] = &f;
-      for (const ModelImage& image : model.images) {
-        const fs::path p(image.name);
-        if (p.parent_path().string() != name) continue;
-        const auto it = frames.find(p.stem().string());
-        RequireInput(it != frames.end(), model_path,
-                     "image '" + image.name + "' is not a frame of " +
-                         row.SideDir(side));
-        s.registered.emplace_back(it->second, &image);
-      }
-      std::sort(s.registered.begin(), s.registered.end(),
-                [](const auto& a, const auto& b) {
-                  return a.first->stem < b.first->stem;
-                });
-      s.refined_dir = fs::path(workspace) / name / depth_subdir;
-      s.use_refined = !depth_subdir.empty() && fs::is_directory(s.refined_dir);
-      sides.push_back(std::move(s));
+      sides.push_back(LoadMergedSide(row, side, model, model_path, workspace,
+                                     depth_subdir));
     }
-    // The depth fused for a frame: refined when there, else raw; empty when
-    // the frame has none. `raw_fallback` counts refined-missing frames.
-    auto load_depth = [&](const SideFrames& s, const Frame& frame,
-                          size_t* raw_fallback) {
-      const fs::path refined = s.refined_dir / (frame.stem + ".png");
-      if (s.use_refined && fs::exists(refined)) {
-        return ReadDepthPng(refined.string(), row.rig().depth_scale,
-                            cv::Size(color.width, color.height));
-      }
-      if (frame.depth_path.empty()) return cv::Mat();
-      if (s.use_refined && raw_fallback) ++*raw_fallback;
-      return row.ReadDepthMetres(frame);
-    };
 
     VoxelAccumulator voxels(voxel_m);
     size_t points_in = 0;
-    for (const SideFrames& s : sides) {
+    for (const MergedSide& s : sides) {
       size_t used = 0, raw_fallback = 0, no_depth = 0;
-      for (size_t k = 0; k < s.registered.size(); k += frame_stride) {
-        const Frame& frame = *s.registered[k].first;
-        const Rigid3d world_from_cam =
-            s.registered[k].second->cam_from_world.Inverse();
-        const cv::Mat depth = load_depth(s, frame, &raw_fallback);
+      for (size_t k = 0; k < s.frames.size(); k += frame_stride) {
+        const Frame& frame = *s.frames[k];
+        const Rigid3d world_from_cam = s.cam_from_worlds[k].Inverse();
+        const cv::Mat depth = s.Depth(k, &raw_fallback);
         if (depth.empty()) {
           ++no_depth;
           continue;
@@ -316,7 +275,7 @@ int RunFuseCloud(int argc, char** argv) {
         ++used;
       }
       std::cout << "fuse_cloud: " << SideName(s.side) << ": " << used
-                << " of " << s.registered.size() << " registered frames ("
+                << " of " << s.frames.size() << " registered frames ("
                 << (s.use_refined ? "refined depth " + s.refined_dir.string()
                                   : std::string("raw depth"))
                 << (raw_fallback ? ", " + std::to_string(raw_fallback) +
@@ -339,11 +298,11 @@ int RunFuseCloud(int argc, char** argv) {
       // every view of both sides.
       FreeSpaceFilter filter(cloud.positions, fs_options);
       const int stride = frame_stride * free_space_stride;
-      for (const SideFrames& s : sides) {
-        for (size_t k = 0; k < s.registered.size(); k += stride) {
-          const cv::Mat depth = load_depth(s, *s.registered[k].first, nullptr);
+      for (const MergedSide& s : sides) {
+        for (size_t k = 0; k < s.frames.size(); k += stride) {
+          const cv::Mat depth = s.Depth(k);
           if (depth.empty()) continue;
-          filter.AddView(rays, s.registered[k].second->cam_from_world, depth);
+          filter.AddView(rays, s.cam_from_worlds[k], depth);
         }
       }
       const std::vector<bool> keep = filter.Keep();
