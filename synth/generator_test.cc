@@ -206,6 +206,18 @@ TEST(SynthGenerator, TruthCloudsHoldTheGeometryBehindTheGroundTruth) {
   }
 }
 
+TEST(SynthGenerator, TruthCloudsIntoAFileIsAnInputErrorNamingIt) {
+  test::TempDir dir("synth_truth_bad");
+  const std::string file = dir / "not_a_folder";
+  std::ofstream(file) << "x";
+  try {
+    WriteTruthClouds(MiniConfig(), file);
+    FAIL() << "no error for " << file;
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
+  }
+}
+
 // Distance along the ray c + t d (|d| = 1) to the tapered trunk surface.
 bool RayTrunk(const Tree& tree, const Eigen::Vector3d& c,
               const Eigen::Vector3d& d, double* t_hit) {
