@@ -117,6 +117,7 @@ void SegmentationOptions::Check() const {
   Require(pole_max_inside_fraction >= 0, "pole_max_inside_fraction",
           "must be >= 0");
   Require(pole_track_slice_m > 0, "pole_track_slice_m", "must be > 0");
+  Require(pole_detect_slab_m > 0, "pole_detect_slab_m", "must be > 0");
   Require(pole_ransac_iterations > 0, "pole_ransac_iterations", "must be > 0");
   Require(wire_radius_m > 0, "wire_radius_m", "must be > 0");
   Require(wire_min_neighbors >= 3, "wire_min_neighbors", "must be >= 3");
@@ -141,14 +142,17 @@ Eigen::Vector3d TrunkBase(const TreeSeed& tree, const Plane& ground) {
   return tree.trunk_point + t * tree.trunk_axis;
 }
 
-std::optional<Pole> DetectVerticalPole(
-    const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up_in,
-    const SegmentationOptions& options) {
-  options.Check();
+namespace {
+
+// The circle RANSAC of DetectVerticalPole on one height slab; `num_inliers`
+// is the refined circle's inlier count.
+std::optional<Pole> DetectPoleInSlab(const std::vector<Eigen::Vector3d>& points,
+                                     const Eigen::Vector3d& up,
+                                     const SegmentationOptions& options,
+                                     size_t* num_inliers) {
   if (static_cast<int>(points.size()) < options.pole_min_inliers) {
     return std::nullopt;
   }
-  const Eigen::Vector3d up = up_in.normalized();
   Eigen::Vector3d e1, e2;
   HorizontalBasis(up, &e1, &e2);
   std::vector<Eigen::Vector2d> xy(points.size());
@@ -235,7 +239,43 @@ std::optional<Pole> DetectVerticalPole(
   pole.point = best.center.x() * e1 + best.center.y() * e2 + mean_h * up;
   pole.axis = up;
   pole.radius_m = best.radius;
+  *num_inliers = idx.size();
   return pole;
+}
+
+}  // namespace
+
+std::optional<Pole> DetectVerticalPole(
+    const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up_in,
+    const SegmentationOptions& options) {
+  options.Check();
+  if (points.empty()) return std::nullopt;
+  const Eigen::Vector3d up = up_in.normalized();
+  double hmin = std::numeric_limits<double>::infinity(), hmax = -hmin;
+  for (const Eigen::Vector3d& x : points) {
+    hmin = std::min(hmin, x.dot(up));
+    hmax = std::max(hmax, x.dot(up));
+  }
+  // Slabs of pole_detect_slab_m, overlapping by half (see the header).
+  const double slab = options.pole_detect_slab_m;
+  std::optional<Pole> best;
+  size_t best_inliers = 0;
+  for (double lo = hmin;; lo += 0.5 * slab) {
+    const double hi = lo + slab;
+    std::vector<Eigen::Vector3d> in;
+    for (const Eigen::Vector3d& x : points) {
+      const double h = x.dot(up);
+      if (h >= lo && h <= hi) in.push_back(x);
+    }
+    size_t n = 0;
+    std::optional<Pole> pole = DetectPoleInSlab(in, up, options, &n);
+    if (pole && n > best_inliers) {
+      best = pole;
+      best_inliers = n;
+    }
+    if (hi >= hmax) break;
+  }
+  return best;
 }
 
 std::vector<int> VoxelComponents(const std::vector<Eigen::Vector3d>& points,
@@ -357,13 +397,16 @@ void TrackAndRemovePole(const PointCloud& cloud, const Eigen::Vector3d& up,
     if (!(shh > 1e-6)) return fallback;
     return Eigen::Vector2d(mc + (h - mh) * shc / shh);
   };
+  // Down to the ground first, then up: the centres of the low slices (the
+  // pole's foot is rarely hidden) fix the line before it is extrapolated
+  // across a crown that hides the pole.
   Eigen::Vector2d c = c0;
-  for (long k = 0; k <= slices.rbegin()->first; ++k) {
+  for (long k = -1; k >= slices.begin()->first; --k) {
     c = predict(h0 + (k + 0.5) * slice, c);
     process(k, &c);
   }
-  c = predict(h0 - 0.5 * slice, c0);
-  for (long k = -1; k >= slices.begin()->first; --k) {
+  c = predict(h0 + 0.5 * slice, c0);
+  for (long k = 0; k <= slices.rbegin()->first; ++k) {
     c = predict(h0 + (k + 0.5) * slice, c);
     process(k, &c);
   }
@@ -734,9 +777,21 @@ Segmentation SegmentTrees(const PointCloud& cloud,
           const double r =
               OffsetFromAxis(x, trees[i].trunk_point, trees[i].trunk_axis, up)
                   .norm();
-          if (r >= r_in && r <= options.pole_max_distance_m) band.push_back(x);
+          if (r >= r_in &&
+              r <= options.pole_max_distance_m + options.pole_max_radius_m +
+                       options.pole_inlier_m) {
+            band.push_back(x);
+          }
         }
         pole = DetectVerticalPole(band, up, options);
+        if (pole) {
+          // The annulus' outer edge bounds the pole's centre (its inner
+          // edge keeps the trunk out of the search).
+          const double c = OffsetFromAxis(pole->point, trees[i].trunk_point,
+                                          trees[i].trunk_axis, up)
+                               .norm();
+          if (c > options.pole_max_distance_m) pole.reset();
+        }
         ts.pole_detected = pole.has_value();
       }
       if (pole && !ts.pole_detected) {

@@ -43,11 +43,20 @@
 //  * Pole: either given (a vertical line near the trunk) or detected by
 //    RANSAC of a vertical circle (3-point circle in the horizontal plane)
 //    on the points of the tree at heights [pole_search_min_height_m,
-//    pole_search_max_height_m] in the annulus [pole_min_distance_m,
-//    pole_max_distance_m] around the trunk axis, refined by an algebraic
+//    pole_search_max_height_m] at least pole_min_distance_m (and the
+//    trunk radius + 3 cm) from the trunk axis, whose circle centre is at
+//    most pole_max_distance_m from it. The points searched reach one
+//    pole_max_radius_m + pole_inlier_m beyond that, so a pole near the
+//    limit is fitted on its whole arc: cut at the limit, the end pole of
+//    the 4-tree row (0.6 m out) came out with a 2.7 cm radius for its 5 cm
+//    and its uncut half stayed in the tree. Refined by an algebraic
 //    least-squares circle fit; accepted when the inliers cover
-//    `pole_min_height_coverage` of the height band and the circle is hollow
-//    (few points inside it). A given pole is a straight line: the tree's
+//    `pole_min_height_coverage` of the height slab and the circle is hollow
+//    (few points inside it). The circle is sought in slabs of
+//    `pole_detect_slab_m` (overlapping by half; the slab with the most
+//    inliers wins), not in the whole band: a row's end post leans outwards
+//    (4 degrees in the synthetic rows), which moves its centre 3.5 cm over
+//    the 0.5 m band, far more than `pole_inlier_m`, and it was not found. A given pole is a straight line: the tree's
 //    points within (radius + pole_margin_m) of it are removed. A detected
 //    pole is tracked through the whole tree in slices of
 //    `pole_track_slice_m` along up (re-fitting the circle near the predicted
@@ -82,6 +91,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -133,7 +143,9 @@ struct SegmentationOptions {
   double pole_search_min_height_m = 0.1;
   double pole_search_max_height_m = 0.6;
   double pole_min_distance_m = 0.08;  // from the trunk axis (> trunk radius)
-  double pole_max_distance_m = 0.6;
+  // Default: anywhere in the tree's segment (an end tree's half-cylinder
+  // reaches sqrt(2) d_s beyond its trunk, where a row's end post stands).
+  double pole_max_distance_m = std::numeric_limits<double>::infinity();
   double pole_min_radius_m = 0.01;
   double pole_max_radius_m = 0.10;
   double pole_inlier_m = 0.01;
@@ -144,6 +156,7 @@ struct SegmentationOptions {
   // is not a (hollow) pole.
   double pole_max_inside_fraction = 0.1;
   double pole_track_slice_m = 0.2;
+  double pole_detect_slab_m = 0.2;
   int pole_ransac_iterations = 500;
   uint64_t seed = 1;
   // Components.

@@ -188,6 +188,48 @@ TEST(SegmentationTest, PoleHiddenByTheCrownIsTrackedAboveIt) {
   EXPECT_EQ(above_in_tree, 0u);
 }
 
+// A row's end post (radius 5 cm), 0.62 m beyond the last trunk and leaning
+// 4 degrees outwards, as the synthetic rows place it: inside the end tree's
+// half-cylinder (reach sqrt(2) * 0.5 m). Its whole arc is fitted (radius and
+// centre right), and it leaves the tree from the ground to its top.
+TEST(SegmentationTest, EndPostBeyondTheLastTreeIsFittedWhole) {
+  Scene s = MakeScene(44);
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(0, 1);
+  const double radius = 0.05, lean = 4 * M_PI / 180;
+  const Eigen::Vector3d foot(3.62, 0.05, GroundZ(3.62, 0.05));
+  const Eigen::Vector3d axis(std::sin(lean), 0, std::cos(lean));
+  for (int i = 0; i < 2500; ++i) {
+    const double a = 2 * M_PI * u(rng), h = 3.0 * u(rng);
+    s.cloud.positions.push_back(
+        foot + h * axis +
+        radius * Eigen::Vector3d(std::cos(a), std::sin(a), 0));
+    s.cloud.colors.push_back({0, 0, 0});
+    s.truth.push_back(kPoleTruth + 10);
+  }
+  const Segmentation seg = SegmentTrees(s.cloud, s.trees);
+  ASSERT_TRUE(seg.trees[3].pole_detected);
+  EXPECT_NEAR(seg.trees[3].pole->radius_m, radius, 0.005);
+  // Centre at the pole's mean search height (about 0.35 m up the lean).
+  const Eigen::Vector3d c = seg.trees[3].pole->point;
+  const Eigen::Vector3d on_axis = foot + (c.z() - foot.z()) / axis.z() * axis;
+  EXPECT_LT(std::hypot(c.x() - on_axis.x(), c.y() - on_axis.y()), 0.01);
+  size_t post = 0, post_in_tree = 0;
+  for (size_t i = 0; i < s.cloud.size(); ++i) {
+    if (s.truth[i] != kPoleTruth + 10) continue;
+    const Eigen::Vector3d& x = s.cloud.positions[i];
+    if (x.z() - GroundZ(x.x(), x.y()) < 0.06) continue;  // ground band
+    ++post;
+    post_in_tree += seg.labels[i] >= 0;
+  }
+  EXPECT_GT(post, 2000u);
+  EXPECT_LT(post_in_tree, 0.01 * post);
+  // The interior pole of tree 1 is still found as before.
+  EXPECT_TRUE(seg.trees[1].pole_detected);
+  EXPECT_FALSE(seg.trees[0].pole.has_value());
+  EXPECT_FALSE(seg.trees[2].pole.has_value());
+}
+
 TEST(SegmentationTest, GivenPoleIsRemovedWithoutDetection) {
   const Scene s = MakeScene(43);
   std::vector<TreeSeed> trees = s.trees;
