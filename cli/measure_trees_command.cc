@@ -91,6 +91,10 @@ int RunMeasureTrees(int argc, char** argv) {
                 "number of radii of the curve (log spaced)");
     options.Add("max_void_fraction", &m.alpha.max_void_fraction,
                 "automatic alpha: largest share of enclosed voids");
+    options.Add("surface_smoothing_radius_m", &m.surface_smoothing_radius_m,
+                "canopy points replaced by their neighbourhood mean within "
+                "this radius before widths, volumes and height, against the "
+                "hull's noise bias (0 = off)");
     options.Add("voxel_subsample_m", &m.voxel_subsample_m,
                 "one canopy point per voxel before the alpha shape (0 = all)");
     options.Add("ground_band_m", &m.segmentation.ground_band_m,

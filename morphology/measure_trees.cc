@@ -5,6 +5,8 @@
 #include <stdexcept>
 #include <unordered_set>
 
+#include "morphology/surface_smoothing.h"
+
 namespace treemorph {
 
 void MeasureOptions::Check() const {
@@ -14,6 +16,10 @@ void MeasureOptions::Check() const {
   height.Check();
   width.Check();
   visibility.Check();
+  if (!(surface_smoothing_radius_m >= 0)) {
+    throw std::invalid_argument(
+        "MeasureOptions.surface_smoothing_radius_m must be >= 0");
+  }
   if (voxel_subsample_m < 0) {
     throw std::invalid_argument(
         "MeasureOptions.voxel_subsample_m must be >= 0");
@@ -88,6 +94,7 @@ TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
   if (canopy.size() < options.min_canopy_points) {
     return finish("too_few_canopy_points");
   }
+  canopy = SmoothSurfaceNoise(canopy, options.surface_smoothing_radius_m);
 
   const CanopyWidth width =
       MeasureCanopyWidth(canopy, up, along, options.width);

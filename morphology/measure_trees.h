@@ -45,6 +45,11 @@ struct MeasureOptions {
   TreeHeightOptions height;
   CanopyWidthOptions width;
   VisibilityOptions visibility;
+  // > 0: the canopy's points are replaced by their neighbourhood means
+  // within this radius (morphology/surface_smoothing.h) before the widths,
+  // the cylinder model, the hull, the alpha shape and the height: the
+  // cloud's surface noise inflates each of them. 0 = the points as fused.
+  double surface_smoothing_radius_m = 0.03;
   // > 0: one point per voxel of this edge (the first in input order) before
   // the alpha shape. The subsample lies inside the full cloud's hull, so
   // volumes can only drop, by at most about (hull area x voxel edge); at

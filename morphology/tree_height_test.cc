@@ -94,6 +94,9 @@ TEST(TreeHeightTest, TreeOnATiltedGroundThroughTheAlphaShape) {
   tree.seed.ground = ground;
   MeasureOptions options;
   options.alpha.fixed_radius_m = 0.15;
+  // Exact points: no noise to smooth (smoothed, the top comes 0.55 mm
+  // lower, the sphere's shrinkage of about r^2 / (4 R)).
+  options.surface_smoothing_radius_m = 0;
   const TreeMeasurement m = MeasureTree(points, tree, ground, e1, options);
   ASSERT_EQ(m.status, "ok");
   ASSERT_TRUE(m.tree_height_m);
