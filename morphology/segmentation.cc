@@ -118,6 +118,11 @@ void SegmentationOptions::Check() const {
           "must be >= 0");
   Require(pole_track_slice_m > 0, "pole_track_slice_m", "must be > 0");
   Require(pole_detect_slab_m > 0, "pole_detect_slab_m", "must be > 0");
+  Require(cut_bin_m > 0, "cut_bin_m", "must be > 0");
+  Require(cut_smoothing_m >= 0, "cut_smoothing_m", "must be >= 0");
+  Require(cut_search_margin >= 0 && cut_search_margin < 0.5,
+          "cut_search_margin", "must be in [0, 0.5)");
+  Require(cut_min_points >= 0, "cut_min_points", "must be >= 0");
   Require(pole_ransac_iterations > 0, "pole_ransac_iterations", "must be > 0");
   Require(wire_radius_m > 0, "wire_radius_m", "must be > 0");
   Require(wire_min_neighbors >= 3, "wire_min_neighbors", "must be >= 3");
@@ -323,6 +328,63 @@ std::vector<int> VoxelComponents(const std::vector<Eigen::Vector3d>& points,
 }
 
 namespace {
+
+// The cut between two trunks `span` apart, as a fraction of the span from
+// the first: `t` are the track coordinates of the points between them
+// (0..span). Counts in bins of cut_bin_m, box-smoothed over
+// cut_smoothing_m, searched in [cut_search_margin, 1 - cut_search_margin]
+// of the span; the centre of the run of minimal bins nearest the midpoint.
+// Midway (0.5) when there are fewer than cut_min_points points.
+double DensityValley(const std::vector<double>& t, double span,
+                     const SegmentationOptions& options) {
+  if (!(span > 0) || static_cast<int>(t.size()) < options.cut_min_points) {
+    return 0.5;
+  }
+  const int nbins = std::max(1, static_cast<int>(std::ceil(span / options.cut_bin_m)));
+  const double bin = span / nbins;
+  std::vector<double> count(nbins, 0);
+  for (double x : t) {
+    count[std::clamp(static_cast<int>(x / bin), 0, nbins - 1)] += 1;
+  }
+  const int half = std::max(0, static_cast<int>(std::lround(
+                                   0.5 * options.cut_smoothing_m / bin)));
+  std::vector<double> smooth(nbins, 0);
+  for (int i = 0; i < nbins; ++i) {
+    double sum = 0;
+    int m = 0;
+    for (int j = std::max(0, i - half); j <= std::min(nbins - 1, i + half);
+         ++j) {
+      sum += count[j];
+      ++m;
+    }
+    smooth[i] = sum / m;
+  }
+  const int lo = std::clamp(
+      static_cast<int>(std::ceil(options.cut_search_margin * nbins)), 0,
+      nbins - 1);
+  const int hi = std::clamp(
+      static_cast<int>(std::floor((1 - options.cut_search_margin) * nbins)) - 1,
+      lo, nbins - 1);
+  double best = std::numeric_limits<double>::infinity();
+  for (int i = lo; i <= hi; ++i) best = std::min(best, smooth[i]);
+  // Runs of minimal bins; the one whose centre is nearest the midpoint.
+  double choice = 0.5, choice_gap = std::numeric_limits<double>::infinity();
+  for (int i = lo; i <= hi;) {
+    if (smooth[i] > best) {
+      ++i;
+      continue;
+    }
+    int j = i;
+    while (j + 1 <= hi && smooth[j + 1] <= best) ++j;
+    const double centre = 0.5 * (i + j + 1) * bin / span;
+    if (std::abs(centre - 0.5) < choice_gap) {
+      choice_gap = std::abs(centre - 0.5);
+      choice = centre;
+    }
+    i = j + 1;
+  }
+  return choice;
+}
 
 // Follows a detected pole up and down the tree in slices of
 // `pole_track_slice_m` along `up`: in each slice the circle is re-fitted
@@ -632,60 +694,12 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   });
   seg.track_order = order;
 
-  // Cutting planes (point, normal along the track) before/after each tree.
-  struct Region {
-    Eigen::Vector3d before_point, before_normal, after_point, after_normal;
-    Eigen::Vector3d along, across;
-    double d_before = 0, d_after = 0;
-  };
-  std::vector<Region> region(n);
+  // Track segments between neighbours.
   std::vector<Eigen::Vector3d> seg_dir;
   if (n > 1) seg_dir.resize(n - 1);
   for (size_t k = 0; k + 1 < n; ++k) {
     Eigen::Vector3d d = Horizontal(base[order[k + 1]] - base[order[k]], up);
     seg_dir[k] = d.norm() > 1e-9 ? d.normalized() : row_dir;
-  }
-  for (size_t k = 0; k < n; ++k) {
-    Region& r = region[order[k]];
-    const Eigen::Vector3d& b = base[order[k]];
-    if (n == 1) {
-      r.along = row_dir;
-      r.d_before = r.d_after = options.end_half_length_m > 0
-                                   ? options.end_half_length_m
-                                   : options.single_tree_half_length_m;
-      r.before_normal = r.after_normal = row_dir;
-      r.before_point = b - r.d_before * row_dir;
-      r.after_point = b + r.d_after * row_dir;
-    } else {
-      if (k + 1 < n) {
-        r.after_normal = seg_dir[k];
-        r.after_point = 0.5 * (b + base[order[k + 1]]);
-        r.d_after = Horizontal(r.after_point - b, up).dot(r.after_normal);
-      }
-      if (k > 0) {
-        r.before_normal = seg_dir[k - 1];
-        r.before_point = 0.5 * (b + base[order[k - 1]]);
-        r.d_before = Horizontal(b - r.before_point, up).dot(r.before_normal);
-      }
-      if (k == 0) {
-        r.d_before = options.end_half_length_m > 0 ? options.end_half_length_m
-                                                   : r.d_after;
-        r.before_normal = r.after_normal;
-        r.before_point = b - r.d_before * r.before_normal;
-      }
-      if (k + 1 == n) {
-        r.d_after = options.end_half_length_m > 0 ? options.end_half_length_m
-                                                  : r.d_before;
-        r.after_normal = r.before_normal;
-        r.after_point = b + r.d_after * r.after_normal;
-      }
-      r.along = (r.before_normal + r.after_normal).normalized();
-    }
-    r.across = up.cross(r.along).normalized();
-    TreeSegment& ts = seg.trees[order[k]];
-    ts.along = r.along;
-    ts.half_length_before_m = r.d_before;
-    ts.half_length_after_m = r.d_after;
   }
 
   // Ground first: the local ground of the nearest trunk.
@@ -713,6 +727,89 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   if (options.remove_wires) {
     wire = DetectWirePoints(cloud.positions, row_dir, up, options,
                             &above_ground);
+  }
+
+  // Where each cutting plane crosses the track: at the valley of the point
+  // density between the two trunks (see the header), else midway.
+  std::vector<double> cut_fraction(n > 1 ? n - 1 : 0, 0.5);
+  if (options.cut_at_density_valley) {
+    for (size_t k = 0; k + 1 < n; ++k) {
+      const Eigen::Vector3d& b0 = base[order[k]];
+      const double span =
+          Horizontal(base[order[k + 1]] - b0, up).dot(seg_dir[k]);
+      const Eigen::Vector3d across = up.cross(seg_dir[k]).normalized();
+      std::vector<double> t;
+      for (size_t p = 0; p < cloud.size(); ++p) {
+        if (!above_ground[p] || (!wire.empty() && wire[p])) continue;
+        const Eigen::Vector3d d = Horizontal(cloud.positions[p] - b0, up);
+        const double along = d.dot(seg_dir[k]);
+        if (along < 0 || along > span ||
+            std::abs(d.dot(across)) > 0.5 * span) {
+          continue;
+        }
+        t.push_back(along);
+      }
+      cut_fraction[k] = DensityValley(t, span, options);
+    }
+  }
+
+  // Cutting planes (point, normal along the track) before/after each tree.
+  struct Region {
+    Eigen::Vector3d before_point, before_normal, after_point, after_normal;
+    Eigen::Vector3d along, across;
+    double d_before = 0, d_after = 0;
+  };
+  std::vector<Region> region(n);
+  for (size_t k = 0; k < n; ++k) {
+    Region& r = region[order[k]];
+    const Eigen::Vector3d& b = base[order[k]];
+    if (n == 1) {
+      r.along = row_dir;
+      r.d_before = r.d_after = options.end_half_length_m > 0
+                                   ? options.end_half_length_m
+                                   : options.single_tree_half_length_m;
+      r.before_normal = r.after_normal = row_dir;
+      r.before_point = b - r.d_before * row_dir;
+      r.after_point = b + r.d_after * row_dir;
+    } else {
+      if (k + 1 < n) {
+        r.after_normal = seg_dir[k];
+        r.after_point = b + cut_fraction[k] * Horizontal(
+                                                  base[order[k + 1]] - b, up);
+        r.d_after = Horizontal(r.after_point - b, up).dot(r.after_normal);
+      }
+      if (k > 0) {
+        r.before_normal = seg_dir[k - 1];
+        const Eigen::Vector3d& prev = base[order[k - 1]];
+        r.before_point = prev + cut_fraction[k - 1] * Horizontal(b - prev, up);
+        r.d_before = Horizontal(b - r.before_point, up).dot(r.before_normal);
+      }
+      // End trees mirror half the spacing to their neighbour (not the
+      // valley cut, which the neighbour's crown placed).
+      if (k == 0) {
+        r.d_before =
+            options.end_half_length_m > 0
+                ? options.end_half_length_m
+                : 0.5 * Horizontal(base[order[1]] - b, up).dot(seg_dir[0]);
+        r.before_normal = r.after_normal;
+        r.before_point = b - r.d_before * r.before_normal;
+      }
+      if (k + 1 == n) {
+        r.d_after =
+            options.end_half_length_m > 0
+                ? options.end_half_length_m
+                : 0.5 * Horizontal(b - base[order[k - 1]], up)
+                            .dot(seg_dir[k - 1]);
+        r.after_normal = r.before_normal;
+        r.after_point = b + r.d_after * r.after_normal;
+      }
+      r.along = (r.before_normal + r.after_normal).normalized();
+    }
+    r.across = up.cross(r.along).normalized();
+    TreeSegment& ts = seg.trees[order[k]];
+    ts.along = r.along;
+    ts.half_length_before_m = r.d_before;
+    ts.half_length_after_m = r.d_after;
   }
 
   // Assign every point.

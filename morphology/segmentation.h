@@ -14,10 +14,21 @@
 // local ground plane):
 //  * Track: the polyline through the trunk bases, ordered along the row's
 //    principal horizontal direction. The cutting plane between neighbours
-//    s and s+1 is vertical, perpendicular to the segment b_s -> b_{s+1}, and
-//    passes through its midpoint. End trees get a mirrored plane at the same
-//    distance beyond their trunk (or at `end_half_length_m` when > 0; a row
-//    of one tree uses `single_tree_half_length_m`).
+//    s and s+1 is vertical and perpendicular to the segment b_s -> b_{s+1}.
+//    Where it crosses the segment follows the paper ("based on 3D points
+//    distribution", after Bargoti et al. 2015): at the valley of the point
+//    density between the two trunks. The points above the ground band
+//    (wires excluded) within half the span of the segment across it are
+//    counted in bins of `cut_bin_m` along it, box-smoothed over
+//    `cut_smoothing_m`; the cut is the centre of the run of minimal bins
+//    (nearest the midpoint) in [cut_search_margin, 1 - cut_search_margin]
+//    of the span. Midway when `cut_at_density_valley` is off or fewer than
+//    `cut_min_points` points lie between the trunks. (Midway, a small crown
+//    beside a large one took the large one's overhang: 19 cm of the
+//    neighbour's crown, +85 % hull, on the default row.) End trees get a
+//    mirrored plane half the spacing to their neighbour beyond their trunk
+//    (or at `end_half_length_m` when > 0; a row of one tree uses
+//    `single_tree_half_length_m`).
 //  * Cuboid: between the tree's two cutting planes, within d_s of the track
 //    line through b_s (horizontal distance across the row; d_s of the half,
 //    before or after the trunk, the point is in), from the ground band up:
@@ -136,6 +147,12 @@ struct SegmentationOptions {
   double end_half_length_m = 0.0;  // 0 = mirrored half-spacing
   double single_tree_half_length_m = 1.5;
   double cuboid_half_width_m = 0.0;  // 0 = d_s (see above)
+  // Cutting planes at the density valley between trunks (see above).
+  bool cut_at_density_valley = true;
+  double cut_bin_m = 0.02;
+  double cut_smoothing_m = 0.10;
+  double cut_search_margin = 0.25;  // of the trunk-to-trunk span
+  int cut_min_points = 200;
   bool use_half_cylinders = true;
   // Pole.
   bool remove_pole = true;

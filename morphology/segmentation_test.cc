@@ -143,12 +143,97 @@ TEST(SegmentationTest, OverlappingCrownsPoleAndClutter) {
   EXPECT_FALSE(seg.trees[0].pole.has_value());
   EXPECT_FALSE(seg.trees[2].pole.has_value());
   EXPECT_FALSE(seg.trees[3].pole.has_value());
-  // Track order and half-spacings.
+  // Track order; the cuts between neighbours (density valleys) inside the
+  // search window and consistent from both sides (their halves add up to
+  // the midway halves); the end trees mirror half the spacing.
   EXPECT_EQ(seg.track_order, (std::vector<size_t>{0, 1, 2, 3}));
-  EXPECT_NEAR(seg.trees[1].half_length_before_m, 0.5, 0.01);
-  EXPECT_NEAR(seg.trees[0].half_length_before_m,
-              seg.trees[0].half_length_after_m, 1e-12);
   for (const TreeSegment& t : seg.trees) EXPECT_EQ(t.status, "ok");
+  SegmentationOptions midway;
+  midway.cut_at_density_valley = false;
+  const Segmentation mid = SegmentTrees(s.cloud, s.trees, midway);
+  for (int k = 0; k < 3; ++k) {
+    const double span = mid.trees[k].half_length_after_m +
+                        mid.trees[k + 1].half_length_before_m;
+    EXPECT_NEAR(span, 1.0, 0.01);
+    EXPECT_NEAR(mid.trees[k].half_length_after_m, 0.5 * span, 1e-9);
+    EXPECT_NEAR(seg.trees[k].half_length_after_m +
+                    seg.trees[k + 1].half_length_before_m,
+                span, 1e-9);
+    EXPECT_GE(seg.trees[k].half_length_after_m, 0.25 * span - 1e-9);
+    EXPECT_LE(seg.trees[k].half_length_after_m, 0.75 * span + 1e-9);
+  }
+  EXPECT_NEAR(seg.trees[0].half_length_before_m,
+              mid.trees[0].half_length_after_m, 1e-9);
+  EXPECT_NEAR(seg.trees[3].half_length_after_m,
+              mid.trees[3].half_length_before_m, 1e-9);
+  // Midway cuts assign fewer points right.
+  size_t right_mid = 0;
+  for (size_t i = 0; i < s.cloud.size(); ++i) {
+    right_mid += s.truth[i] >= 0 && s.truth[i] < 4 && mid.labels[i] == s.truth[i];
+  }
+  std::printf("right tree, midway cuts: %.4f\n",
+              static_cast<double>(right_mid) / tree_points);
+  EXPECT_LE(right_mid, right);
+}
+
+// A small crown (radius 0.45 m) beside a large one (0.85 m), trunks 1.2 m
+// apart: the crowns overlap from 0.35 to 0.45 m, and the density along
+// the track is least where the large crown starts (0.35 m; in the overlap
+// the sum of the two cross-sections is concave). Midway (0.6 m) the small
+// tree takes the large crown's overhang from 0.35 to 0.6 m; at the valley
+// only the overlap is contested.
+TEST(SegmentationTest, CutAtTheDensityValleyBetweenUnequalCrowns) {
+  PointCloud cloud;
+  std::vector<int> truth;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const double xs[2] = {0.0, 1.2}, radii[2] = {0.45, 0.85};
+  std::vector<TreeSeed> trees(2);
+  for (int t = 0; t < 2; ++t) {
+    trees[t].id = "T-" + std::to_string(t);
+    trees[t].trunk_point = Eigen::Vector3d(xs[t], 0, 0.3);
+    trees[t].trunk_radius_m = 0.03;
+    Plane g;
+    g.point = Eigen::Vector3d(xs[t], 0, 0);
+    g.normal = Eigen::Vector3d::UnitZ();
+    trees[t].ground = g;
+    const Eigen::Vector3d centre(xs[t], 0, 1.0 + radii[t]);
+    // The same density in both crowns: 15000 points per m^3.
+    const int count =
+        static_cast<int>(15000 * 4.0 / 3.0 * M_PI * std::pow(radii[t], 3));
+    for (int made = 0; made < count;) {
+      const Eigen::Vector3d q(u(rng), u(rng), u(rng));
+      if (q.norm() > 1) continue;
+      cloud.positions.push_back(centre + radii[t] * q);
+      cloud.colors.push_back({0, 0, 0});
+      truth.push_back(t);
+      ++made;
+    }
+  }
+  const auto stolen = [&](const Segmentation& seg) {
+    size_t n = 0;
+    for (size_t i = 0; i < cloud.size(); ++i) {
+      n += seg.labels[i] >= 0 && seg.labels[i] != truth[i];
+    }
+    return n;
+  };
+  const Segmentation valley = SegmentTrees(cloud, trees);
+  SegmentationOptions midway;
+  midway.cut_at_density_valley = false;
+  const Segmentation mid = SegmentTrees(cloud, trees, midway);
+  std::printf("cut at %.3f m; points given to the other tree: valley %zu, "
+              "midway %zu\n",
+              valley.trees[0].half_length_after_m, stolen(valley), stolen(mid));
+  EXPECT_GT(valley.trees[0].half_length_after_m, 0.30);
+  EXPECT_LT(valley.trees[0].half_length_after_m, 0.45);
+  EXPECT_NEAR(mid.trees[0].half_length_after_m, 0.6, 1e-9);
+  EXPECT_GT(stolen(mid), 150u);
+  EXPECT_LT(stolen(valley), stolen(mid) / 3);
+  // Too few points between the trunks: midway.
+  SegmentationOptions few;
+  few.cut_min_points = static_cast<int>(cloud.size()) + 1;
+  EXPECT_NEAR(SegmentTrees(cloud, trees, few).trees[0].half_length_after_m,
+              0.6, 1e-9);
 }
 
 // The pole stands plumb while "up" follows the 3.8 degree ground slope, and
