@@ -10,6 +10,12 @@
 #     SCALING="4 8 16 30"                      trees per row for scaling
 #     FRAMES_PER_TREE=25                       frames per side per tree (scaling)
 #     TREEMORPH=build/treemorph
+#     RUN_ROW_FROM=""   "NAME:STAGE ...": the first run of row NAME passes
+#                       --from STAGE to run_row.sh (e.g. a row whose SfM was
+#                       made by scripts/bench_single_side.sh in the same
+#                       WORK_DIR/ws/NAME layout: "row30-s1:refine_depth_front";
+#                       its SfM times then come from WS/SIDE/timings.txt)
+#   SCALING may name "row30": the row30-s1 row of the accuracy list.
 #
 # Every row runs through scripts/run_row.sh (resumable: a second call only
 # re-runs what is missing, so the benchmark can be stopped and resumed).
@@ -35,8 +41,14 @@ run() {  # run KIND NAME SYNTH_ARGS...
     "$TREEMORPH" synth "$@" --output "$row" > "$WORK/rows/$name.synth.log" 2>&1
     echo "benchmark: synthesised $name in $(( $(date +%s) - t0 )) s"
   fi
-  local rc=0
-  "$HERE/scripts/run_row.sh" "$row" "$ws" > "$WORK/ws/$name.run.log" 2>&1 || rc=$?
+  local rc=0 from=()
+  for spec in ${RUN_ROW_FROM:-}; do
+    if [ "${spec%%:*}" = "$name" ] && [[ " $FROM_DONE " != *" $name "* ]]; then
+      from=(--from "${spec#*:}")
+      FROM_DONE="$FROM_DONE $name"
+    fi
+  done
+  "$HERE/scripts/run_row.sh" "$row" "$ws" "${from[@]}" > "$WORK/ws/$name.run.log" 2>&1 || rc=$?
   echo "benchmark: $kind $name: run_row exit $rc (log $WORK/ws/$name.run.log)"
   /usr/bin/python3 - "$kind" "$name" "$row" "$ws" "$rc" >> "$RESULTS" <<'PYEOF'
 import json, os, sys
@@ -46,21 +58,37 @@ def load(p):
         with open(p) as f: return json.load(f)
     except (OSError, ValueError): return None
 gt = load(os.path.join(row, "ground_truth.json")) or {}
+timings = load(os.path.join(ws, "timings.json")) or {"stages": {}}
+# SfM made outside run_row (RUN_ROW_FROM): reconstruct_side.sh's own times.
+for side in ("front", "back"):
+    st = timings.setdefault("stages", {})
+    if st.get("reconstruct_" + side, {}).get("seconds") is not None:
+        continue
+    try:
+        with open(os.path.join(ws, side, "timings.txt")) as f:
+            secs = sum(float(l.split()[1]) for l in f if len(l.split()) == 2)
+        st["reconstruct_" + side] = {"seconds": round(secs, 3),
+                                     "status": "reconstruct_side.sh"}
+    except (OSError, ValueError):
+        pass
 frames = {s: len(gt.get("cameras", {}).get(s, [])) for s in ("front", "back")}
 print(json.dumps({"kind": kind, "name": name, "exit": int(rc), "frames": frames,
   "trees": len(gt.get("trees", [])),
-  "timings": load(os.path.join(ws, "timings.json")),
+  "timings": timings,
   "evaluation": load(os.path.join(ws, "evaluation.json")),
   "alignment": load(os.path.join(ws, "alignment.json"))}))
 PYEOF
 }
 
+FROM_DONE=""
 for spec in $ACCURACY; do
   preset=${spec%%:*}; seed=${spec##*:}
   run accuracy "$preset-s$seed" --preset "$preset" --seed "$seed"
 done
 for n in $SCALING; do
-  if [ "$n" = 8 ] && [ "$FRAMES_PER_TREE" = 25 ]; then
+  if [ "$n" = row30 ]; then
+    run scaling row30-s1 --preset row30 --seed 1
+  elif [ "$n" = 8 ] && [ "$FRAMES_PER_TREE" = 25 ]; then
     # 8 trees x 25 frames is the default preset itself: the same row (and,
     # when the accuracy list has default:1, the same finished workspace).
     run scaling default-s1 --preset default --seed 1
@@ -70,7 +98,9 @@ for n in $SCALING; do
   fi
 done
 
-/usr/bin/python3 - "$RESULTS" "$HERE/bench/RESULTS.md" "ACCURACY=\"$ACCURACY\" SCALING=\"$SCALING\" scripts/benchmark.sh" <<'PYEOF'
+CMD="ACCURACY=\"$ACCURACY\" SCALING=\"$SCALING\""
+if [ -n "${RUN_ROW_FROM:-}" ]; then CMD="$CMD RUN_ROW_FROM=\"$RUN_ROW_FROM\""; fi
+/usr/bin/python3 - "$RESULTS" "$HERE/bench/RESULTS.md" "$CMD scripts/benchmark.sh" <<'PYEOF'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]
 cmd = sys.argv[3]
