@@ -124,6 +124,15 @@ TEST(MeasureTreesCommandTest, BadInputsNameTheFile) {
                        test::ShellQuote(dir / "trees.json") +
                        " --output_path " + test::ShellQuote(dir / "out"));
   EXPECT_EQ(r.exit_code, 2) << r.output;
+  // A bad option value is a usage error naming the option.
+  r = test::RunCommand(exe + " measure_trees --trees_path " +
+                       test::ShellQuote(dir / "trees.json") +
+                       " --points_path " + test::ShellQuote(dir / "cloud.ply") +
+                       " --output_path " + test::ShellQuote(dir / "out") +
+                       " --surface_smoothing_radius_m -1");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("surface_smoothing_radius_m"), std::string::npos)
+      << r.output;
 }
 
 }  // namespace

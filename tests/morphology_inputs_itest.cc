@@ -153,6 +153,22 @@ TEST(MorphologyInputsCommandTest, FuseBuildMeasureOnTinyRow) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("points out"), std::string::npos) << r.output;
   ASSERT_TRUE(fs::exists(ws + "/merged_cloud.ply"));
+  // The free-space filter is on by default and says what it removed; off,
+  // the cloud keeps every fused point (more of them).
+  EXPECT_NE(r.output.find("free-space filter:"), std::string::npos) << r.output;
+  const auto points_out = [](const std::string& output) {
+    const size_t at = output.find(" points out");
+    size_t start = output.rfind(' ', at - 1);
+    return std::stol(output.substr(start + 1, at - start - 1));
+  };
+  const long filtered = points_out(r.output);
+  auto unfiltered = RunCommand(
+      exe + " fuse_cloud --row_path " + ShellQuote(row) + " --workspace " +
+      ShellQuote(ws) + " --voxel_m 0.02 --max_depth_m 3 --free_space_filter 0" +
+      " --output " + ShellQuote(ws + "/unfiltered.ply"));
+  ASSERT_EQ(unfiltered.exit_code, 0) << unfiltered.output;
+  EXPECT_EQ(unfiltered.output.find("free-space filter:"), std::string::npos);
+  EXPECT_GT(points_out(unfiltered.output), filtered) << unfiltered.output;
 
   r = RunCommand(exe + " build_trees --row_path " + ShellQuote(row) +
                  " --workspace " + ShellQuote(ws));
@@ -230,9 +246,13 @@ TEST(MorphologyInputsCommandTest, MissingMergedModelNamesThePath) {
     EXPECT_NE(r.output.find(ws + "/merged"), std::string::npos)
         << cmd << ": " << r.output;
   }
-  r = RunCommand(exe + " fuse_cloud --row_path " + ShellQuote(row) +
-                 " --workspace " + ShellQuote(ws) + " --voxel_m 0");
-  EXPECT_EQ(r.exit_code, 2) << r.output;
+  for (const std::string bad :
+       {"--voxel_m 0", "--free_space_stride 0", "--free_space_margin_m 0",
+        "--free_space_min_violations 0"}) {
+    r = RunCommand(exe + " fuse_cloud --row_path " + ShellQuote(row) +
+                   " --workspace " + ShellQuote(ws) + " " + bad);
+    EXPECT_EQ(r.exit_code, 2) << bad << ": " << r.output;
+  }
   r = RunCommand(exe + " build_trees --row_path " + ShellQuote(row) +
                  " --workspace " + ShellQuote(ws) + " --trunk_points mesh");
   EXPECT_EQ(r.exit_code, 2) << r.output;
