@@ -102,6 +102,9 @@ int RunMeasureTrees(int argc, char** argv) {
     options.Add("cuboid_half_width_m", &m.segmentation.cuboid_half_width_m,
                 "cuboid half-width across the row (0 = the distance from the "
                 "trunk to the cutting plane, the paper's square)");
+    options.Add("cut_at_density_valley", &m.segmentation.cut_at_density_valley,
+                "cutting planes at the point-density valley between "
+                "neighbouring trunks (0 = midway)");
     options.Add("end_half_length_m", &m.segmentation.end_half_length_m,
                 "end trees: half-length beyond the trunk (0 = mirrored)");
     options.Add("detect_pole", &m.segmentation.detect_pole,
