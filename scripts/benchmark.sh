@@ -10,12 +10,15 @@
 #     SCALING="4 8 16 30"                      trees per row for scaling
 #     FRAMES_PER_TREE=25                       frames per side per tree (scaling)
 #     TREEMORPH=build/treemorph
-#     RUN_ROW_FROM=""   "NAME:STAGE ...": the first run of row NAME passes
-#                       --from STAGE to run_row.sh (e.g. a row whose SfM was
+#     RUN_ROW_FROM=""   "NAME:STAGE ...": row NAME runs with --from STAGE
+#                       (run_row.sh) (e.g. a row whose SfM was
 #                       made by scripts/bench_single_side.sh in the same
 #                       WORK_DIR/ws/NAME layout: "row30-s1:refine_depth_front";
 #                       its SfM times then come from WS/SIDE/timings.txt)
-#   SCALING may name "row30": the row30-s1 row of the accuracy list.
+#     COLLECT_ONLY=""   non-empty: run nothing, collect the tables from the
+#                       finished workspaces of WORK_DIR
+#   SCALING may name "row30": the row30-s1 row of the accuracy list. A row
+#   in both lists runs once.
 #
 # Every row runs through scripts/run_row.sh (resumable: a second call only
 # re-runs what is missing, so the benchmark can be stopped and resumed).
@@ -36,20 +39,28 @@ RESULTS=$WORK/results.jsonl
 run() {  # run KIND NAME SYNTH_ARGS...
   local kind=$1 name=$2; shift 2
   local row=$WORK/rows/$name ws=$WORK/ws/$name
-  if [ ! -f "$row/ground_truth.json" ]; then
+  if [ ! -f "$row/ground_truth.json" ] && [ -z "${COLLECT_ONLY:-}" ]; then
     local t0; t0=$(date +%s)
     "$TREEMORPH" synth "$@" --output "$row" > "$WORK/rows/$name.synth.log" 2>&1
     echo "benchmark: synthesised $name in $(( $(date +%s) - t0 )) s"
   fi
   local rc=0 from=()
-  for spec in ${RUN_ROW_FROM:-}; do
-    if [ "${spec%%:*}" = "$name" ] && [[ " $FROM_DONE " != *" $name "* ]]; then
-      from=(--from "${spec#*:}")
-      FROM_DONE="$FROM_DONE $name"
+  if [ -n "${COLLECT_ONLY:-}" ] || [[ " $RAN " == *" $name "* ]]; then
+    # Collect the finished workspace as it is (a row listed twice, e.g. in
+    # the accuracy and the scaling lists, runs once).
+    if [ ! -f "$ws/measurements.csv" ] ||
+       grep -q '"status": "failed"' "$ws/timings.json" 2>/dev/null; then
+      rc=1
     fi
-  done
-  "$HERE/scripts/run_row.sh" "$row" "$ws" "${from[@]}" > "$WORK/ws/$name.run.log" 2>&1 || rc=$?
-  echo "benchmark: $kind $name: run_row exit $rc (log $WORK/ws/$name.run.log)"
+    echo "benchmark: $kind $name: collected (no run)"
+  else
+    for spec in ${RUN_ROW_FROM:-}; do
+      if [ "${spec%%:*}" = "$name" ]; then from=(--from "${spec#*:}"); fi
+    done
+    RAN="$RAN $name"
+    "$HERE/scripts/run_row.sh" "$row" "$ws" "${from[@]}" > "$WORK/ws/$name.run.log" 2>&1 || rc=$?
+    echo "benchmark: $kind $name: run_row exit $rc (log $WORK/ws/$name.run.log)"
+  fi
   /usr/bin/python3 - "$kind" "$name" "$row" "$ws" "$rc" >> "$RESULTS" <<'PYEOF'
 import json, os, sys
 kind, name, row, ws, rc = sys.argv[1:6]
@@ -80,7 +91,7 @@ print(json.dumps({"kind": kind, "name": name, "exit": int(rc), "frames": frames,
 PYEOF
 }
 
-FROM_DONE=""
+RAN=""
 for spec in $ACCURACY; do
   preset=${spec%%:*}; seed=${spec##*:}
   run accuracy "$preset-s$seed" --preset "$preset" --seed "$seed"
@@ -100,6 +111,7 @@ done
 
 CMD="ACCURACY=\"$ACCURACY\" SCALING=\"$SCALING\""
 if [ -n "${RUN_ROW_FROM:-}" ]; then CMD="$CMD RUN_ROW_FROM=\"$RUN_ROW_FROM\""; fi
+if [ -n "${COLLECT_ONLY:-}" ]; then CMD="$CMD COLLECT_ONLY=1"; fi
 /usr/bin/python3 - "$RESULTS" "$HERE/bench/RESULTS.md" "$CMD scripts/benchmark.sh" <<'PYEOF'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]
