@@ -2,6 +2,7 @@
 # Installs missing dependencies and builds treemorph (Release, all cores).
 #   scripts/build.sh                 # build in ./build
 #   BUILD_DIR=/tmp/b JOBS=1 scripts/build.sh
+#   TARGET=treemorph scripts/build.sh   # the CLI only, without the tests
 # Prints the build time. Used by scripts/test.sh and scripts/demo.sh.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,5 +18,5 @@ if command -v ninja >/dev/null 2>&1; then generator=(-G Ninja); fi
 if [ ! -f "$BUILD_DIR/CMakeCache.txt" ]; then
   cmake -S "$ROOT" -B "$BUILD_DIR" "${generator[@]}" -DCMAKE_BUILD_TYPE=Release
 fi
-cmake --build "$BUILD_DIR" -j "$JOBS"
+cmake --build "$BUILD_DIR" -j "$JOBS" ${TARGET:+--target "$TARGET"}
 echo "build.sh: dependencies and build took $(( $(date +%s) - start )) s"

@@ -25,7 +25,8 @@ BUILD_DIR=${BUILD_DIR:-$ROOT/build}
 export BUILD_DIR
 t0=$(date +%s)
 
-scripts/build.sh
+# The demo needs the treemorph CLI only; scripts/test.sh builds the tests.
+TARGET=treemorph scripts/build.sh
 TREEMORPH=$BUILD_DIR/treemorph
 export TREEMORPH
 
