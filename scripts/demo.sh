@@ -7,8 +7,8 @@
 #   scripts/demo.sh [DEMO_DIR]        (default: ./demo)
 # Environment: PRESET, SEED (1), BUILD_DIR, JOBS.
 #   PRESET=quick (default): the `tiny` preset's 4 trees at 640x480, 20 frames
-#     per side: the whole demo, build included, fits in about 15 minutes on
-#     2 cores. Its camera passes low only, so no tree top is seen: heights
+#     per side: the whole demo, build included, took 9 min 39 s from a
+#     clean clone on an idle 2-core machine (ccache off). Its camera passes low only, so no tree top is seen: heights
 #     are reported as top_not_observed and canopy volumes are partial (a
 #     high pass with 24 frames per side left the mapper without a model);
 #   PRESET=default: the `default` row (8 trees, 200 frames per side), the
