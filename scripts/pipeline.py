@@ -31,7 +31,9 @@ configuration are unchanged (a signature of file sizes and modification
 times, kept in WORKSPACE/.treemorph/stamps/). `--from STAGE` re-runs STAGE
 and everything after it, and never runs a stage before it (their outputs
 must exist: e.g. your own COLMAP models in WORKSPACE/SIDE/sparse/0 and
-metric/); `--to STAGE` stops after STAGE; `--only STAGE`
+metric/; such a stage that no run_row ran is adopted, i.e. stamped as it
+is, so that later runs without --from keep it too until its inputs
+change); `--to STAGE` stops after STAGE; `--only STAGE`
 runs one stage (its inputs must
 exist). Each stage logs to WORKSPACE/logs/STAGE.log; WORKSPACE/timings.json
 holds every stage's wall time and peak memory (resident set of its largest
@@ -611,8 +613,21 @@ def main():
                           (a.from_stage, stage.name, missing[0], stage.name),
                           file=sys.stderr)
                     return 1
-                print("[%d/%d] %s: before --from, kept" %
-                      (i + 1, len(stages), stage.name))
+                # Outputs that no run_row made (no stamp: the user's own
+                # COLMAP models, say) are adopted as they are: stamped, so
+                # that a later run without --from keeps them too, until
+                # their inputs change. A stamped stage keeps its stamp; a
+                # stage without outputs (validate) is not adopted.
+                stamp = os.path.join(ws, ".treemorph", "stamps",
+                                     stage.name + ".json")
+                adopted = bool(stage.outputs) and not os.path.exists(stamp)
+                if adopted:
+                    write_json_atomically(stamp, {
+                        "signature": stage.signature(cfg), "seconds": None,
+                        "adopted": time.time()})
+                print("[%d/%d] %s: before --from, kept%s" %
+                      (i + 1, len(stages), stage.name,
+                       " (adopted: later runs keep it)" if adopted else ""))
                 continue
             stamp = os.path.join(ws, ".treemorph", "stamps",
                                  stage.name + ".json")

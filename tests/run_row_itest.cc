@@ -187,6 +187,34 @@ TEST(RunRow, FromNeverRunsEarlierStagesAndNamesAMissingOutput) {
       << run.output;
   EXPECT_FALSE(fs::exists(ws + "/front/database.db")) << "a stage ran";
   EXPECT_FALSE(fs::exists(ws + "/logs/reconstruct_front.log"));
+
+  // Models that no run_row made (a user's own) are adopted by --from: a
+  // later run without --from keeps them and does not reconstruct over
+  // them (the benchmark's 30-tree row restarted its 2 h SfM that way).
+  for (const char* side : {"front", "back"}) {
+    fs::create_directories(ws + "/" + side + "/sparse/0");
+    fs::create_directories(ws + "/" + side + "/metric");
+  }
+  const auto adopt = RunCommand(RunRow(row, ws, " --from refine_depth_front"));
+  EXPECT_EQ(adopt.exit_code, 1) << adopt.output;  // the models are empty
+  EXPECT_NE(adopt.output.find("reconstruct_front: before --from, kept "
+                              "(adopted"),
+            std::string::npos)
+      << adopt.output;
+  EXPECT_NE(adopt.output.find("stage refine_depth_front failed"),
+            std::string::npos)
+      << adopt.output;
+  const auto later = RunCommand(RunRow(row, ws, " --to reconstruct_back"));
+  EXPECT_EQ(later.exit_code, 0) << later.output;
+  EXPECT_NE(later.output.find("reconstruct_front: up to date, skipped"),
+            std::string::npos)
+      << later.output;
+  EXPECT_NE(later.output.find("reconstruct_back: up to date, skipped"),
+            std::string::npos)
+      << later.output;
+  EXPECT_NE(later.output.find("validate: done in"), std::string::npos)
+      << later.output;  // no outputs: never adopted, it runs
+  EXPECT_FALSE(fs::exists(ws + "/front/database.db")) << "a stage ran";
 }
 
 }  // namespace
