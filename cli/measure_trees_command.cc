@@ -114,6 +114,13 @@ int RunMeasureTrees(int argc, char** argv) {
                 "the per-tree assignment");
     options.Add("wire_radius_m", &m.segmentation.wire_radius_m,
                 "neighbourhood radius of the wire test");
+    options.Add("wire_bridge_max_gap_m",
+                &m.segmentation.wire_bridge_max_gap_m,
+                "wires tracked along the row are bridged through crowns up "
+                "to this long (0 = only the wire points themselves)");
+    options.Add("canopy_base_by_colour", &m.canopy_base.use_foliage_colour,
+                "canopy base at the lowest foliage-coloured (excess green) "
+                "slice, not at bare branches (0 = any off-trunk point)");
     options.Add("top_percentile", &m.height.top_percentile,
                 "tree height percentile of the alpha-shape points (100 = max)");
     options.Add("use_cameras", &use_cameras,

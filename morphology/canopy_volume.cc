@@ -182,17 +182,37 @@ void CanopyBaseOptions::Check() const {
   Require(bin_m > 0, "CanopyBaseOptions.bin_m", "must be > 0");
   Require(max_gap_m >= bin_m, "CanopyBaseOptions.max_gap_m",
           "must be >= bin_m");
+  Require(foliage_min_excess_green > -1 && foliage_min_excess_green < 2,
+          "CanopyBaseOptions.foliage_min_excess_green", "must be in (-1, 2)");
+  Require(foliage_min_share >= 0 && foliage_min_share <= 1,
+          "CanopyBaseOptions.foliage_min_share", "must be in [0, 1]");
+  Require(foliage_min_tree_share >= 0 && foliage_min_tree_share <= 1,
+          "CanopyBaseOptions.foliage_min_tree_share", "must be in [0, 1]");
+}
+
+double ExcessGreen(const std::array<uint8_t, 3>& rgb) {
+  const double sum = double(rgb[0]) + rgb[1] + rgb[2];
+  if (sum <= 0) return 0;
+  return (2.0 * rgb[1] - rgb[0] - rgb[2]) / sum;
 }
 
 std::optional<double> DetectCanopyBase(
     const std::vector<Eigen::Vector3d>& points, const Plane& ground,
     const Eigen::Vector3d& trunk_point, const Eigen::Vector3d& trunk_axis,
-    const CanopyBaseOptions& options) {
+    const CanopyBaseOptions& options,
+    const std::vector<std::array<uint8_t, 3>>* colors) {
   options.Check();
+  if (colors && colors->size() != points.size()) {
+    throw std::invalid_argument(
+        "DetectCanopyBase: colors must have one entry per point");
+  }
   const Eigen::Vector3d up = ground.normal.normalized();
   const Eigen::Vector3d axis = trunk_axis.normalized();
-  std::map<long, int> bins;  // slice index -> count of off-trunk points
-  for (const Eigen::Vector3d& p : points) {
+  // slice index -> (off-trunk points, foliage-coloured ones)
+  std::map<long, std::pair<int, int>> bins;
+  size_t off_trunk = 0, foliage = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector3d& p = points[i];
     // Horizontal distance from the trunk axis at the point's height.
     const Eigen::Vector3d d = p - trunk_point;
     const double along_axis = d.dot(axis);
@@ -201,7 +221,26 @@ std::optional<double> DetectCanopyBase(
     off -= off.dot(up) * up;
     if (off.norm() <= options.min_radius_m) continue;
     const double height = ground.SignedDistance(p);
-    bins[static_cast<long>(std::floor(height / options.bin_m))]++;
+    auto& bin = bins[static_cast<long>(std::floor(height / options.bin_m))];
+    ++bin.first;
+    ++off_trunk;
+    if (colors &&
+        ExcessGreen((*colors)[i]) >= options.foliage_min_excess_green) {
+      ++bin.second;
+      ++foliage;
+    }
+  }
+  const bool by_colour =
+      colors && options.use_foliage_colour && off_trunk > 0 &&
+      foliage >= options.foliage_min_tree_share * off_trunk;
+  if (by_colour) {
+    for (auto it = bins.begin(); it != bins.end();) {
+      if (it->second.second < options.foliage_min_share * it->second.first) {
+        it = bins.erase(it);
+      } else {
+        ++it;
+      }
+    }
   }
   if (bins.empty()) return std::nullopt;
   const long max_gap_bins =

@@ -17,6 +17,8 @@
 // direction at the tree (horizontal, i.e. perpendicular to `up`).
 
 #include <Eigen/Core>
+#include <array>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -137,17 +139,34 @@ CylinderModel MeasureCylinderModel(const std::vector<Eigen::Vector3d>& canopy,
 // before a run of empty slices at least `max_gap_m` deep (weeds and the
 // pole's foot below a gap are not canopy). Documented failure: a tree whose
 // canopy touches the ground has its base at the ground band.
+// With the points' colours (and `use_foliage_colour`), a slice counts only
+// when at least `foliage_min_share` of its off-trunk points are foliage:
+// excess green (2G - R - B) / (R + G + B) >= `foliage_min_excess_green`
+// (Woebbecke et al. 1995). Bare scaffold branches below the leaves are bark
+// coloured, and counted as canopy they took a crown's hull down to them:
+// +10 % of one tree's hull on the default row, seed 2. A tree with under
+// `foliage_min_tree_share` foliage among its off-trunk points (leafless,
+// or a cloud without colour) is sliced without the colour test.
 struct CanopyBaseOptions {
   double min_radius_m = 0.15;
   double bin_m = 0.05;
   double max_gap_m = 0.15;
+  bool use_foliage_colour = true;
+  double foliage_min_excess_green = 0.1;
+  double foliage_min_share = 0.25;
+  double foliage_min_tree_share = 0.2;
   void Check() const;
 };
 
-// nullopt when no point is off the trunk.
+// Excess-green index of a colour, in [-1, 2]; 0 for black.
+double ExcessGreen(const std::array<uint8_t, 3>& rgb);
+
+// nullopt when no point is off the trunk. `colors` (optional): one per
+// point.
 std::optional<double> DetectCanopyBase(
     const std::vector<Eigen::Vector3d>& points, const Plane& ground,
     const Eigen::Vector3d& trunk_point, const Eigen::Vector3d& trunk_axis,
-    const CanopyBaseOptions& options = {});
+    const CanopyBaseOptions& options = {},
+    const std::vector<std::array<uint8_t, 3>>* colors = nullptr);
 
 }  // namespace treemorph

@@ -195,6 +195,61 @@ TEST(CanopyVolumeTest, CanopyBaseAboveTrunkAndWeeds) {
   EXPECT_LT(*base, 0.95);
 }
 
+// Bare scaffold branches (bark coloured) spread from the trunk at 0.9-1.05 m
+// under a green crown that starts at 1.05 m: with the colours the base is
+// at the leaves, without them (or for a leafless tree) at the branches.
+TEST(CanopyVolumeTest, CanopyBaseAtTheFoliageNotTheBareBranches) {
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(0, 1);
+  Plane ground;
+  ground.point = {0, 0, 0};
+  ground.normal = {0, 0, 1};
+  std::vector<Eigen::Vector3d> points;
+  std::vector<std::array<uint8_t, 3>> colors;
+  const std::array<uint8_t, 3> bark = {92, 84, 70}, leaf = {60, 95, 45};
+  for (int i = 0; i < 1500; ++i) {  // trunk, radius 3 cm
+    const double a = 2 * M_PI * u(rng);
+    points.emplace_back(0.03 * std::cos(a), 0.03 * std::sin(a), 1.05 * u(rng));
+    colors.push_back(bark);
+  }
+  for (int b = 0; b < 4; ++b) {  // four branches rising 0.9 -> 1.05 m
+    const double a = M_PI / 2 * b + 0.3;
+    for (int i = 0; i < 150; ++i) {
+      const double t = u(rng);
+      points.emplace_back(0.45 * t * std::cos(a), 0.45 * t * std::sin(a),
+                          0.9 + 0.15 * t);
+      colors.push_back(bark);
+    }
+  }
+  for (int i = 0; i < 6000; ++i) {  // crown: a half ellipsoid above 1.05 m
+    Eigen::Vector3d p(2 * u(rng) - 1, 2 * u(rng) - 1, u(rng));
+    if (p.norm() > 1) continue;
+    points.push_back(Eigen::Vector3d(0.45 * p.x(), 0.45 * p.y(),
+                                     1.05 + 0.8 * p.z()));
+    colors.push_back(leaf);
+  }
+  const Eigen::Vector3d trunk_point(0, 0, 0.5), axis(0, 0, 1);
+  const auto with = DetectCanopyBase(points, ground, trunk_point, axis, {}, &colors);
+  const auto without = DetectCanopyBase(points, ground, trunk_point, axis);
+  ASSERT_TRUE(with && without);
+  EXPECT_NEAR(*with, 1.05, 0.051);
+  EXPECT_NEAR(*without, 0.9, 0.051);
+  CanopyBaseOptions off;
+  off.use_foliage_colour = false;
+  EXPECT_EQ(*DetectCanopyBase(points, ground, trunk_point, axis, off, &colors),
+            *without);
+  // Leafless: every point bark coloured, sliced without the colour test.
+  std::vector<std::array<uint8_t, 3>> leafless(points.size(), bark);
+  EXPECT_EQ(*DetectCanopyBase(points, ground, trunk_point, axis, {}, &leafless),
+            *without);
+  EXPECT_DOUBLE_EQ(ExcessGreen(leaf), 85.0 / 200);
+  EXPECT_DOUBLE_EQ(ExcessGreen(bark), 6.0 / 246);
+  EXPECT_EQ(ExcessGreen({0, 0, 0}), 0);
+  colors.pop_back();
+  EXPECT_THROW(DetectCanopyBase(points, ground, trunk_point, axis, {}, &colors),
+               std::invalid_argument);
+}
+
 TEST(CanopyVolumeTest, OptionsAreChecked) {
   AlphaCurveOptions c;
   c.min_radius_m = 0;

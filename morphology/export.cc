@@ -74,6 +74,8 @@ std::string MeasurementsJson(const RowMeasurement& row) {
       "(paper: 0.8 m -> 0.64 m^2)";
   root["row_up"] = Vec(row.segmentation.up);
   root["num_ground_points"] = row.segmentation.num_ground_points;
+  root["num_wire_points"] = row.segmentation.num_wire_points;
+  root["num_wires"] = row.segmentation.num_wires;
   Json trees = Json::array();
   for (const TreeMeasurement& t : row.trees) {
     Json j;

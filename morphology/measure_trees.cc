@@ -48,11 +48,11 @@ std::vector<Eigen::Vector3d> VoxelSubsample(
   return out;
 }
 
-TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
-                            const TreeInput& tree, const Plane& ground_in,
-                            const Eigen::Vector3d& along,
-                            const MeasureOptions& options,
-                            const VisibilityPredicate* visible) {
+TreeMeasurement MeasureTree(
+    const std::vector<Eigen::Vector3d>& tree_points, const TreeInput& tree,
+    const Plane& ground_in, const Eigen::Vector3d& along,
+    const MeasureOptions& options, const VisibilityPredicate* visible,
+    const std::vector<std::array<uint8_t, 3>>* colors) {
   options.Check();
   const auto start = std::chrono::steady_clock::now();
   TreeMeasurement m;
@@ -82,7 +82,8 @@ TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
   std::optional<double> base_height = tree.canopy_base_height_m;
   if (!base_height) {
     base_height = DetectCanopyBase(tree_points, ground, tree.seed.trunk_point,
-                                   tree.seed.trunk_axis, options.canopy_base);
+                                   tree.seed.trunk_axis, options.canopy_base,
+                                   colors);
   }
   if (!base_height) return finish("no_canopy");
   m.canopy_base_height_m = *base_height;
@@ -165,13 +166,16 @@ RowMeasurement MeasureTrees(const PointCloud& cloud,
       m.num_points = segment.point_indices.size();
       m.status = "no_ground";
     } else {
+      const bool with_colors = cloud.colors.size() == cloud.size();
       std::vector<Eigen::Vector3d> points;
+      std::vector<std::array<uint8_t, 3>> colors;
       points.reserve(segment.point_indices.size());
       for (size_t p : segment.point_indices) {
         points.push_back(cloud.positions[p]);
+        if (with_colors) colors.push_back(cloud.colors[p]);
       }
       m = MeasureTree(points, trees[i], *trees[i].seed.ground, segment.along,
-                      options, visible);
+                      options, visible, with_colors ? &colors : nullptr);
     }
     m.pole = segment.pole;
     m.pole_detected = segment.pole_detected;

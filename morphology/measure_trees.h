@@ -113,11 +113,12 @@ RowMeasurement MeasureTrees(const PointCloud& cloud,
                             const VisibilityPredicate* visible = nullptr);
 
 // The per-tree part alone, on the points of one segmented tree.
-TreeMeasurement MeasureTree(const std::vector<Eigen::Vector3d>& tree_points,
-                            const TreeInput& tree, const Plane& ground,
-                            const Eigen::Vector3d& along,
-                            const MeasureOptions& options,
-                            const VisibilityPredicate* visible = nullptr);
+// `colors` (optional, one per point): the canopy base's foliage test.
+TreeMeasurement MeasureTree(
+    const std::vector<Eigen::Vector3d>& tree_points, const TreeInput& tree,
+    const Plane& ground, const Eigen::Vector3d& along,
+    const MeasureOptions& options, const VisibilityPredicate* visible = nullptr,
+    const std::vector<std::array<uint8_t, 3>>* colors = nullptr);
 
 // One point per voxel (first in order), as MeasureOptions::voxel_subsample_m.
 std::vector<Eigen::Vector3d> VoxelSubsample(

@@ -134,6 +134,13 @@ void SegmentationOptions::Check() const {
           "wire_max_angle_deg", "must be in [0, 90)");
   Require(wire_extend_m >= 0, "wire_extend_m", "must be >= 0");
   Require(wire_extend_tube_m > 0, "wire_extend_tube_m", "must be > 0");
+  Require(wire_bridge_max_gap_m >= 0, "wire_bridge_max_gap_m", "must be >= 0");
+  Require(wire_min_length_m >= 0, "wire_min_length_m", "must be >= 0");
+  Require(wire_track_tolerance_m > 0, "wire_track_tolerance_m", "must be > 0");
+  Require(wire_tube_sigmas > 0, "wire_tube_sigmas", "must be > 0");
+  Require(wire_tube_min_m > 0, "wire_tube_min_m", "must be > 0");
+  Require(wire_tube_max_m >= wire_tube_min_m, "wire_tube_max_m",
+          "must be >= wire_tube_min_m");
   Require(component_voxel_m > 0, "component_voxel_m", "must be > 0");
   Require(min_component_fraction >= 0 && min_component_fraction <= 1,
           "min_component_fraction", "must be in [0, 1]");
@@ -507,14 +514,259 @@ void TrackAndRemovePole(const PointCloud& cloud, const Eigen::Vector3d& up,
   }
 }
 
+// --- Wire curves (see the header) ----------------------------------------
+// Track coordinates of a wire point: s along the horizontal track, c across
+// it, h up.
+struct WireNode {
+  double s = 0, c = 0, h = 0;
+  double weight = 0;                     // number of wire points
+  std::vector<Eigen::Vector3d> members;  // their (s, c, h)
+};
+
+// Weighted least-squares polynomials c(s), h(s) of degree `degree` (1 or 2)
+// of the nodes (sorted by s) with s in [lo, hi], evaluated at s0; a
+// constant when the nodes' s spread is under 1 cm. False without nodes.
+bool FitWireLine(const std::vector<WireNode>& nodes, double lo, double hi,
+                 double s0, double* c, double* h, int degree = 1) {
+  Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
+  Eigen::Matrix<double, 3, 2> rhs = Eigen::Matrix<double, 3, 2>::Zero();
+  double sw = 0, sx = 0, sxx = 0;
+  auto it = std::lower_bound(
+      nodes.begin(), nodes.end(), lo,
+      [](const WireNode& n, double v) { return n.s < v; });
+  for (; it != nodes.end() && it->s <= hi; ++it) {
+    const double w = it->weight, x = it->s - s0;
+    const Eigen::Vector3d basis(1, x, x * x);
+    normal.noalias() += w * basis * basis.transpose();
+    rhs.col(0) += w * it->c * basis;
+    rhs.col(1) += w * it->h * basis;
+    sw += w;
+    sx += w * x;
+    sxx += w * x * x;
+  }
+  if (!(sw > 0)) return false;
+  if (sxx / sw - (sx / sw) * (sx / sw) < 1e-4) {  // spread under 1 cm
+    *c = rhs(0, 0) / sw;
+    *h = rhs(0, 1) / sw;
+    return true;
+  }
+  const int n = degree >= 2 ? 3 : 2;
+  const Eigen::MatrixXd a = normal.topLeftCorner(n, n);
+  const Eigen::MatrixXd coef = a.ldlt().solve(rhs.topRows(n));
+  if (!coef.allFinite()) return FitWireLine(nodes, lo, hi, s0, c, h, 1);
+  *c = coef(0, 0);
+  *h = coef(0, 1);
+  return true;
+}
+
+// A wire sampled every kWireStep along the track from s0 (NaN: not bridged).
+struct WireCurve {
+  double s0 = 0;
+  std::vector<double> c, h;
+  double tube_c = 0, tube_h = 0;  // tube half-axes
+};
+constexpr double kWireBin = 0.1, kWireStep = 0.02, kWirePieceGap = 0.3;
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+// Wire points (index, track coordinates) -> bridged wire curves.
+std::vector<WireCurve> FitWireCurves(
+    const std::vector<Eigen::Vector3d>& wire_points,  // (s, c, h)
+    const SegmentationOptions& options) {
+  const double tol = options.wire_track_tolerance_m;
+  // Nodes: per 0.1 m bin along the track, greedy clusters across and up.
+  std::map<int64_t, std::vector<WireNode>> bins;
+  for (const Eigen::Vector3d& x : wire_points) {
+    std::vector<WireNode>& bin =
+        bins[static_cast<int64_t>(std::floor(x.x() / kWireBin))];
+    WireNode* node = nullptr;
+    for (WireNode& n : bin) {
+      if (std::hypot(x.y() - n.c, x.z() - n.h) <= tol) {
+        node = &n;
+        break;
+      }
+    }
+    if (!node) {
+      bin.emplace_back();
+      node = &bin.back();
+    }
+    // Running means.
+    node->weight += 1;
+    node->s += (x.x() - node->s) / node->weight;
+    node->c += (x.y() - node->c) / node->weight;
+    node->h += (x.z() - node->h) / node->weight;
+    node->members.push_back(x);
+  }
+  // Pieces: each node, in order along the track, extends the piece whose
+  // line over its last metre predicts it best (within tol + 2 % of the
+  // gap, gaps up to kWirePieceGap), else starts one.
+  std::vector<std::vector<WireNode>> pieces;
+  for (auto& [key, bin] : bins) {
+    std::sort(bin.begin(), bin.end(),
+              [](const WireNode& a, const WireNode& b) { return a.s < b.s; });
+    for (WireNode& n : bin) {
+      int best = -1;
+      double best_d = 1.0;
+      for (size_t t = 0; t < pieces.size(); ++t) {
+        const WireNode& last = pieces[t].back();
+        const double gap = n.s - last.s;
+        if (gap > kWirePieceGap) continue;
+        double c = last.c, h = last.h;
+        FitWireLine(pieces[t], last.s - 1.0, last.s, n.s, &c, &h);
+        const double d =
+            std::hypot(n.c - c, n.h - h) / (tol + 0.02 * std::max(gap, 0.0));
+        if (d <= best_d) {
+          best_d = d;
+          best = static_cast<int>(t);
+        }
+      }
+      if (best < 0) {
+        pieces.emplace_back();
+        best = static_cast<int>(pieces.size()) - 1;
+      }
+      pieces[best].push_back(std::move(n));
+    }
+  }
+  // Bridges across the crowns: one line fitted to the nodes of piece a
+  // within 0.5 m of its end and of piece b within 0.5 m of its start; the
+  // cost is the largest distance of those nodes from it over tol (no
+  // slope is extrapolated, so a short piece seen between two crowns is
+  // bridged as well as a long one). The best pairs first, each piece with
+  // at most one successor and one predecessor.
+  for (auto& nodes : pieces) {
+    std::sort(nodes.begin(), nodes.end(),
+              [](const WireNode& a, const WireNode& b) { return a.s < b.s; });
+  }
+  struct Bridge {
+    double cost;
+    size_t a, b;
+  };
+  std::sort(pieces.begin(), pieces.end(),
+            [](const std::vector<WireNode>& x, const std::vector<WireNode>& y) {
+              return x.front().s < y.front().s;
+            });
+  std::vector<Bridge> bridges;
+  std::vector<WireNode> joint;
+  for (size_t a = 0; a < pieces.size(); ++a) {
+    const WireNode& last = pieces[a].back();
+    // Pieces starting after a's end, within the longest gap bridged.
+    size_t b = std::upper_bound(pieces.begin(), pieces.end(), last.s,
+                                [](double v, const std::vector<WireNode>& y) {
+                                  return v < y.front().s;
+                                }) -
+               pieces.begin();
+    for (; b < pieces.size(); ++b) {
+      const WireNode& first = pieces[b].front();
+      const double gap = first.s - last.s;
+      if (gap > options.wire_bridge_max_gap_m) break;
+      // At most a 10 % slope between the two ends.
+      if (std::hypot(first.c - last.c, first.h - last.h) > tol + 0.1 * gap) {
+        continue;
+      }
+      joint.clear();
+      for (const WireNode& n : pieces[a]) {
+        if (n.s >= last.s - 0.5) joint.push_back(n);
+      }
+      for (const WireNode& n : pieces[b]) {
+        if (n.s <= first.s + 0.5) joint.push_back(n);
+      }
+      const double mid = 0.5 * (first.s + last.s);
+      double c0, h0, c1, h1;
+      FitWireLine(joint, -1e300, 1e300, mid, &c0, &h0);
+      FitWireLine(joint, -1e300, 1e300, mid + 1, &c1, &h1);
+      double worst = 0;
+      for (const WireNode& n : joint) {
+        const double x = n.s - mid;
+        worst = std::max(worst, std::hypot(n.c - c0 - (c1 - c0) * x,
+                                           n.h - h0 - (h1 - h0) * x));
+      }
+      const double cost = worst / tol;
+      if (cost <= 1.0) bridges.push_back({cost, a, b});
+    }
+  }
+  std::sort(bridges.begin(), bridges.end(),
+            [](const Bridge& x, const Bridge& y) { return x.cost < y.cost; });
+  std::vector<int> next(pieces.size(), -1), prev(pieces.size(), -1);
+  for (const Bridge& br : bridges) {
+    if (next[br.a] >= 0 || prev[br.b] >= 0) continue;
+    next[br.a] = static_cast<int>(br.b);
+    prev[br.b] = static_cast<int>(br.a);
+  }
+  std::vector<std::vector<WireNode>> tracks;
+  for (size_t a = 0; a < pieces.size(); ++a) {
+    if (prev[a] >= 0) continue;  // chains start at a piece without one
+    tracks.emplace_back();
+    for (int p = static_cast<int>(a); p >= 0; p = next[p]) {
+      for (WireNode& n : pieces[p]) tracks.back().push_back(std::move(n));
+    }
+  }
+  // Curves.
+  std::vector<WireCurve> curves;
+  for (std::vector<WireNode>& nodes : tracks) {
+    std::sort(nodes.begin(), nodes.end(),
+              [](const WireNode& a, const WireNode& b) { return a.s < b.s; });
+    if (nodes.back().s - nodes.front().s < options.wire_min_length_m) continue;
+    WireCurve curve;
+    curve.s0 = nodes.front().s;
+    const int steps =
+        static_cast<int>((nodes.back().s - curve.s0) / kWireStep) + 1;
+    curve.c.assign(steps, std::numeric_limits<double>::quiet_NaN());
+    curve.h = curve.c;
+    size_t right = 0;  // first node with s >= the sample
+    for (int k = 0; k < steps; ++k) {
+      const double s = curve.s0 + k * kWireStep;
+      while (right < nodes.size() && nodes[right].s < s) ++right;
+      const double s_left = right > 0 ? nodes[right - 1].s : s;
+      const double s_right = right < nodes.size() ? nodes[right].s : s;
+      const double gap = s_right - s_left;
+      double lo = s - 0.25, hi = s + 0.25;
+      int degree = 1;
+      if (gap > 2 * kWireBin) {
+        // Across a gap: a parabola (a wire's sag) through 0.5 m of wire on
+        // either side.
+        if (gap > options.wire_bridge_max_gap_m) continue;
+        lo = s_left - 0.5;
+        hi = s_right + 0.5;
+        degree = 2;
+      }
+      FitWireLine(nodes, lo, hi, s, &curve.c[k], &curve.h[k], degree);
+    }
+    // Tube: robust spread of the wire's own points about the curve.
+    std::vector<double> rc, rh;
+    for (const WireNode& n : nodes) {
+      for (const Eigen::Vector3d& x : n.members) {
+        const int k =
+            static_cast<int>(std::lround((x.x() - curve.s0) / kWireStep));
+        if (k < 0 || k >= steps || !std::isfinite(curve.c[k])) continue;
+        rc.push_back(std::abs(x.y() - curve.c[k]));
+        rh.push_back(std::abs(x.z() - curve.h[k]));
+      }
+    }
+    const auto tube = [&](const std::vector<double>& r) {
+      return std::clamp(options.wire_tube_sigmas * 1.4826 * Median(r),
+                        options.wire_tube_min_m, options.wire_tube_max_m);
+    };
+    curve.tube_c = tube(rc);
+    curve.tube_h = tube(rh);
+    curves.push_back(std::move(curve));
+  }
+  return curves;
+}
+
 }  // namespace
 
 std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions,
                                    const Eigen::Vector3d& along,
                                    const Eigen::Vector3d& up,
                                    const SegmentationOptions& options,
-                                   const std::vector<bool>* candidates) {
+                                   const std::vector<bool>* candidates,
+                                   int* num_wires) {
   options.Check();
+  if (num_wires) *num_wires = 0;
   const auto use = [&](size_t i) {
     return positions[i].allFinite() && (!candidates || (*candidates)[i]);
   };
@@ -581,6 +833,9 @@ std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions
     wire[i] = true;
     lines.push_back({x + mean, es.eigenvectors().col(2)});
   }
+  // The wire points found (seeds) before either extension: the wire curves
+  // are fitted to them alone.
+  const std::vector<bool> seeds = wire;
   // Into the crowns: the points within wire_extend_tube_m of a detected
   // wire's local line, up to wire_extend_m along it (where the leaves around
   // it hide its linearity; over a low crown's top it would otherwise set
@@ -610,6 +865,37 @@ std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions
       }
     }
     wire.swap(extended);
+  }
+  // Through the crowns: the wires tracked along the row and bridged (see
+  // the header).
+  if (options.wire_bridge_max_gap_m > 0) {
+    const Eigen::Vector3d side = up.cross(dir).normalized();
+    const auto track = [&](const Eigen::Vector3d& x) {
+      return Eigen::Vector3d(x.dot(dir), x.dot(side), x.dot(up));
+    };
+    std::vector<Eigen::Vector3d> wire_points;
+    for (size_t i = 0; i < positions.size(); ++i) {
+      if (seeds[i]) wire_points.push_back(track(positions[i]));
+    }
+    const std::vector<WireCurve> curves = FitWireCurves(wire_points, options);
+    if (num_wires) *num_wires = static_cast<int>(curves.size());
+    for (size_t i = 0; i < positions.size(); ++i) {
+      if (wire[i] || !use(i)) continue;
+      const Eigen::Vector3d x = track(positions[i]);
+      for (const WireCurve& w : curves) {
+        const long k = std::lround((x.x() - w.s0) / kWireStep);
+        if (k < 0 || k >= static_cast<long>(w.c.size()) ||
+            !std::isfinite(w.c[k])) {
+          continue;
+        }
+        const double dc = (x.y() - w.c[k]) / w.tube_c;
+        const double dh = (x.z() - w.h[k]) / w.tube_h;
+        if (dc * dc + dh * dh <= 1) {
+          wire[i] = true;
+          break;
+        }
+      }
+    }
   }
   return wire;
 }
@@ -726,28 +1012,74 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   std::vector<bool> wire;
   if (options.remove_wires) {
     wire = DetectWirePoints(cloud.positions, row_dir, up, options,
-                            &above_ground);
+                            &above_ground, &seg.num_wires);
   }
 
-  // Where each cutting plane crosses the track: at the valley of the point
-  // density between the two trunks (see the header), else midway.
+  // Between each pair of neighbouring trunks: a trellis pole standing there
+  // (found and tracked as in a tree, see the header), removed before the
+  // assignment (a pole in the gap leans across the cutting plane in the
+  // row's frame, and the tree that got its top without its foot kept it:
+  // +23 % hull and a top above every camera on the default row); then where
+  // the cutting plane crosses the track: at the valley of the point density
+  // (see the header; without the pole, whose tall narrow peak hid the gap
+  // between the crowns beside it), else midway.
   std::vector<double> cut_fraction(n > 1 ? n - 1 : 0, 0.5);
-  if (options.cut_at_density_valley) {
-    for (size_t k = 0; k + 1 < n; ++k) {
-      const Eigen::Vector3d& b0 = base[order[k]];
-      const double span =
-          Horizontal(base[order[k + 1]] - b0, up).dot(seg_dir[k]);
-      const Eigen::Vector3d across = up.cross(seg_dir[k]).normalized();
-      std::vector<double> t;
-      for (size_t p = 0; p < cloud.size(); ++p) {
-        if (!above_ground[p] || (!wire.empty() && wire[p])) continue;
-        const Eigen::Vector3d d = Horizontal(cloud.positions[p] - b0, up);
-        const double along = d.dot(seg_dir[k]);
-        if (along < 0 || along > span ||
-            std::abs(d.dot(across)) > 0.5 * span) {
+  std::vector<bool> row_pole(cloud.size(), false);
+  const bool poles_between = options.remove_pole && options.detect_pole;
+  for (size_t k = 0; k + 1 < n; ++k) {
+    if (!options.cut_at_density_valley && !poles_between) break;
+    const Eigen::Vector3d& b0 = base[order[k]];
+    const double span =
+        Horizontal(base[order[k + 1]] - b0, up).dot(seg_dir[k]);
+    const Eigen::Vector3d across = up.cross(seg_dir[k]).normalized();
+    std::vector<size_t> strip;
+    for (size_t p = 0; p < cloud.size(); ++p) {
+      if (!above_ground[p] || row_pole[p] || (!wire.empty() && wire[p])) {
+        continue;
+      }
+      const Eigen::Vector3d d = Horizontal(cloud.positions[p] - b0, up);
+      const double along = d.dot(seg_dir[k]);
+      if (along < 0 || along > span || std::abs(d.dot(across)) > 0.5 * span) {
+        continue;
+      }
+      strip.push_back(p);
+    }
+    if (poles_between) {
+      const double r_in = std::max(
+          {options.pole_min_distance_m,
+           trees[order[k]].trunk_radius_m.value_or(0.0) + 0.03,
+           trees[order[k + 1]].trunk_radius_m.value_or(0.0) + 0.03});
+      std::vector<Eigen::Vector3d> band;
+      for (size_t p : strip) {
+        const Eigen::Vector3d& x = cloud.positions[p];
+        const double h = ground[order[k]].SignedDistance(x);
+        if (h < options.pole_search_min_height_m ||
+            h > options.pole_search_max_height_m) {
           continue;
         }
-        t.push_back(along);
+        const double along = Horizontal(x - b0, up).dot(seg_dir[k]);
+        if (along >= r_in && along <= span - r_in) band.push_back(x);
+      }
+      std::optional<Pole> pole = DetectVerticalPole(band, up, options);
+      if (pole) {
+        const std::vector<size_t> before = strip;
+        size_t removed = 0;
+        TrackAndRemovePole(cloud, up, options, &*pole, &strip, &seg.labels,
+                           &removed);
+        for (size_t p : before) row_pole[p] = seg.labels[p] == kLabelPole;
+        // Reported with the nearer tree.
+        const double at = Horizontal(pole->point - b0, up).dot(seg_dir[k]);
+        TreeSegment& ts = seg.trees[order[at <= 0.5 * span ? k : k + 1]];
+        ts.pole = pole;
+        ts.pole_detected = true;
+        ts.num_pole_points += removed;
+      }
+    }
+    if (options.cut_at_density_valley) {
+      std::vector<double> t;
+      t.reserve(strip.size());
+      for (size_t p : strip) {
+        t.push_back(Horizontal(cloud.positions[p] - b0, up).dot(seg_dir[k]));
       }
       cut_fraction[k] = DensityValley(t, span, options);
     }
@@ -815,7 +1147,7 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   // Assign every point.
   const double kSqrt2 = std::sqrt(2.0);
   for (size_t p = 0; p < cloud.size(); ++p) {
-    if (!above_ground[p]) continue;
+    if (!above_ground[p] || row_pole[p]) continue;
     const Eigen::Vector3d& x = cloud.positions[p];
     if (!wire.empty() && wire[p]) {
       seg.labels[p] = kLabelWire;
@@ -860,6 +1192,7 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     std::vector<size_t>& idx = members[i];
     if (options.remove_pole) {
       std::optional<Pole> pole = trees[i].pole;
+      bool detected = false;  // here (a pole between trunks was found above)
       if (!pole && options.detect_pole) {
         const double r_in = std::max(
             options.pole_min_distance_m,
@@ -889,9 +1222,10 @@ Segmentation SegmentTrees(const PointCloud& cloud,
                                .norm();
           if (c > options.pole_max_distance_m) pole.reset();
         }
-        ts.pole_detected = pole.has_value();
+        detected = pole.has_value();
+        ts.pole_detected = ts.pole_detected || detected;
       }
-      if (pole && !ts.pole_detected) {
+      if (pole && !detected) {
         // Given pole: a straight line.
         const Eigen::Vector3d axis = pole->axis.normalized();
         const double limit = pole->radius_m + options.pole_margin_m;

@@ -18,7 +18,9 @@
 //    Where it crosses the segment follows the paper ("based on 3D points
 //    distribution", after Bargoti et al. 2015): at the valley of the point
 //    density between the two trunks. The points above the ground band
-//    (wires excluded) within half the span of the segment across it are
+//    (wires excluded, and a trellis pole found between the trunks as below:
+//    its tall narrow peak hid the gap between two crowns beside it) within
+//    half the span of the segment across it are
 //    counted in bins of `cut_bin_m` along it, box-smoothed over
 //    `cut_smoothing_m`; the cut is the centre of the run of minimal bins
 //    (nearest the midpoint) in [cut_search_margin, 1 - cut_search_margin]
@@ -88,12 +90,27 @@
 //    the viewing rays), measured on the default row at 0.64-0.81 of the two
 //    largest; crown neighbourhoods are at 0.56 (median), 0.67 (90 %).
 //    Inside a crown the leaves around a wire make its neighbourhood not
-//    linear; from every wire point its local line is followed
-//    `wire_extend_m` into the crown and the points within
-//    `wire_extend_tube_m` of it go too (a wire passing over a low crown
-//    set its height otherwise: +8.8 cm on the default row). A branch
+//    linear, and a wire passing under or through a crown stayed in it (on
+//    the default row, seed 2, 117 and 254 wire points hung below two crowns
+//    and took their hulls 10-20 % over the truth). So the wire points are
+//    tracked along the row and the wires bridged through the crowns:
+//    the wire points are grouped in 0.1 m bins along the track and, in each,
+//    into nodes of `wire_track_tolerance_m` across and up; the nodes, in
+//    order along the track, extend the wire whose line (fitted over its last
+//    metre) predicts them within wire_track_tolerance_m (+2 % of the gap),
+//    or start a new one (the two sides' images of one wire, a few cm apart
+//    after merging, are two wires). A wire spanning `wire_min_length_m` is a
+//    curve: at every 2 cm along it, the weighted line of its nodes within
+//    0.25 m, or, across a gap of at most `wire_bridge_max_gap_m` (a crown),
+//    the weighted parabola (its sag) of its nodes within 0.5 m of both ends
+//    of the gap. The points within
+//    an elliptic tube around the curve go: its half-axes across and up are
+//    `wire_tube_sigmas` robust standard deviations of the wire's own points
+//    about the curve, within [`wire_tube_min_m`, `wire_tube_max_m`] (a wire
+//    is a ribbon across the row in a fused cloud). A wire passing over a low
+//    crown set its height otherwise (+8.8 cm on the default row). A branch
 //    growing horizontally along the row would be removed (documented
-//    failure), and leaves touching a wire lose the points within 1.5 cm.
+//    failure), and leaves touching a wire lose the points in its tube.
 //  * Small isolated components: the tree's remaining points are voxelised
 //    (`component_voxel_m`); voxels are 26-connected; components with fewer
 //    than `min_component_fraction` of the largest component's points are
@@ -191,6 +208,13 @@ struct SegmentationOptions {
   // the crowns, taking the points within wire_extend_tube_m of it.
   double wire_extend_m = 0.5;
   double wire_extend_tube_m = 0.015;
+  // Wire curves through the crowns (0 = no bridging).
+  double wire_bridge_max_gap_m = 2.0;
+  double wire_min_length_m = 0.5;
+  double wire_track_tolerance_m = 0.02;
+  double wire_tube_sigmas = 3.0;
+  double wire_tube_min_m = 0.015;
+  double wire_tube_max_m = 0.04;
   bool remove_small_components = true;
   double component_voxel_m = 0.05;
   double min_component_fraction = 0.05;
@@ -226,18 +250,21 @@ struct Segmentation {
   std::vector<size_t> track_order;  // tree indices along the track
   size_t num_ground_points = 0;
   size_t num_wire_points = 0;
+  int num_wires = 0;  // wire curves bridged through the crowns
 };
 
 // Wire detection alone (exposed for tests): per point of `positions`, true
 // when it is a wire point as defined above (`along`: the row's horizontal
 // track direction, `up`: row up). `candidates` (optional, one per point)
 // restricts both the points tested and their neighbours (SegmentTrees
-// passes the points above the ground).
+// passes the points above the ground). `num_wires` (optional): the number of
+// wire curves bridged.
 std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions,
                                    const Eigen::Vector3d& along,
                                    const Eigen::Vector3d& up,
                                    const SegmentationOptions& options,
-                                   const std::vector<bool>* candidates = nullptr);
+                                   const std::vector<bool>* candidates = nullptr,
+                                   int* num_wires = nullptr);
 
 // Requires at least one tree with a ground plane (std::invalid_argument
 // otherwise, as for bad options). Trees without a ground get status

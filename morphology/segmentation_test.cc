@@ -435,12 +435,12 @@ TEST(SegmentationTest, WirePointsAlongTheRowOutsideTheCrowns) {
     flagged[kind[i]] += wire[i];
   }
   EXPECT_GE(flagged[0], 0.95 * count[0]) << count[0];
-  // Inside the crown (|x| < 0.3, within wire_extend_m = 0.5 of the wire
-  // found outside it): followed in; of the crown only the points within
-  // the 1.5 cm tube around the wire go.
+  // Inside the crown (|x| < 0.3): the wire is bridged from both sides; of
+  // the crown only the points within the tube around the wire go.
   EXPECT_GE(flagged[1], 0.9 * count[1]);
   EXPECT_LE(flagged[2], 0.02 * count[2]);
   o.wire_extend_m = 0;
+  o.wire_bridge_max_gap_m = 0;
   const std::vector<bool> not_followed = DetectWirePoints(
       pts, Eigen::Vector3d(1, 0.05, 0).normalized(), Eigen::Vector3d::UnitZ(), o);
   int inside = 0;
@@ -448,6 +448,143 @@ TEST(SegmentationTest, WirePointsAlongTheRowOutsideTheCrowns) {
   EXPECT_LE(inside, 0.2 * count[1]);
   EXPECT_EQ(flagged[3], 0);
   EXPECT_EQ(flagged[4], 0);
+}
+
+// A sagging wire (9 cm over its 6 m span) seen as two strands 4 cm apart
+// (the two sides' images after merging), each a ribbon across the row
+// (8 mm) as in a fused cloud, passes through the lower part of a crown
+// 1.2 m long. Both strands are bridged through it: the wire points inside
+// the crown go, the crown keeps all but a few per cent of its points.
+TEST(SegmentationTest, SaggingWireIsBridgedThroughAWideCrown) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> across(0.0, 0.008), up(0.0, 0.003);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<int> kind;  // 0 wire outside the crown, 1 inside, 2 crown
+  const Eigen::Vector3d centre(0.2, 0.0, 1.05);
+  const Eigen::Vector3d semi(0.6, 0.35, 0.4);
+  const auto in_crown = [&](const Eigen::Vector3d& p, double grow) {
+    return (p - centre).cwiseQuotient(semi + Eigen::Vector3d::Constant(grow))
+               .norm() < 1.0;
+  };
+  for (double strand : {0.0, -0.04}) {
+    for (double x = -3.0; x <= 3.0 + 1e-9; x += 0.015) {
+      const double f = (x + 3.0) / 6.0;
+      const Eigen::Vector3d p(x, 0.01 + across(rng),
+                              0.9 + strand - 0.09 * 4 * f * (1 - f) + up(rng));
+      if (in_crown(p, 0.1) && !in_crown(p, -0.05)) continue;  // near surface
+      pts.push_back(p);
+      kind.push_back(in_crown(p, 0.0) ? 1 : 0);
+    }
+  }
+  for (int i = 0; i < 20000; ++i) {  // crown: a filled ellipsoid
+    const Eigen::Vector3d d(u(rng), u(rng), u(rng));
+    if (d.norm() > 1.0) continue;
+    pts.push_back(centre + d.cwiseProduct(semi));
+    kind.push_back(2);
+  }
+  SegmentationOptions o;
+  int num_wires = 0;
+  const std::vector<bool> wire =
+      DetectWirePoints(pts, Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitZ(),
+                       o, nullptr, &num_wires);
+  int count[3] = {0, 0, 0}, flagged[3] = {0, 0, 0};
+  for (size_t i = 0; i < pts.size(); ++i) {
+    ++count[kind[i]];
+    flagged[kind[i]] += wire[i];
+  }
+  ASSERT_GT(count[1], 60);
+  EXPECT_GE(num_wires, 2);
+  EXPECT_GE(flagged[0], 0.95 * count[0]) << count[0];
+  EXPECT_GE(flagged[1], 0.9 * count[1]) << count[1];
+  EXPECT_LE(flagged[2], 0.03 * count[2]) << count[2];
+  // Without bridging, the local lines followed wire_extend_m into the crown
+  // take a quarter of the wire inside it; without either, almost none.
+  const auto inside = [&](const SegmentationOptions& opt) {
+    const std::vector<bool> w = DetectWirePoints(
+        pts, Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitZ(), opt);
+    int k = 0;
+    for (size_t i = 0; i < pts.size(); ++i) k += kind[i] == 1 && w[i];
+    return k;
+  };
+  o.wire_bridge_max_gap_m = 0;
+  EXPECT_LE(inside(o), 0.5 * count[1]);
+  o.wire_extend_m = 0;
+  EXPECT_LE(inside(o), 0.1 * count[1]);
+}
+
+// A trellis pole between two trunks 1 m apart, its foot 0.6 m from the
+// first, leaning 6 degrees towards it in the row's frame (whose "up" is the
+// local grounds' mean normal, a few degrees off the plumb): it spans the
+// whole gap between the crowns (0.35-0.65 m), so every cutting plane
+// crosses it. It is found between
+// the trunks and removed whole; neither tree keeps any of it (the first
+// kept its top when poles were only sought in each tree's own points).
+TEST(SegmentationTest, PoleBetweenTrunksLeaningAcrossTheCutIsRemovedWhole) {
+  std::mt19937_64 rng(8);
+  std::uniform_real_distribution<double> u(0, 1);
+  PointCloud cloud;
+  std::vector<int> truth;
+  const auto add = [&](const Eigen::Vector3d& p, int label) {
+    cloud.positions.push_back(p);
+    cloud.colors.push_back({60, 95, 45});
+    truth.push_back(label);
+  };
+  std::vector<TreeSeed> trees;
+  for (int t = 0; t < 2; ++t) {
+    const Eigen::Vector3d base(t * 1.0, 0, 0);
+    TreeSeed seed;
+    seed.id = "T-0" + std::to_string(t + 1);
+    seed.trunk_point = base + Eigen::Vector3d(0, 0, 0.3);
+    seed.trunk_radius_m = 0.03;
+    Plane g;
+    g.point = base;
+    g.normal = Eigen::Vector3d::UnitZ();
+    seed.ground = g;
+    trees.push_back(seed);
+    for (int i = 0; i < 1000; ++i) {
+      const double a = 2 * M_PI * u(rng);
+      add(base + Eigen::Vector3d(0.03 * std::cos(a), 0.03 * std::sin(a),
+                                 1.0 * u(rng)),
+          t);
+    }
+    const Eigen::Vector3d centre = base + Eigen::Vector3d(0, 0, 1.5 - 0.1 * t);
+    for (int made = 0; made < 6000;) {
+      const Eigen::Vector3d q(2 * u(rng) - 1, 2 * u(rng) - 1, 2 * u(rng) - 1);
+      if (q.norm() > 1) continue;
+      add(centre + q.cwiseProduct(Eigen::Vector3d(0.35, 0.35, 0.5 - 0.05 * t)),
+          t);
+      ++made;
+    }
+  }
+  const double lean = 6 * M_PI / 180;
+  const Eigen::Vector3d foot(0.6, 0.01, -0.1);
+  const Eigen::Vector3d axis(-std::sin(lean), 0, std::cos(lean));
+  const Eigen::Vector3d side = axis.cross(Eigen::Vector3d::UnitY()).normalized();
+  for (int i = 0; i < 4000; ++i) {
+    const double a = 2 * M_PI * u(rng), h = 2.7 * u(rng);
+    add(foot + h * axis +
+            0.05 * (std::cos(a) * side + std::sin(a) * Eigen::Vector3d::UnitY()),
+        kPoleTruth);
+  }
+  const Segmentation seg = SegmentTrees(cloud, trees);
+  size_t pole = 0, pole_removed = 0, pole_in_tree = 0, tree = 0, right = 0;
+  for (size_t i = 0; i < cloud.size(); ++i) {
+    const int l = seg.labels[i];
+    if (truth[i] == kPoleTruth) {
+      if (cloud.positions[i].z() < 0.06) continue;  // ground band
+      ++pole;
+      pole_removed += l == kLabelPole;
+      pole_in_tree += l >= 0;
+    } else if (cloud.positions[i].z() >= 0.06) {
+      ++tree;
+      right += l == truth[i];
+    }
+  }
+  EXPECT_GE(pole_removed, 0.97 * pole) << pole;
+  EXPECT_LE(pole_in_tree, 0.005 * pole) << pole;
+  EXPECT_GE(right, 0.99 * tree) << tree;
+  EXPECT_TRUE(seg.trees[0].pole_detected || seg.trees[1].pole_detected);
 }
 
 TEST(SegmentationTest, TreeWithoutGroundIsReportedOthersSegmented) {
