@@ -102,6 +102,10 @@ int RunSemanticBa(int argc, char** argv) {
     options.Add("huber_semantic_m", &o.huber_semantic_m,
                 "Huber threshold of phi (m)");
     options.Add("depth_weight", &o.depth_weight, "weight of E_i");
+    options.Add("ground_height_weight", &o.ground_height_weight,
+                "weight of the ground-height terms that keep the two sides' "
+                "grounds at one height inside the phi_0 slab (0, the "
+                "default = Eq. (9) as printed; see merge/semantic_ba.h)");
     options.Add("use_depth", &use_depth, "include the E_i terms");
     options.Add("use_semantics", &use_semantics,
                 "include the semantic terms (0: Eq. (2) only)");

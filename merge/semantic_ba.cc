@@ -121,7 +121,8 @@ double Rms(ceres::Problem* problem,
 
 // Ids of the residual blocks of one Ceres problem, by term.
 struct Terms {
-  std::vector<ceres::ResidualBlockId> reprojection, depth, semantic, axis;
+  std::vector<ceres::ResidualBlockId> reprojection, depth, semantic, axis,
+      ground_offset;
 };
 
 double TermCost(const ceres::Problem& problem,
@@ -155,6 +156,10 @@ class Progress : public ceres::IterationCallback {
                 << TermCost(*problem_, terms_->semantic);
       if (!terms_->axis.empty()) {
         std::cout << ", axis " << TermCost(*problem_, terms_->axis);
+      }
+      if (!terms_->ground_offset.empty()) {
+        std::cout << ", ground heights "
+                  << TermCost(*problem_, terms_->ground_offset);
       }
       std::cout << ") |step| " << std::setprecision(3) << s.step_norm
                 << (s.step_is_successful ? "" : " (rejected)") << std::endl;
@@ -254,6 +259,10 @@ void SemanticBundleAdjustmentOptions::Check() const {
   CheckPositive(prealignment_function_tolerance,
                 "prealignment_function_tolerance");
   CheckPositive(depth_weight, "depth_weight");
+  if (!(ground_height_weight >= 0)) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.ground_height_weight must be >= 0");
+  }
   CheckPositive(function_tolerance, "function_tolerance");
   CheckPositive(gradient_tolerance, "gradient_tolerance");
   CheckPositive(parameter_tolerance, "parameter_tolerance");
@@ -355,6 +364,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   std::vector<std::unique_ptr<ObjectBlock>> objects;
   std::vector<std::vector<SemanticPoint>> object_points;
   std::vector<std::vector<AxisPoint>> object_axis_points;
+  // Per ground object: each frame's centroid of its subsampled points.
+  std::vector<std::vector<AxisPoint>> object_centroids;
   size_t missing_images = 0;
   const double sqrt_lambda = std::sqrt(options.lambda_s);
   // `cylinders`: the two sides' fitted trunks (front frame), for the axis
@@ -363,7 +374,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
                             const std::vector<ObjectObservation>* side_obs[2],
                             const Cylinder* cylinders[2]) {
     std::vector<SemanticPoint> pts;
-    std::vector<AxisPoint> axis_pts;
+    std::vector<AxisPoint> axis_pts, centroids;
     for (int s = 0; s < 2; ++s) {
       for (const auto& ob : *side_obs[s]) {
         auto it = params[s].image_by_name.find(ob.image_name);
@@ -381,8 +392,10 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         const Rigid3d& cam_from_world =
             recs[s]->images[it->second].cam_from_world;
         const Rigid3d world_from_cam = cam_from_world.Inverse();
+        Eigen::Vector3d sum = Eigen::Vector3d::Zero();
         for (size_t k = 0; k < m; ++k) {
           const Eigen::Vector3d& x = ob.points_in_camera[k * n / m];
+          sum += x;
           pts.push_back({ib, x});
           (s == 0 ? obj->num_front : obj->num_back)++;
           if (cylinders[s]) {
@@ -391,6 +404,10 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
             h_min = std::min(h_min, h);
             h_max = std::max(h_max, h);
           }
+        }
+        if (!cylinders[s]) {
+          centroids.push_back({ib, sum / static_cast<double>(m),
+                               static_cast<double>(m)});
         }
         if (cylinders[s]) {
           // The frame's annotated points, summarised by the segment of the
@@ -406,6 +423,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     }
     object_points.push_back(std::move(pts));
     object_axis_points.push_back(std::move(axis_pts));
+    object_centroids.push_back(std::move(centroids));
   };
   if (options.use_semantics) {
     for (const auto& tf : sems[0]->trunks) {
@@ -480,6 +498,17 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
               ap.image->q, ap.image->t, obj->aa, obj->t));
         }
         continue;
+      }
+      if (!trunk && options.ground_height_weight > 0) {
+        for (const auto& gc : object_centroids[i]) {
+          const double lambda =
+              options.lambda_s * options.ground_height_weight * gc.weight;
+          const ceres::ResidualBlockId id = problem->AddResidualBlock(
+              SemanticPlaneOffsetCost::Create(gc.p_cam, lambda),
+              new ceres::HuberLoss(std::sqrt(lambda) * options.huber_semantic_m),
+              gc.image->q, gc.image->t, obj->aa, obj->t);
+          terms->ground_offset.push_back(id);
+        }
       }
       for (const auto& sp : object_points[i]) {
         ceres::CostFunction* cost =

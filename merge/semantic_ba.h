@@ -52,6 +52,32 @@
 // start of Eq. (9), which is then solved exactly as printed above (paper's
 // lambda_s and Huber scales); only that second solve's result is returned.
 //
+// Ground heights (an addition to Eq. (9), `ground_height_weight`): phi_0
+// is zero anywhere inside the slab of half-thickness t_s (5 cm, the local
+// ground fit's boundary threshold), and nothing else in Eq. (9) fixes the
+// two sides' relative height: the cylinder terms do not constrain a trunk
+// along its axis and the sides share no features. Measured on the synthetic
+// rows, the sides slid 3.4-6.0 cm apart along the ground normals inside the
+// slabs (mean over the trees of a row; 0.2-0.7 cm after the initial
+// transformation), and every tree's height came out 1.4-4.3 cm high on
+// the default row, seed 2. A thinner slab ties them but also forces the
+// two sides' differently tilted ground patches coplanar (3-5 degrees of
+// relative tilt between the sides' trunks, +13-18 % hull volume). So each
+// frame that sees a ground object adds one residual: the mean signed
+// distance of its annotated ground points (as subsampled for phi_0) from
+// the object's mid-plane, weighted by ground_height_weight * lambda_s *
+// (its number of points), under the same Huber loss. Both sides' patches
+// then straddle one mid-plane (their heights agree) while the slab leaves
+// the plane's tilt to the patches. 0 (the default) = Eq. (9) as printed.
+// Why it is off by default, measured on the default row, seed 2 (weight 1
+// against 0): the sides' ground offsets 0.1-2.1 cm (was 3.5-6.0), tree
+// height 0.8 cm mean abs error (was 2.5), but the angle between the two
+// sides' trunk axes grew to 2.4-4.0 degrees (was 0.4-1.8), so the crowns'
+// two halves no longer coincide: hull volume 9.8 % mean abs error (was
+// 4.5 %), one tree's pole seen twice and its top kept. Something still
+// couples the sides' height to their tilt; until that is found it is an
+// option for height-first studies.
+//
 // Units: lambda_s is in 1/m^2 so that sqrt(lambda_s) * phi is comparable to
 // the pixel residuals of J; the default 1/(5 mm)^2 weighs 5 mm of semantic
 // misfit like 1 px of reprojection error.
@@ -78,6 +104,7 @@ struct SemanticBundleAdjustmentOptions {
   bool use_semantics = true;  // false: Eq. (2) on both sides only
   bool use_trunks = true;
   bool use_grounds = true;
+  double ground_height_weight = 0.0;  // see "Ground heights" above
   int max_points_per_observation = 50;
   int max_num_iterations = 50;  // of the Eq. (9) solve
   // Pre-alignment stage (see above); 0 iterations or false: Eq. (9) only.

@@ -145,6 +145,54 @@ TEST(SemanticBa, DoesNotMakeADriftFreeSceneWorse) {
   EXPECT_LT(ate_sba, ate_plain + 0.002);
 }
 
+// Eq. (9)'s phi_0 is zero inside the ground slab (t_s = 5 cm, as the local
+// ground fits give it), so only weak forces hold the two sides' relative
+// height. Started 2.5 cm apart along the ground normal (trunks still on one
+// axis line), Eq. (9) as printed ends 5 mm apart here (on the synthetic
+// rows the sides slid 3-6 cm apart); with the ground-height terms they end
+// within 1 mm.
+TEST(SemanticBa, GroundHeightTermsKeepTheSidesAtOneHeightInsideTheSlab) {
+  SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(SceneOptions());
+  for (auto* sem : {&s.front_semantics, &s.back_semantics}) {
+    for (auto& g : sem->grounds) g.t_s = 0.05;
+  }
+  InitialTransformResult initial;
+  SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+  ASSERT_TRUE(initial.ok()) << initial.message;
+  const Eigen::Vector3d up = s.front_semantics.grounds[0].plane.normal.normalized();
+  in.front_from_back = Rigid3d(Eigen::Quaterniond::Identity(), 0.025 * up) *
+                       in.front_from_back;
+  const auto mean_ground_offset = [](const std::vector<TrunkAlignment>& a) {
+    double sum = 0;
+    int n = 0;
+    for (const auto& t : a) {
+      if (t.ground_offset_m < 0) continue;
+      sum += t.ground_offset_m;
+      ++n;
+    }
+    return n ? sum / n : -1.0;
+  };
+  SemanticBundleAdjustmentOptions printed = Quiet();
+  printed.ground_height_weight = 0;
+  const auto p = SemanticBundleAdjust(s.rig, in, printed);
+  SemanticBundleAdjustmentOptions heights = Quiet();
+  heights.ground_height_weight = 1;
+  const auto r = SemanticBundleAdjust(s.rig, in, heights);
+  const double start = mean_ground_offset(p.alignment_initial);
+  std::cout << "ground offset between the sides: start " << start * 1000
+            << " mm, Eq. (9) as printed "
+            << mean_ground_offset(p.alignment_final) * 1000
+            << " mm, with the ground-height terms "
+            << mean_ground_offset(r.alignment_final) * 1000 << " mm"
+            << std::endl;
+  EXPECT_NEAR(start, 0.025, 0.003);
+  EXPECT_LT(mean_ground_offset(r.alignment_final), 0.002);
+  EXPECT_LT(mean_ground_offset(r.alignment_final),
+            0.5 * mean_ground_offset(p.alignment_final));
+  // The trunks stay aligned.
+  EXPECT_LT(Summarize(r.alignment_final).mean_m, 0.002);
+}
+
 TEST(SemanticBa, ExcludedCorrespondencesGetNoObject) {
   SyntheticTwoSidedOptions o = SceneOptions();
   o.num_trees = 3;
