@@ -504,7 +504,11 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
           const double lambda =
               options.lambda_s * options.ground_height_weight * gc.weight;
           const ceres::ResidualBlockId id = problem->AddResidualBlock(
-              SemanticPlaneOffsetCost::Create(gc.p_cam, lambda),
+              // The frame's mean signed distance from the mid-plane:
+              // phi_0 of its centroid with a slab of zero thickness (the
+              // transform is affine; the sign of phi does not enter the
+              // squared cost).
+              SemanticPlaneCost::Create(gc.p_cam, 0.0, lambda),
               new ceres::HuberLoss(std::sqrt(lambda) * options.huber_semantic_m),
               gc.image->q, gc.image->t, obj->aa, obj->t);
           terms->ground_offset.push_back(id);

@@ -117,39 +117,6 @@ class SemanticPlaneCost {
   double sqrt_lambda_;
 };
 
-// Ground height term of the semantic BA (an addition to Eq. (9); see
-// semantic_ba.h): the centroid of one frame's annotated ground points, in
-// that camera's coordinates, against the object plane's mid-plane.
-// Residual (1) = sqrt(lambda) * x3 of the centroid in the object frame,
-// i.e. the mean signed distance of the frame's points from the mid-plane
-// (the transform is affine). Same parameter blocks as SemanticPlaneCost.
-class SemanticPlaneOffsetCost {
- public:
-  SemanticPlaneOffsetCost(const Eigen::Vector3d& centroid_in_camera,
-                          double lambda)
-      : x_cam_(centroid_in_camera), sqrt_lambda_(std::sqrt(lambda)) {}
-
-  static ceres::CostFunction* Create(const Eigen::Vector3d& centroid_in_camera,
-                                     double lambda) {
-    return new ceres::AutoDiffCostFunction<SemanticPlaneOffsetCost, 1, 4, 3, 3,
-                                           3>(
-        new SemanticPlaneOffsetCost(centroid_in_camera, lambda));
-  }
-
-  template <typename T>
-  bool operator()(const T* qvec, const T* tvec, const T* object_aa,
-                  const T* object_t, T* residual) const {
-    T x[3];
-    internal::ObjectFromCameraPoint(qvec, tvec, object_aa, object_t, x_cam_, x);
-    residual[0] = T(sqrt_lambda_) * x[2];
-    return true;
-  }
-
- private:
-  Eigen::Vector3d x_cam_;
-  double sqrt_lambda_;
-};
-
 // Pre-alignment term of the semantic BA (an optimisation strategy, not part
 // of Eq. (9); see semantic_ba.h): a point of a side's fitted trunk axis,
 // given in the coordinates of an observing camera, against the object's

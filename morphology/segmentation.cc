@@ -1024,7 +1024,6 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   // (see the header; without the pole, whose tall narrow peak hid the gap
   // between the crowns beside it), else midway.
   std::vector<double> cut_fraction(n > 1 ? n - 1 : 0, 0.5);
-  std::vector<bool> row_pole(cloud.size(), false);
   const bool poles_between = options.remove_pole && options.detect_pole;
   for (size_t k = 0; k + 1 < n; ++k) {
     if (!options.cut_at_density_valley && !poles_between) break;
@@ -1034,7 +1033,9 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     const Eigen::Vector3d across = up.cross(seg_dir[k]).normalized();
     std::vector<size_t> strip;
     for (size_t p = 0; p < cloud.size(); ++p) {
-      if (!above_ground[p] || row_pole[p] || (!wire.empty() && wire[p])) {
+      // (seg.labels holds kLabelPole only for the poles found here so far.)
+      if (!above_ground[p] || seg.labels[p] == kLabelPole ||
+          (!wire.empty() && wire[p])) {
         continue;
       }
       const Eigen::Vector3d d = Horizontal(cloud.positions[p] - b0, up);
@@ -1062,11 +1063,9 @@ Segmentation SegmentTrees(const PointCloud& cloud,
       }
       std::optional<Pole> pole = DetectVerticalPole(band, up, options);
       if (pole) {
-        const std::vector<size_t> before = strip;
         size_t removed = 0;
         TrackAndRemovePole(cloud, up, options, &*pole, &strip, &seg.labels,
                            &removed);
-        for (size_t p : before) row_pole[p] = seg.labels[p] == kLabelPole;
         // Reported with the nearer tree.
         const double at = Horizontal(pole->point - b0, up).dot(seg_dir[k]);
         TreeSegment& ts = seg.trees[order[at <= 0.5 * span ? k : k + 1]];
@@ -1147,7 +1146,7 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   // Assign every point.
   const double kSqrt2 = std::sqrt(2.0);
   for (size_t p = 0; p < cloud.size(); ++p) {
-    if (!above_ground[p] || row_pole[p]) continue;
+    if (!above_ground[p] || seg.labels[p] == kLabelPole) continue;
     const Eigen::Vector3d& x = cloud.positions[p];
     if (!wire.empty() && wire[p]) {
       seg.labels[p] = kLabelWire;
