@@ -405,11 +405,10 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
             h_max = std::max(h_max, h);
           }
         }
-        if (!cylinders[s]) {
+        if (!cylinders[s]) {  // a ground: the frame's centroid
           centroids.push_back({ib, sum / static_cast<double>(m),
                                static_cast<double>(m)});
-        }
-        if (cylinders[s]) {
+        } else {
           // The frame's annotated points, summarised by the segment of the
           // side's axis they span (two ends, m/2 points each).
           const Eigen::Vector3d a = cylinders[s]->axis.normalized();

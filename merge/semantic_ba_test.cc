@@ -236,6 +236,15 @@ TEST(SemanticBa, OptionsCheckNamesTheField) {
   SemanticBundleAdjustmentOptions h;
   h.huber_semantic_m = -1;
   EXPECT_THROW(h.Check(), std::invalid_argument);
+  SemanticBundleAdjustmentOptions g;
+  g.ground_height_weight = -1;
+  try {
+    g.Check();
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("ground_height_weight"),
+              std::string::npos);
+  }
 }
 
 TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {

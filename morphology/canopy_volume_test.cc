@@ -269,6 +269,15 @@ TEST(CanopyVolumeTest, OptionsAreChecked) {
   CanopyBaseOptions b;
   b.max_gap_m = 0.01;
   EXPECT_THROW(b.Check(), std::invalid_argument);
+  CanopyBaseOptions f;
+  f.foliage_min_share = 1.5;
+  try {
+    f.Check();
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("foliage_min_share"),
+              std::string::npos);
+  }
 }
 
 }  // namespace

@@ -628,6 +628,17 @@ TEST(SegmentationTest, OptionsAreChecked) {
   o = SegmentationOptions{};
   o.component_voxel_m = 0;
   EXPECT_THROW(o.Check(), std::invalid_argument);
+  o = SegmentationOptions{};
+  o.wire_bridge_max_gap_m = -0.1;
+  EXPECT_THROW(o.Check(), std::invalid_argument);
+  o = SegmentationOptions{};
+  o.wire_tube_max_m = 0.5 * o.wire_tube_min_m;
+  try {
+    o.Check();
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("wire_tube_max_m"), std::string::npos);
+  }
 }
 
 }  // namespace
