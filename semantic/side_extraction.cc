@@ -431,6 +431,26 @@ SideExtractionResult ExtractSideSemantics(
     for (size_t f = 0; f < tree.frames.size(); ++f) {
       if (tree.frames[f].status == "ok") ok.push_back(f);
     }
+    // Frames fitted by the nine-point fallback (their pixels had too few
+    // normals) are poorer: used only when no frame of the tree was fitted
+    // with normals. On the 320x240 `tiny` rows they find trunks that are
+    // otherwise missing, but joined to normal fits they made a diameter
+    // worse (back T-03 of seed 4: -3.7 mm -> +15.3 mm).
+    const bool any_with_normals = std::any_of(
+        ok.begin(), ok.end(), [&](size_t f) {
+          return !tree.frames[f].fit.ransac_nine_point_fallback;
+        });
+    if (any_with_normals) {
+      std::vector<size_t> kept;
+      for (size_t f : ok) {
+        if (tree.frames[f].fit.ransac_nine_point_fallback) {
+          tree.frames[f].status = "unused_nine_point";
+        } else {
+          kept.push_back(f);
+        }
+      }
+      ok.swap(kept);
+    }
     if (ok.empty()) {
       tree.trunk_status = "no_frame_fit";
       continue;
@@ -832,6 +852,7 @@ std::string SideExtractionReportJson(const SideExtractionResult& r,
                  {"neighbor_masks", f.num_neighbor_masks}};
       if (!f.message.empty()) jf["message"] = f.message;
       jf["num_points"] = f.fit.num_points;
+      if (f.fit.ransac_nine_point_fallback) jf["nine_point_fallback"] = true;
       if (f.has_cylinder) {
         jf["diameter_m"] = f.fit.diameter_m();
         jf["axis_world"] = vec(f.cylinder_world.axis);

@@ -151,7 +151,8 @@ struct TrunkFrameRecord {
   size_t frame_index = 0;
   std::string stem, tree_id;
   // "ok", a TrunkFitStatusName, "unregistered", "invalid_polygon",
-  // "rejected_radius", "rejected_offset".
+  // "rejected_radius", "rejected_offset", "unused_nine_point" (fitted by
+  // the nine-point fallback while other frames of the tree had normals).
   std::string status;
   std::string message;
   int num_neighbor_masks = 0;  // 0-2

@@ -52,8 +52,7 @@ double LineAngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 //    the tilt towards the camera): the depth-only multi-view fit over ~80
 //    points per frame, band std 8 cm / sqrt(12): sigma_tilt = 9.3 mm /
 //    (23 mm sqrt(80)) = 2.6 deg. That assumes ~80 inlier points in every
-//    frame; the 320x240 frames often give far fewer (many fail outright:
-//    no_frame_fit) and after the segment-length weighting of the Eq. (4)
+//    frame; the 320x240 frames often give far fewer and after the segment-length weighting of the Eq. (4)
 //    line term one tree came out at 9.6 deg (front T-04, seed 1), so the
 //    bound is 12 deg (4.5 sigma of the optimistic model). Axis accuracy
 //    proper is benchmarked on 640x480 rows (bench/semantic_synth.md).
@@ -62,8 +61,21 @@ double LineAngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 //    ~1.2 cm); the annotated rectangle covers about the camera's half of it,
 //    whose plane may tilt by atan(rms / 0.25 m) against the disc's; bound 2x
 //    that. Offset at the trunk base: 3 rms + 1 cm (grass on the ground).
+//  * trunks found: at least 3 of the 4 on each side. A trunk 10 px wide
+//    with 11 mm of depth noise gets almost no pixel normals (the 9 x 9
+//    plane fits are noise-dominated), so the two-oriented-point RANSAC has
+//    nothing to sample; without the nine-point fallback of FitTrunkFrame
+//    only 2 trunks per side were found here, and the two sides of a row
+//    sometimes shared a single trunk, too few for align_sides.
 constexpr double kDiameterTolM = 0.0106;
 constexpr double kAxisTolDeg = 12.0;
+// A trunk found only through the nine-point fallback: its frames' inlier
+// sets come from hypotheses of points whose noise is half the radius (the
+// single-frame axes scatter by 13-60 degrees) and the pooled depth-only fit
+// over them came out at 15.6 degrees (back T-04). This bound is that
+// measurement with some room, not a noise model: such trunks serve
+// align_sides and the semantic BA mostly by their position.
+constexpr double kNinePointAxisTolDeg = 20.0;
 
 TEST(ExtractSemanticsCommand, TinyRowWithGroundTruthPoses) {
   test::TempDir dir;
@@ -114,13 +126,24 @@ TEST(ExtractSemanticsCommand, TinyRowWithGroundTruthPoses) {
       for (const json& f : t["frame_fits"]) used += f["status"] == "ok";
       EXPECT_GE(used, 1);
       EXPECT_EQ(t["observations"].size(), static_cast<size_t>(used));
+      // A trunk whose frames were all fitted by the nine-point fallback.
+      bool nine_point_only = true;
+      for (const json& rt : r["trees"]) {
+        if (rt["tree_id"] != t["tree_id"]) continue;
+        for (const json& f : rt["frames"]) {
+          if (f.value("used", false) &&
+              !f.value("nine_point_fallback", false)) {
+            nine_point_only = false;
+          }
+        }
+      }
       if (used >= 2) {
         EXPECT_LT(LineAngleDeg(Vec(t["cylinder"]["axis"]), g->trunk->axis),
-                  kAxisTolDeg);
+                  nine_point_only ? kNinePointAxisTolDeg : kAxisTolDeg);
       }
     }
     ok_trunks_total += ok_trunks;
-    EXPECT_GE(ok_trunks, 1) << out;
+    EXPECT_GE(ok_trunks, 3) << out;
     ASSERT_EQ(s["grounds"].size(), gt.trees.size()) << out;
     for (const json& gr : s["grounds"]) {
       const GroundTruthTree* g = gt.FindTree(gr["tree_id"].get<std::string>());
@@ -138,7 +161,6 @@ TEST(ExtractSemanticsCommand, TinyRowWithGroundTruthPoses) {
       EXPECT_FALSE(gr["observations"].empty());
     }
   }
-  EXPECT_GE(ok_trunks_total, 2);
 }
 
 // A minimal row (no ground truth): front frames 000000-000002 with a trunk

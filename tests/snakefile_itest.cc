@@ -46,6 +46,26 @@ void MakeRows(const std::string& rows) {
   }
 }
 
+// The last lines of every stage log under OUT/<row>/logs/ that reports an
+// error: snakemake's own output names a failed job's log but not its
+// content.
+std::string FailedStageLogs(const std::string& out) {
+  std::string text;
+  if (!fs::exists(out)) return text;
+  for (const auto& e : fs::recursive_directory_iterator(out)) {
+    if (!e.is_regular_file() || e.path().extension() != ".log" ||
+        e.path().parent_path().filename() != "logs") {
+      continue;
+    }
+    const std::string log = ReadText(e.path().string());
+    if (log.find("error") == std::string::npos) continue;
+    const size_t from = log.size() > 3000 ? log.size() - 3000 : 0;
+    text += "\n--- " + e.path().string() + " (last lines) ---\n" +
+            log.substr(from);
+  }
+  return text;
+}
+
 TEST(Batch, SnakefileRunsTwoTinyRows) {
   if (test::ColmapExecutable().empty()) GTEST_SKIP() << "colmap not found";
   if (RunCommand("command -v snakemake").exit_code != 0) {
@@ -60,7 +80,7 @@ TEST(Batch, SnakefileRunsTwoTinyRows) {
       ShellQuote(test::SourceDir() + "/scripts/Snakefile") +
       " --cores 2 --config rows=" + ShellQuote(rows) + " out=" +
       ShellQuote(out) + " threads=1");
-  ASSERT_EQ(run.exit_code, 0) << run.output;
+  ASSERT_EQ(run.exit_code, 0) << run.output << FailedStageLogs(out);
   const std::string csv = ReadText(out + "/measurements.csv");
   ASSERT_EQ(csv.rfind("row,tree_id,", 0), 0u) << csv;
   EXPECT_GE(CountLinesStartingWith(csv, "row4,"), 3u) << csv;
