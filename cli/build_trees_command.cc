@@ -33,7 +33,9 @@
 // Measurement height: the semantics' value (front, else back), else
 // --measurement_height_m. trees.json gets trunk point (on the joint axis at
 // the measurement height) / axis / radius_m = r_d / diameter_m = 2 r_d /
-// diameter_front_m / diameter_back_m (one side alone) and the ground.
+// diameter_front_m / diameter_back_m (one side alone) and the ground, plus
+// each side's own ground (ground_front, ground_back) when both have one:
+// measure_trees reads the height within each side.
 // A tree that cannot be measured still gets its trunk and ground (no
 // diameter), with its status printed.
 
@@ -465,6 +467,10 @@ int RunBuildTrees(int argc, char** argv) {
       if (ground && tree.seed.trunk_axis.dot(ground->normal) < 0.0)
         tree.seed.trunk_axis = -tree.seed.trunk_axis;
       tree.seed.ground = ground;
+      if (front.FindGround(id) && back.FindGround(id)) {
+        tree.ground_front = front.FindGround(id)->plane;
+        tree.ground_back = back.FindGround(id)->plane;
+      }
       std::string status = "no_ground";
       TwoSidedTrunkResult r;
       if (ground) {

@@ -11,7 +11,7 @@
 // else the raw depth; each point takes the colour of its pixel. Points are
 // averaged per voxel (mean position and colour of the points in each cubic
 // voxel of edge voxel_m), streamed frame by frame into an open-addressing
-// hash of voxels, so memory follows the number of occupied voxels (20-byte
+// hash of voxels, so memory follows the number of occupied voxels (22-byte
 // slots at <= 70% load, then the output cloud) and never holds more than
 // one frame's images. A second pass over the same depth maps (every
 // --free_space_stride-th frame) removes the voxels that the frames of
@@ -19,8 +19,12 @@
 // synthetic row they are the mixed pixels that each side's camera records
 // through the gaps of a crown, a few centimetres outside its far side, and
 // they inflated every canopy hull (mean hull error +29 % -> +18 %, alpha
-// shape |13.6| -> |9.7| %, bench/RESULTS.md). Written as a binary PLY
-// (x y z float, red green blue uchar; morphology/ply_io.h).
+// shape |13.6| -> |9.7| %, bench/RESULTS.md). Each voxel also keeps the
+// side that gave most of its points (`side`: 0 front, 1 back): the sides'
+// frames agree to a few centimetres only (the semantic BA leaves them free
+// to slide inside the trunk slab), and measure_trees reads a tree's height
+// within one side. Written as a binary PLY (x y z float, red green blue
+// uchar, side char; morphology/ply_io.h).
 
 #include <algorithm>
 #include <array>
@@ -48,20 +52,20 @@ namespace {
 namespace fs = std::filesystem;
 
 // Mean position and colour of the points of each voxel, in an
-// open-addressing hash (linear probing, grown at 70% load) of 20-byte slots:
+// open-addressing hash (linear probing, grown at 70% load) of 22-byte slots:
 // the voxel index relative to the first point's voxel (3 x 16 bits, i.e.
 // +-32767 voxels = +-327 m at 1 cm; points beyond are dropped and counted),
 // the running mean of the position within the voxel (3 x 16-bit fixed point,
 // 1/65535 of the voxel) and of the colour (3 x 16-bit, 1/256 of a level),
-// and the count (saturating at 65535; the means then become moving
-// averages).
+// the count and the back side's count (saturating at 65535; the means then
+// become moving averages).
 class VoxelAccumulator {
  public:
   explicit VoxelAccumulator(double voxel_m) : voxel_m_(voxel_m) {
     slots_.resize(1 << 20);
   }
 
-  void Add(const Eigen::Vector3d& x, const uint8_t rgb[3]) {
+  void Add(const Eigen::Vector3d& x, const uint8_t rgb[3], bool back) {
     const Eigen::Vector3d q = x / voxel_m_;
     const Eigen::Vector3d f(std::floor(q.x()), std::floor(q.y()),
                             std::floor(q.z()));
@@ -79,6 +83,7 @@ class VoxelAccumulator {
       key[i] = static_cast<uint16_t>(static_cast<int>(rel(i)) + 32768);
     Slot& s = Find(key);
     if (s.n < 65535) ++s.n;
+    if (back && s.n_back < 65535) ++s.n_back;
     const float w = 1.0f / s.n;
     for (int i = 0; i < 3; ++i) {
       const float frac = static_cast<float>(q(i) - f(i)) * 65535.0f;
@@ -99,6 +104,7 @@ class VoxelAccumulator {
     PointCloud cloud;
     cloud.positions.reserve(size_);
     cloud.colors.reserve(size_);
+    cloud.sides.reserve(size_);
     for (const Slot& s : slots_) {
       if (s.n == 0) continue;
       Eigen::Vector3d p;
@@ -112,6 +118,7 @@ class VoxelAccumulator {
       }
       cloud.positions.push_back(p);
       cloud.colors.push_back(c);
+      cloud.sides.push_back(2 * s.n_back > s.n ? 1 : 0);
     }
     std::vector<Slot>().swap(slots_);
     size_ = 0;
@@ -124,8 +131,9 @@ class VoxelAccumulator {
     uint16_t mean[3] = {0, 0, 0};
     uint16_t rgb[3] = {0, 0, 0};
     uint16_t n = 0;  // 0 = empty slot
+    uint16_t n_back = 0;
   };
-  static_assert(sizeof(Slot) == 20, "compact voxel slot");
+  static_assert(sizeof(Slot) == 22, "compact voxel slot");
 
   static uint64_t Hash(const uint16_t key[3]) {  // splitmix64 finaliser
     uint64_t k = (static_cast<uint64_t>(key[0]) << 32) |
@@ -268,7 +276,7 @@ int RunFuseCloud(int argc, char** argv) {
             const Eigen::Vector2f& ray = rays.ray(u, v);
             const Eigen::Vector3d x_cam(z * ray.x(), z * ray.y(), z);
             const uint8_t rgb[3] = {crow[u][2], crow[u][1], crow[u][0]};
-            voxels.Add(r * x_cam + t, rgb);
+            voxels.Add(r * x_cam + t, rgb, s.side == Side::kBack);
             ++points_in;
           }
         }
@@ -311,6 +319,7 @@ int RunFuseCloud(int argc, char** argv) {
         if (!keep[i]) continue;
         kept.positions.push_back(cloud.positions[i]);
         kept.colors.push_back(cloud.colors[i]);
+        kept.sides.push_back(cloud.sides[i]);
       }
       std::cout << "fuse_cloud: free-space filter: " << filter.num_views()
                 << " views, " << (num_fused - kept.size()) << " of "

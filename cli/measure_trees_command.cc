@@ -121,6 +121,11 @@ int RunMeasureTrees(int argc, char** argv) {
     options.Add("canopy_base_by_colour", &m.canopy_base.use_foliage_colour,
                 "canopy base at the lowest foliage-coloured (excess green) "
                 "slice, not at bare branches (0 = any off-trunk point)");
+    options.Add("register_sides_at_ground", &m.register_sides_at_ground,
+                "per tree, move each side's points along the ground normal "
+                "so that its local ground meets the trunk where the mean "
+                "ground does (needs a cloud with sides, from fuse_cloud, and "
+                "ground_front/ground_back in trees.json)");
     options.Add("top_percentile", &m.height.top_percentile,
                 "tree height percentile of the alpha-shape points (100 = max)");
     options.Add("use_cameras", &use_cameras,

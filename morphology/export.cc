@@ -102,6 +102,8 @@ std::string MeasurementsJson(const RowMeasurement& row) {
     d["ground"] = t.seed.ground ? Json{{"point", Vec(t.seed.ground->point)},
                                        {"normal", Vec(t.seed.ground->normal)}}
                                 : Json(nullptr);
+    d["side_offset_m"] = Opt(t.side_offset_m);
+    d["sides_registered"] = t.sides_registered;
     d["track_direction"] = Vec(t.along);
     d["pole"] = t.pole ? Json{{"point", Vec(t.pole->point)},
                               {"axis", Vec(t.pole->axis)},

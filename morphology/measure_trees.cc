@@ -28,6 +28,10 @@ void MeasureOptions::Check() const {
     throw std::invalid_argument(
         "MeasureOptions.min_canopy_points must be >= 4");
   }
+  if (!(max_side_offset_m >= 0)) {
+    throw std::invalid_argument(
+        "MeasureOptions.max_side_offset_m must be >= 0");
+  }
 }
 
 std::vector<Eigen::Vector3d> VoxelSubsample(
@@ -52,8 +56,15 @@ TreeMeasurement MeasureTree(
     const std::vector<Eigen::Vector3d>& tree_points, const TreeInput& tree,
     const Plane& ground_in, const Eigen::Vector3d& along,
     const MeasureOptions& options, const VisibilityPredicate* visible,
-    const std::vector<std::array<uint8_t, 3>>* colors) {
+    const std::vector<std::array<uint8_t, 3>>* colors,
+    const std::vector<int8_t>* sides) {
   options.Check();
+  if (sides && sides->size() != tree_points.size()) {
+    throw std::invalid_argument("MeasureTree: " +
+                                std::to_string(sides->size()) +
+                                " sides for " +
+                                std::to_string(tree_points.size()) + " points");
+  }
   const auto start = std::chrono::steady_clock::now();
   TreeMeasurement m;
   m.tree_id = tree.seed.id;
@@ -67,6 +78,27 @@ TreeMeasurement MeasureTree(
   ground.normal.normalize();
   const Eigen::Vector3d up = ground.normal;
   m.base = TrunkBase(tree.seed, ground);
+  // The sides registered at the ground: each side's points moved along the
+  // ground normal by the offset between where the trunk axis meets that
+  // side's ground and where it meets the mean ground.
+  std::vector<Eigen::Vector3d> registered;
+  if (sides && tree.ground_front && tree.ground_back &&
+      options.register_sides_at_ground) {
+    const double offset[2] = {
+        up.dot(m.base - TrunkBase(tree.seed, *tree.ground_front)),
+        up.dot(m.base - TrunkBase(tree.seed, *tree.ground_back))};
+    m.side_offset_m = offset[0] - offset[1];  // back above front
+    if (std::abs(*m.side_offset_m) <= options.max_side_offset_m) {
+      registered = tree_points;
+      for (size_t i = 0; i < registered.size(); ++i) {
+        const int s = (*sides)[i];
+        if (s == 0 || s == 1) registered[i] += offset[s] * up;
+      }
+      m.sides_registered = true;
+    }
+  }
+  const std::vector<Eigen::Vector3d>& points =
+      m.sides_registered ? registered : tree_points;
   auto finish = [&](const std::string& status) {
     if (m.status == "ok") m.status = status;
     m.seconds =
@@ -81,14 +113,14 @@ TreeMeasurement MeasureTree(
   // Canopy: the points above the canopy base.
   std::optional<double> base_height = tree.canopy_base_height_m;
   if (!base_height) {
-    base_height = DetectCanopyBase(tree_points, ground, tree.seed.trunk_point,
+    base_height = DetectCanopyBase(points, ground, tree.seed.trunk_point,
                                    tree.seed.trunk_axis, options.canopy_base,
                                    colors);
   }
   if (!base_height) return finish("no_canopy");
   m.canopy_base_height_m = *base_height;
   std::vector<Eigen::Vector3d> canopy;
-  for (const Eigen::Vector3d& p : tree_points) {
+  for (const Eigen::Vector3d& p : points) {
     if (ground.SignedDistance(p) >= *base_height) canopy.push_back(p);
   }
   m.num_canopy_points = canopy.size();
@@ -167,15 +199,19 @@ RowMeasurement MeasureTrees(const PointCloud& cloud,
       m.status = "no_ground";
     } else {
       const bool with_colors = cloud.colors.size() == cloud.size();
+      const bool with_sides = cloud.sides.size() == cloud.size();
       std::vector<Eigen::Vector3d> points;
       std::vector<std::array<uint8_t, 3>> colors;
+      std::vector<int8_t> sides;
       points.reserve(segment.point_indices.size());
       for (size_t p : segment.point_indices) {
         points.push_back(cloud.positions[p]);
         if (with_colors) colors.push_back(cloud.colors[p]);
+        if (with_sides) sides.push_back(cloud.sides[p]);
       }
       m = MeasureTree(points, trees[i], *trees[i].seed.ground, segment.along,
-                      options, visible, with_colors ? &colors : nullptr);
+                      options, visible, with_colors ? &colors : nullptr,
+                      with_sides ? &sides : nullptr);
     }
     m.pole = segment.pole;
     m.pole_detected = segment.pole_detected;

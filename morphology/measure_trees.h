@@ -36,6 +36,10 @@ struct TreeInput {
   std::optional<double> trunk_diameter_m;
   std::optional<double> trunk_diameter_front_m;
   std::optional<double> trunk_diameter_back_m;
+  // Each side's own local ground (trees.json "ground_front"/"ground_back").
+  // With them and a cloud whose points carry their side, the height is read
+  // within each side (see MeasureTree).
+  std::optional<Plane> ground_front, ground_back;
 };
 
 struct MeasureOptions {
@@ -57,6 +61,11 @@ struct MeasureOptions {
   // less (the extreme points of each boundary voxel stay). 0 = all points.
   double voxel_subsample_m = 0.0;
   size_t min_canopy_points = 50;
+  // MeasureTree's registration of the sides at the ground (needs a cloud
+  // with sides and both sides' grounds); an offset larger than
+  // max_side_offset_m is taken for a wrong ground and left alone.
+  bool register_sides_at_ground = true;
+  double max_side_offset_m = 0.15;
   bool compute_curve = true;
   bool keep_meshes = true;  // alpha/hull meshes in the result (for PLY)
   void Check() const;       // std::invalid_argument naming the field
@@ -80,6 +89,11 @@ struct TreeMeasurement {
   std::optional<bool> top_observed;
   std::optional<double> trunk_diameter_front_m;
   std::optional<double> trunk_diameter_back_m;
+  // Where the trunk axis meets the back's ground minus where it meets the
+  // front's, along the ground normal (both sides' grounds known), and
+  // whether the sides were registered by it (see MeasureTree).
+  std::optional<double> side_offset_m;
+  bool sides_registered = false;
   std::string alpha_selection;  // "fixed", "automatic", or the failure
   // Details (JSON).
   TreeSeed seed;
@@ -114,11 +128,22 @@ RowMeasurement MeasureTrees(const PointCloud& cloud,
 
 // The per-tree part alone, on the points of one segmented tree.
 // `colors` (optional, one per point): the canopy base's foliage test.
+// `sides` (optional, one per point: 0 front, 1 back, -1 unknown) with the
+// tree's ground_front and ground_back and register_sides_at_ground: the
+// sides are first registered at the ground -- each side's points moved
+// along the ground normal so that its ground meets the trunk axis where
+// the mean ground does. The two sides' frames agree only to a few
+// centimetres vertically (Eq. (9) lets them slide along the trunks inside
+// the slab phi_0; default-s2: the back's grounds 3.5-6.0 cm above the
+// front's), so the crown's halves did not meet and the top of one side
+// over the mean of the two grounds was off by half that offset
+// (default-s2: heights +2.3 cm on average).
 TreeMeasurement MeasureTree(
     const std::vector<Eigen::Vector3d>& tree_points, const TreeInput& tree,
     const Plane& ground, const Eigen::Vector3d& along,
     const MeasureOptions& options, const VisibilityPredicate* visible = nullptr,
-    const std::vector<std::array<uint8_t, 3>>* colors = nullptr);
+    const std::vector<std::array<uint8_t, 3>>* colors = nullptr,
+    const std::vector<int8_t>* sides = nullptr);
 
 // One point per voxel (first in order), as MeasureOptions::voxel_subsample_m.
 std::vector<Eigen::Vector3d> VoxelSubsample(

@@ -114,6 +114,105 @@ TEST(TreeHeightTest, TreeOnATiltedGroundThroughTheAlphaShape) {
   EXPECT_GT(*m.canopy_volume_cylinder_m3, 1.4 * ball);
 }
 
+// The two sides' frames offset vertically by 4 cm (as Eq. (9) leaves them
+// inside the trunk slab): the back half of the tree -- crown, trunk and its
+// ground -- sits 4 cm above the front half. The mean of the two grounds is
+// then 2 cm above the front's and 2 cm below the back's, the highest point
+// (a back one) over it is 2 cm too high, and the crown's halves do not
+// meet. Registered at the ground, the halves coincide again: the height is
+// the true one and the hull the ball's.
+TEST(TreeHeightTest, SidesRegisteredAtTheGroundBeforeMeasuring) {
+  const double offset = 0.04, radius = 0.5;
+  const Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d center = 1.6 * n;
+  std::vector<Eigen::Vector3d> points;
+  std::vector<int8_t> sides;
+  auto add = [&](Eigen::Vector3d p) {
+    const int8_t side = p.y() < 0 ? 0 : 1;  // the front camera is at -y
+    if (side == 1) p += offset * n;
+    points.push_back(p);
+    sides.push_back(side);
+  };
+  const int num = 4000;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  double top = 0;
+  for (int i = 0; i < num; ++i) {
+    const double z = 1.0 - (i + 0.5) * 2.0 / num;
+    const double r = std::sqrt(1.0 - z * z);
+    const Eigen::Vector3d p =
+        center + radius * Eigen::Vector3d(r * std::cos(golden * i),
+                                          r * std::sin(golden * i), z);
+    top = std::max(top, p.z());
+    add(p);
+  }
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  while (points.size() < num + 1500) {
+    const Eigen::Vector3d q(u(rng), u(rng), u(rng));
+    if (q.norm() < 0.9) add(center + radius * q);
+  }
+  for (int i = 0; i < 400; ++i) {  // trunk, radius 3 cm, to 1.0 m
+    const double a = M_PI * (u(rng) + 1);
+    add(Eigen::Vector3d(0.03 * std::cos(a), 0.03 * std::sin(a),
+                        0.5 * (u(rng) + 1)));
+  }
+  Plane front_ground, back_ground, mean_ground;
+  front_ground.normal = back_ground.normal = mean_ground.normal = n;
+  front_ground.point = Eigen::Vector3d::Zero();
+  back_ground.point = offset * n;
+  mean_ground.point = 0.5 * offset * n;
+  TreeInput tree;
+  tree.seed.id = "T-01";
+  tree.seed.trunk_point = 0.3 * n;
+  tree.seed.trunk_axis = n;
+  tree.seed.ground = mean_ground;
+  tree.ground_front = front_ground;
+  tree.ground_back = back_ground;
+  MeasureOptions options;
+  options.alpha.fixed_radius_m = 0.15;
+  options.surface_smoothing_radius_m = 0;
+  const TreeMeasurement m = MeasureTree(points, tree, mean_ground,
+                                        Eigen::Vector3d::UnitX(), options,
+                                        nullptr, nullptr, &sides);
+  ASSERT_EQ(m.status, "ok");
+  ASSERT_TRUE(m.tree_height_m && m.side_offset_m);
+  EXPECT_TRUE(m.sides_registered);
+  EXPECT_NEAR(*m.side_offset_m, offset, 1e-9);
+  EXPECT_NEAR(*m.tree_height_m, top, 1e-9);
+  const double ball = 4.0 / 3.0 * M_PI * std::pow(radius, 3);
+  EXPECT_NEAR(*m.canopy_volume_convex_hull_m3, ball, 0.03 * ball);
+  // Without the sides, or with the registration off: the back's top over
+  // the mean ground, and a hull stretched by the step between the halves
+  // (0.6 % here: the halves meet in a vertical plane).
+  const TreeMeasurement mixed = MeasureTree(
+      points, tree, mean_ground, Eigen::Vector3d::UnitX(), options);
+  ASSERT_TRUE(mixed.tree_height_m && mixed.canopy_volume_convex_hull_m3);
+  EXPECT_FALSE(mixed.sides_registered);
+  EXPECT_NEAR(*mixed.tree_height_m, top + 0.5 * offset, 1e-9);
+  EXPECT_GT(*mixed.canopy_volume_convex_hull_m3,
+            *m.canopy_volume_convex_hull_m3 + 0.004 * ball);
+  options.register_sides_at_ground = false;
+  const TreeMeasurement off =
+      MeasureTree(points, tree, mean_ground, Eigen::Vector3d::UnitX(),
+                  options, nullptr, nullptr, &sides);
+  ASSERT_TRUE(off.tree_height_m);
+  EXPECT_NEAR(*off.tree_height_m, top + 0.5 * offset, 1e-9);
+  // An offset beyond max_side_offset_m is taken for a wrong ground.
+  options.register_sides_at_ground = true;
+  options.max_side_offset_m = 0.03;
+  const TreeMeasurement wrong =
+      MeasureTree(points, tree, mean_ground, Eigen::Vector3d::UnitX(),
+                  options, nullptr, nullptr, &sides);
+  EXPECT_FALSE(wrong.sides_registered);
+  ASSERT_TRUE(wrong.side_offset_m);
+  EXPECT_NEAR(*wrong.tree_height_m, top + 0.5 * offset, 1e-9);
+  // A side count that does not match the points is an error.
+  sides.pop_back();
+  EXPECT_THROW(MeasureTree(points, tree, mean_ground, Eigen::Vector3d::UnitX(),
+                           options, nullptr, nullptr, &sides),
+               std::invalid_argument);
+}
+
 // A camera 4 m away looking horizontally at a ball of radius 0.5 (wide
 // field of view): it faces the cap with cos(theta) > R / D, a share
 // (1 - R / D) / 2 of the sphere's area.

@@ -65,23 +65,27 @@ std::vector<TreeInput> ParseTreeInputs(const std::string& json_text,
         Positive(trunk, "diameter_front_m", path, ctx + ".trunk");
     in.trunk_diameter_back_m =
         Positive(trunk, "diameter_back_m", path, ctx + ".trunk");
-    if (t.contains("ground") && !t["ground"].is_null()) {
-      const Json& g = t["ground"];
-      RequireInput(g.is_object(), path, ctx + ".ground: not an object");
+    const auto ground = [&](const char* key) -> std::optional<Plane> {
+      if (!t.contains(key) || t[key].is_null()) return std::nullopt;
+      const Json& g = t[key];
+      const std::string c = ctx + "." + key;
+      RequireInput(g.is_object(), path, c + ": not an object");
       Plane plane;
       plane.point = json_util::Vector3(
-          json_util::Member(g, "point", path, ctx + ".ground.point"), path,
-          ctx + ".ground.point");
+          json_util::Member(g, "point", path, c + ".point"), path,
+          c + ".point");
       plane.normal = UnitVector(
-          json_util::Member(g, "normal", path, ctx + ".ground.normal"), path,
-          ctx + ".ground.normal");
+          json_util::Member(g, "normal", path, c + ".normal"), path,
+          c + ".normal");
       if (plane.normal.dot(in.seed.trunk_axis) < 0)
         plane.normal = -plane.normal;
-      RequireInput(
-          std::abs(plane.normal.dot(in.seed.trunk_axis)) > 0.5, path,
-          ctx + ".ground.normal: more than 60 degrees from the trunk axis");
-      in.seed.ground = plane;
-    }
+      RequireInput(std::abs(plane.normal.dot(in.seed.trunk_axis)) > 0.5, path,
+                   c + ".normal: more than 60 degrees from the trunk axis");
+      return plane;
+    };
+    in.seed.ground = ground("ground");
+    in.ground_front = ground("ground_front");
+    in.ground_back = ground("ground_back");
     if (t.contains("pole") && !t["pole"].is_null()) {
       const Json& p = t["pole"];
       RequireInput(p.is_object(), path, ctx + ".pole: not an object");
@@ -129,10 +133,14 @@ std::string TreeInputsToJson(const std::vector<TreeInput>& trees) {
     if (t.trunk_diameter_back_m)
       trunk["diameter_back_m"] = *t.trunk_diameter_back_m;
     j["trunk"] = trunk;
-    if (t.seed.ground) {
-      j["ground"] = {{"point", json_util::ToJson(t.seed.ground->point)},
-                     {"normal", json_util::ToJson(t.seed.ground->normal)}};
-    }
+    const auto put = [&](const char* key, const std::optional<Plane>& g) {
+      if (!g) return;
+      j[key] = {{"point", json_util::ToJson(g->point)},
+                {"normal", json_util::ToJson(g->normal)}};
+    };
+    put("ground", t.seed.ground);
+    put("ground_front", t.ground_front);
+    put("ground_back", t.ground_back);
     if (t.seed.pole) {
       j["pole"] = {{"point", json_util::ToJson(t.seed.pole->point)},
                    {"axis", json_util::ToJson(t.seed.pole->axis)},

@@ -18,6 +18,11 @@
 //                                           (optional; normal flipped up if
 //                                            it points against the trunk
 //                                            axis; absent -> "no_ground")
+//      "ground_front": {...}, "ground_back": {...},
+//                                           (optional, as "ground": each
+//                                            side's own local ground; with
+//                                            both and a cloud with sides the
+//                                            height is read per side)
 //      "pole": {"point": [x, y, z], "axis": [0, 0, 1], "radius_m": 0.04},
 //                                           (optional; absent -> detected)
 //      "canopy_base_height_m": 0.7}         (optional; absent -> detected)

@@ -17,6 +17,8 @@ TEST(TreeInputsTest, ParsesAndRoundTrips) {
                                "radius_m": 0.03, "diameter_m": 0.061,
                                "diameter_front_m": 0.062},
        "ground": {"point": [0, 0, 0], "normal": [0, 0, -1]},
+       "ground_front": {"point": [0, 0, -0.02], "normal": [0, 0, 1]},
+       "ground_back": {"point": [0, 0, 0.02], "normal": [0, 0, -1]},
        "pole": {"point": [0.2, 0, 0], "radius_m": 0.04},
        "canopy_base_height_m": 0.7},
       {"id": "T-02", "trunk": {"point": [1, 0, 0.3]}}
@@ -32,11 +34,16 @@ TEST(TreeInputsTest, ParsesAndRoundTrips) {
   EXPECT_EQ(trees[0].seed.pole->radius_m, 0.04);
   EXPECT_EQ(*trees[0].canopy_base_height_m, 0.7);
   EXPECT_FALSE(trees[1].seed.ground);
+  ASSERT_TRUE(trees[0].ground_front && trees[0].ground_back);
+  EXPECT_EQ(trees[0].ground_back->normal, Eigen::Vector3d(0, 0, 1));
+  EXPECT_FALSE(trees[1].ground_front);
   const auto again = ParseTreeInputs(TreeInputsToJson(trees), "x.json");
   ASSERT_EQ(again.size(), 2u);
   EXPECT_EQ(again[0].seed.trunk_point, trees[0].seed.trunk_point);
   EXPECT_EQ(*again[0].trunk_diameter_front_m, 0.062);
   EXPECT_EQ(again[0].seed.pole->point, trees[0].seed.pole->point);
+  ASSERT_TRUE(again[0].ground_back);
+  EXPECT_EQ(again[0].ground_back->point, Eigen::Vector3d(0, 0, 0.02));
 }
 
 TEST(TreeInputsTest, BadFilesAreRejectedNamingFileAndField) {
@@ -60,6 +67,9 @@ TEST(TreeInputsTest, BadFilesAreRejectedNamingFileAndField) {
       {"sideground.json",
        R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0]},
                      "ground": {"point": [0,0,0], "normal": [1,0,0]}}]})"},
+      {"sidegroundback.json",
+       R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0]},
+                     "ground_back": {"point": [0,0,0], "normal": [1,0,0]}}]})"},
       {"polenoradius.json",
        R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0]},
                      "pole": {"point": [0,0,0]}}]})"},
