@@ -66,6 +66,7 @@ int RunMeasureTrees(int argc, char** argv) {
   return RunGuarded("measure_trees", [&] {
     std::string trees_path, points_path, model_path, output_path;
     MeasureOptions m;
+    std::string side_registration = "ground";
     bool use_cameras = true;
     Options options("measure_trees",
                     "Segments a merged row into trees and measures canopy "
@@ -121,17 +122,19 @@ int RunMeasureTrees(int argc, char** argv) {
     options.Add("canopy_base_by_colour", &m.canopy_base.use_foliage_colour,
                 "canopy base at the lowest foliage-coloured (excess green) "
                 "slice, not at bare branches (0 = any off-trunk point)");
-    options.Add("register_sides_at_ground", &m.register_sides_at_ground,
+    options.Add("side_registration", &side_registration,
                 "per tree, move each side's points along the ground normal "
-                "so that its local ground meets the trunk where the mean "
-                "ground does (needs a cloud with sides, from fuse_cloud, and "
-                "ground_front/ground_back in trees.json)");
+                "(needs a cloud with sides, from fuse_cloud): ground = its "
+                "local ground onto the mean ground at the trunk (needs "
+                "ground_front/ground_back in trees.json), crown = half the "
+                "offset of the crown top both sides see, none");
     options.Add("top_percentile", &m.height.top_percentile,
                 "tree height percentile of the alpha-shape points (100 = max)");
     options.Add("use_cameras", &use_cameras,
                 "with --model_path: observed share and top check from the "
                 "model's images (also when the cloud is --points_path)");
     if (!options.Parse(argc, argv)) return 0;
+    m.side_registration = SideRegistrationFromName(side_registration);
     if (points_path.empty() && model_path.empty()) {
       throw std::invalid_argument(
           "give --points_path (the cloud), --model_path (its points3D as the "

@@ -2,7 +2,9 @@
 
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
+#include <unordered_map>
 #include <unordered_set>
 
 #include "morphology/surface_smoothing.h"
@@ -28,6 +30,9 @@ void MeasureOptions::Check() const {
     throw std::invalid_argument(
         "MeasureOptions.min_canopy_points must be >= 4");
   }
+  if (!(crown_cell_m > 0)) {
+    throw std::invalid_argument("MeasureOptions.crown_cell_m must be > 0");
+  }
   if (!(max_side_offset_m >= 0)) {
     throw std::invalid_argument(
         "MeasureOptions.max_side_offset_m must be >= 0");
@@ -50,6 +55,65 @@ std::vector<Eigen::Vector3d> VoxelSubsample(
     if (seen.insert(k).second) out.push_back(p);
   }
   return out;
+}
+
+SideRegistration SideRegistrationFromName(const std::string& name) {
+  if (name == "none") return SideRegistration::kNone;
+  if (name == "ground") return SideRegistration::kGround;
+  if (name == "crown") return SideRegistration::kCrown;
+  throw std::invalid_argument("--side_registration '" + name +
+                              "': must be none, ground or crown");
+}
+
+std::optional<double> CrownSideOffset(
+    const std::vector<Eigen::Vector3d>& canopy,
+    const std::vector<int8_t>& sides, const Eigen::Vector3d& up_in,
+    double cell_m, int min_cells) {
+  if (sides.size() != canopy.size()) {
+    throw std::invalid_argument("CrownSideOffset: sides and points differ");
+  }
+  if (!(cell_m > 0) || canopy.empty()) return std::nullopt;
+  const Eigen::Vector3d up = up_in.normalized();
+  Eigen::Vector3d e1 = up.cross(Eigen::Vector3d::UnitX());
+  if (e1.norm() < 0.1) e1 = up.cross(Eigen::Vector3d::UnitY());
+  e1.normalize();
+  const Eigen::Vector3d e2 = up.cross(e1);
+  struct Hash {
+    size_t operator()(const std::pair<int, int>& k) const {
+      return static_cast<size_t>(k.first * 73856093LL ^ k.second * 19349663LL);
+    }
+  };
+  std::unordered_map<std::pair<int, int>, std::array<double, 2>, Hash> top;
+  double h_min = std::numeric_limits<double>::infinity();
+  const double none = -std::numeric_limits<double>::infinity();
+  for (size_t i = 0; i < canopy.size(); ++i) {
+    const int s = sides[i];
+    const double h = up.dot(canopy[i]);
+    h_min = std::min(h_min, h);
+    if (s != 0 && s != 1) continue;
+    const std::pair<int, int> k(
+        static_cast<int>(std::floor(e1.dot(canopy[i]) / cell_m)),
+        static_cast<int>(std::floor(e2.dot(canopy[i]) / cell_m)));
+    auto it = top.try_emplace(k, std::array<double, 2>{none, none}).first;
+    it->second[s] = std::max(it->second[s], h);
+  }
+  double h_max = none;
+  for (const auto& [k, t] : top) {
+    if (t[0] > none && t[1] > none) h_max = std::max(h_max, std::max(t[0], t[1]));
+  }
+  std::vector<double> diffs;
+  for (const auto& [k, t] : top) {
+    if (t[0] > none && t[1] > none &&
+        std::max(t[0], t[1]) > 0.5 * (h_min + h_max)) {
+      diffs.push_back(t[1] - t[0]);
+    }
+  }
+  if (static_cast<int>(diffs.size()) < std::max(1, min_cells)) {
+    return std::nullopt;
+  }
+  std::nth_element(diffs.begin(), diffs.begin() + diffs.size() / 2,
+                   diffs.end());
+  return diffs[diffs.size() / 2];
 }
 
 TreeMeasurement MeasureTree(
@@ -83,7 +147,7 @@ TreeMeasurement MeasureTree(
   // side's ground and where it meets the mean ground.
   std::vector<Eigen::Vector3d> registered;
   if (sides && tree.ground_front && tree.ground_back &&
-      options.register_sides_at_ground) {
+      options.side_registration == SideRegistration::kGround) {
     const double offset[2] = {
         up.dot(m.base - TrunkBase(tree.seed, *tree.ground_front)),
         up.dot(m.base - TrunkBase(tree.seed, *tree.ground_back))};
@@ -120,8 +184,27 @@ TreeMeasurement MeasureTree(
   if (!base_height) return finish("no_canopy");
   m.canopy_base_height_m = *base_height;
   std::vector<Eigen::Vector3d> canopy;
-  for (const Eigen::Vector3d& p : points) {
-    if (ground.SignedDistance(p) >= *base_height) canopy.push_back(p);
+  std::vector<int8_t> canopy_sides;
+  for (size_t i = 0; i < points.size(); ++i) {
+    if (ground.SignedDistance(points[i]) >= *base_height) {
+      canopy.push_back(points[i]);
+      if (sides) canopy_sides.push_back((*sides)[i]);
+    }
+  }
+  if (sides && options.side_registration == SideRegistration::kCrown) {
+    m.side_offset_m =
+        CrownSideOffset(canopy, canopy_sides, up, options.crown_cell_m,
+                        options.crown_min_cells);
+    if (m.side_offset_m &&
+        std::abs(*m.side_offset_m) <= options.max_side_offset_m) {
+      for (size_t i = 0; i < canopy.size(); ++i) {
+        const int s = canopy_sides[i];
+        if (s == 0 || s == 1) {
+          canopy[i] += (s == 0 ? 0.5 : -0.5) * *m.side_offset_m * up;
+        }
+      }
+      m.sides_registered = true;
+    }
   }
   m.num_canopy_points = canopy.size();
   if (canopy.size() < options.min_canopy_points) {

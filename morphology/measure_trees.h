@@ -42,6 +42,10 @@ struct TreeInput {
   std::optional<Plane> ground_front, ground_back;
 };
 
+enum class SideRegistration { kNone, kGround, kCrown };
+// "none", "ground", "crown"; std::invalid_argument otherwise.
+SideRegistration SideRegistrationFromName(const std::string& name);
+
 struct MeasureOptions {
   SegmentationOptions segmentation;
   CanopyBaseOptions canopy_base;
@@ -61,11 +65,16 @@ struct MeasureOptions {
   // less (the extreme points of each boundary voxel stay). 0 = all points.
   double voxel_subsample_m = 0.0;
   size_t min_canopy_points = 50;
-  // MeasureTree's registration of the sides at the ground (needs a cloud
-  // with sides and both sides' grounds); an offset larger than
-  // max_side_offset_m is taken for a wrong ground and left alone.
-  bool register_sides_at_ground = true;
+  // MeasureTree's registration of the two sides along the ground normal
+  // (needs a cloud with sides): none; ground (each side's local ground onto
+  // the mean ground where the trunk axis meets them; needs both sides'
+  // grounds); crown (the offset of the crown's top surface that both sides
+  // see, CrownSideOffset, split evenly). An offset larger than
+  // max_side_offset_m is taken for a wrong estimate and left alone.
+  SideRegistration side_registration = SideRegistration::kGround;
   double max_side_offset_m = 0.15;
+  double crown_cell_m = 0.05;     // CrownSideOffset's cell
+  int crown_min_cells = 20;       // ... and its minimum of common cells
   bool compute_curve = true;
   bool keep_meshes = true;  // alpha/hull meshes in the result (for PLY)
   void Check() const;       // std::invalid_argument naming the field
@@ -128,11 +137,11 @@ RowMeasurement MeasureTrees(const PointCloud& cloud,
 
 // The per-tree part alone, on the points of one segmented tree.
 // `colors` (optional, one per point): the canopy base's foliage test.
-// `sides` (optional, one per point: 0 front, 1 back, -1 unknown) with the
-// tree's ground_front and ground_back and register_sides_at_ground: the
-// sides are first registered at the ground -- each side's points moved
-// along the ground normal so that its ground meets the trunk axis where
-// the mean ground does. The two sides' frames agree only to a few
+// `sides` (optional, one per point: 0 front, 1 back, -1 unknown): the
+// sides are first registered along the ground normal (side_registration):
+// at the ground, each side's points moved so that its ground meets the
+// trunk axis where the mean ground does; or at the crown, each side moved
+// by half the crown offset. The two sides' frames agree only to a few
 // centimetres vertically (Eq. (9) lets them slide along the trunks inside
 // the slab phi_0; default-s2: the back's grounds 3.5-6.0 cm above the
 // front's), so the crown's halves did not meet and the top of one side
@@ -144,6 +153,18 @@ TreeMeasurement MeasureTree(
     const MeasureOptions& options, const VisibilityPredicate* visible = nullptr,
     const std::vector<std::array<uint8_t, 3>>* colors = nullptr,
     const std::vector<int8_t>* sides = nullptr);
+
+// The height of the back side's crown above the front's, along `up`, from
+// the top surface both sides see: the canopy points (with their sides: 0
+// front, 1 back) binned in cells of cell_m in the plane normal to `up`;
+// per cell each side's highest point; over the cells both sides reach whose
+// top lies in the upper half of the crown (between the lowest canopy point
+// and the highest cell top), the median of back minus front. nullopt with
+// fewer than min_cells such cells.
+std::optional<double> CrownSideOffset(
+    const std::vector<Eigen::Vector3d>& canopy,
+    const std::vector<int8_t>& sides, const Eigen::Vector3d& up,
+    double cell_m, int min_cells);
 
 // One point per voxel (first in order), as MeasureOptions::voxel_subsample_m.
 std::vector<Eigen::Vector3d> VoxelSubsample(

@@ -121,41 +121,64 @@ TEST(TreeHeightTest, TreeOnATiltedGroundThroughTheAlphaShape) {
 // (a back one) over it is 2 cm too high, and the crown's halves do not
 // meet. Registered at the ground, the halves coincide again: the height is
 // the true one and the hull the ball's.
-TEST(TreeHeightTest, SidesRegisteredAtTheGroundBeforeMeasuring) {
-  const double offset = 0.04, radius = 0.5;
-  const Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
-  const Eigen::Vector3d center = 1.6 * n;
+// A ball crown (radius 0.5 m at 1.6 m) on a trunk, seen by two sides whose
+// frames are offset vertically: the back half (y >= 0: the front camera is
+// at -y) sits `offset` higher. Surface points within `overlap_m` of y = 0
+// are seen by both sides (once each, each in its own frame).
+struct TwoSidedBall {
   std::vector<Eigen::Vector3d> points;
   std::vector<int8_t> sides;
-  auto add = [&](Eigen::Vector3d p) {
-    const int8_t side = p.y() < 0 ? 0 : 1;  // the front camera is at -y
+  double top = 0;  // true height of the highest surface point
+};
+TwoSidedBall MakeTwoSidedBall(double offset, double overlap_m) {
+  const Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d center = 1.6 * n;
+  const double radius = 0.5;
+  TwoSidedBall b;
+  auto add = [&](Eigen::Vector3d p, int8_t side) {
     if (side == 1) p += offset * n;
-    points.push_back(p);
-    sides.push_back(side);
+    b.points.push_back(p);
+    b.sides.push_back(side);
+  };
+  auto add_seen = [&](const Eigen::Vector3d& p, double overlap) {
+    if (p.y() < overlap) add(p, 0);
+    if (p.y() >= -overlap) add(p, 1);
   };
   const int num = 4000;
   const double golden = M_PI * (3.0 - std::sqrt(5.0));
-  double top = 0;
   for (int i = 0; i < num; ++i) {
     const double z = 1.0 - (i + 0.5) * 2.0 / num;
     const double r = std::sqrt(1.0 - z * z);
     const Eigen::Vector3d p =
         center + radius * Eigen::Vector3d(r * std::cos(golden * i),
                                           r * std::sin(golden * i), z);
-    top = std::max(top, p.z());
-    add(p);
+    b.top = std::max(b.top, p.z());
+    add_seen(p, overlap_m);
   }
   std::mt19937_64 rng(3);
   std::uniform_real_distribution<double> u(-1, 1);
-  while (points.size() < num + 1500) {
+  for (int k = 0; k < 1500;) {
     const Eigen::Vector3d q(u(rng), u(rng), u(rng));
-    if (q.norm() < 0.9) add(center + radius * q);
+    if (q.norm() >= 0.9) continue;
+    add_seen(center + radius * q, 0.0);
+    ++k;
   }
   for (int i = 0; i < 400; ++i) {  // trunk, radius 3 cm, to 1.0 m
     const double a = M_PI * (u(rng) + 1);
-    add(Eigen::Vector3d(0.03 * std::cos(a), 0.03 * std::sin(a),
-                        0.5 * (u(rng) + 1)));
+    add_seen(Eigen::Vector3d(0.03 * std::cos(a), 0.03 * std::sin(a),
+                             0.5 * (u(rng) + 1)),
+             0.0);
   }
+  return b;
+}
+
+TEST(TreeHeightTest, SidesRegisteredAtTheGroundBeforeMeasuring) {
+  const double offset = 0.04, radius = 0.5;
+  const Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
+  TwoSidedBall ball_points = MakeTwoSidedBall(offset, 0.0);
+  std::vector<Eigen::Vector3d>& points = ball_points.points;
+  std::vector<int8_t>& sides = ball_points.sides;
+  const double top = ball_points.top;
   Plane front_ground, back_ground, mean_ground;
   front_ground.normal = back_ground.normal = mean_ground.normal = n;
   front_ground.point = Eigen::Vector3d::Zero();
@@ -191,14 +214,14 @@ TEST(TreeHeightTest, SidesRegisteredAtTheGroundBeforeMeasuring) {
   EXPECT_NEAR(*mixed.tree_height_m, top + 0.5 * offset, 1e-9);
   EXPECT_GT(*mixed.canopy_volume_convex_hull_m3,
             *m.canopy_volume_convex_hull_m3 + 0.004 * ball);
-  options.register_sides_at_ground = false;
+  options.side_registration = SideRegistration::kNone;
   const TreeMeasurement off =
       MeasureTree(points, tree, mean_ground, Eigen::Vector3d::UnitX(),
                   options, nullptr, nullptr, &sides);
   ASSERT_TRUE(off.tree_height_m);
   EXPECT_NEAR(*off.tree_height_m, top + 0.5 * offset, 1e-9);
   // An offset beyond max_side_offset_m is taken for a wrong ground.
-  options.register_sides_at_ground = true;
+  options.side_registration = SideRegistration::kGround;
   options.max_side_offset_m = 0.03;
   const TreeMeasurement wrong =
       MeasureTree(points, tree, mean_ground, Eigen::Vector3d::UnitX(),
@@ -211,6 +234,50 @@ TEST(TreeHeightTest, SidesRegisteredAtTheGroundBeforeMeasuring) {
   EXPECT_THROW(MeasureTree(points, tree, mean_ground, Eigen::Vector3d::UnitX(),
                            options, nullptr, nullptr, &sides),
                std::invalid_argument);
+}
+
+// Registered at the crown: the top surface within 15 cm of y = 0 is seen
+// by both sides, and its offset between them is the frames' offset; no
+// ground of either side is needed. Without a surface both see, nothing is
+// moved.
+TEST(TreeHeightTest, SidesRegisteredAtTheCrownTopBothSidesSee) {
+  const double offset = 0.04;
+  const Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
+  TwoSidedBall b = MakeTwoSidedBall(offset, 0.15);
+  const std::optional<double> crown =
+      CrownSideOffset(b.points, b.sides, n, 0.05, 20);
+  ASSERT_TRUE(crown);
+  EXPECT_NEAR(*crown, offset, 1e-9);
+  Plane mean_ground;
+  mean_ground.normal = n;
+  mean_ground.point = 0.5 * offset * n;
+  TreeInput tree;
+  tree.seed.id = "T-01";
+  tree.seed.trunk_point = 0.3 * n;
+  tree.seed.trunk_axis = n;
+  tree.seed.ground = mean_ground;
+  MeasureOptions options;
+  options.alpha.fixed_radius_m = 0.15;
+  options.surface_smoothing_radius_m = 0;
+  options.side_registration = SideRegistration::kCrown;
+  const TreeMeasurement m =
+      MeasureTree(b.points, tree, mean_ground, Eigen::Vector3d::UnitX(),
+                  options, nullptr, nullptr, &b.sides);
+  ASSERT_EQ(m.status, "ok");
+  EXPECT_TRUE(m.sides_registered);
+  ASSERT_TRUE(m.side_offset_m && m.tree_height_m);
+  EXPECT_NEAR(*m.side_offset_m, offset, 1e-9);
+  EXPECT_NEAR(*m.tree_height_m, b.top, 1e-9);
+  // Halves that share no cell: no offset, the points as they are.
+  const TwoSidedBall apart = MakeTwoSidedBall(offset, 0.0);
+  EXPECT_FALSE(CrownSideOffset(apart.points, apart.sides, n, 0.05, 20));
+  const TreeMeasurement kept =
+      MeasureTree(apart.points, tree, mean_ground, Eigen::Vector3d::UnitX(),
+                  options, nullptr, nullptr, &apart.sides);
+  EXPECT_FALSE(kept.sides_registered);
+  ASSERT_TRUE(kept.tree_height_m);
+  EXPECT_NEAR(*kept.tree_height_m, apart.top + 0.5 * offset, 1e-9);
+  EXPECT_THROW(SideRegistrationFromName("both"), std::invalid_argument);
 }
 
 // A camera 4 m away looking horizontally at a ball of radius 0.5 (wide
