@@ -19,6 +19,25 @@ Plane TiltedGround(const Eigen::Vector3d& point) {
   return g;
 }
 
+// A tree whose trunk axis is the ground normal through the origin.
+TreeInput UprightTree(const Plane& ground) {
+  TreeInput tree;
+  tree.seed.id = "T-01";
+  tree.seed.trunk_point = 0.3 * ground.normal;
+  tree.seed.trunk_axis = ground.normal;
+  tree.seed.ground = ground;
+  return tree;
+}
+
+// Exact points: no noise to smooth (smoothed, a ball's top comes 0.55 mm
+// lower, the sphere's shrinkage of about r^2 / (4 R)); a fixed 15 cm alpha.
+MeasureOptions ExactPointOptions() {
+  MeasureOptions options;
+  options.alpha.fixed_radius_m = 0.15;
+  options.surface_smoothing_radius_m = 0;
+  return options;
+}
+
 TEST(TreeHeightTest, MaximumOverATiltedGround) {
   const Plane ground = TiltedGround({1, 2, 0.3});
   std::mt19937_64 rng(5);
@@ -87,16 +106,8 @@ TEST(TreeHeightTest, TreeOnATiltedGroundThroughTheAlphaShape) {
     points.push_back(0.03 * (std::cos(a) * e1 + std::sin(a) * e2) +
                      0.5 * (u(rng) + 1) * 1.0 * n);
   }
-  TreeInput tree;
-  tree.seed.id = "T-01";
-  tree.seed.trunk_point = 0.3 * n;
-  tree.seed.trunk_axis = n;
-  tree.seed.ground = ground;
-  MeasureOptions options;
-  options.alpha.fixed_radius_m = 0.15;
-  // Exact points: no noise to smooth (smoothed, the top comes 0.55 mm
-  // lower, the sphere's shrinkage of about r^2 / (4 R)).
-  options.surface_smoothing_radius_m = 0;
+  const TreeInput tree = UprightTree(ground);
+  const MeasureOptions options = ExactPointOptions();
   const TreeMeasurement m = MeasureTree(points, tree, ground, e1, options);
   ASSERT_EQ(m.status, "ok");
   ASSERT_TRUE(m.tree_height_m);
@@ -184,16 +195,10 @@ TEST(TreeHeightTest, SidesRegisteredAtTheGroundBeforeMeasuring) {
   front_ground.point = Eigen::Vector3d::Zero();
   back_ground.point = offset * n;
   mean_ground.point = 0.5 * offset * n;
-  TreeInput tree;
-  tree.seed.id = "T-01";
-  tree.seed.trunk_point = 0.3 * n;
-  tree.seed.trunk_axis = n;
-  tree.seed.ground = mean_ground;
+  TreeInput tree = UprightTree(mean_ground);
   tree.ground_front = front_ground;
   tree.ground_back = back_ground;
-  MeasureOptions options;
-  options.alpha.fixed_radius_m = 0.15;
-  options.surface_smoothing_radius_m = 0;
+  MeasureOptions options = ExactPointOptions();
   const TreeMeasurement m = MeasureTree(points, tree, mean_ground,
                                         Eigen::Vector3d::UnitX(), options,
                                         nullptr, nullptr, &sides);
@@ -251,14 +256,8 @@ TEST(TreeHeightTest, SidesRegisteredAtTheCrownTopBothSidesSee) {
   Plane mean_ground;
   mean_ground.normal = n;
   mean_ground.point = 0.5 * offset * n;
-  TreeInput tree;
-  tree.seed.id = "T-01";
-  tree.seed.trunk_point = 0.3 * n;
-  tree.seed.trunk_axis = n;
-  tree.seed.ground = mean_ground;
-  MeasureOptions options;
-  options.alpha.fixed_radius_m = 0.15;
-  options.surface_smoothing_radius_m = 0;
+  const TreeInput tree = UprightTree(mean_ground);
+  MeasureOptions options = ExactPointOptions();
   options.side_registration = SideRegistration::kCrown;
   const TreeMeasurement m =
       MeasureTree(b.points, tree, mean_ground, Eigen::Vector3d::UnitX(),
