@@ -35,7 +35,7 @@
 // the measurement height) / axis / radius_m = r_d / diameter_m = 2 r_d /
 // diameter_front_m / diameter_back_m (one side alone) and the ground, plus
 // each side's own ground (ground_front, ground_back) when both have one:
-// measure_trees reads the height within each side.
+// measure_trees registers the two sides at the ground with them.
 // A tree that cannot be measured still gets its trunk and ground (no
 // diameter), with its status printed.
 

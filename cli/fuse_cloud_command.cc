@@ -22,8 +22,8 @@
 // shape |13.6| -> |9.7| %, bench/RESULTS.md). Each voxel also keeps the
 // side that gave most of its points (`side`: 0 front, 1 back): the sides'
 // frames agree to a few centimetres only (the semantic BA leaves them free
-// to slide inside the trunk slab), and measure_trees reads a tree's height
-// within one side. Written as a binary PLY (x y z float, red green blue
+// to slide inside the trunk slab), and measure_trees registers the two
+// sides of each tree along the ground normal before measuring it. Written as a binary PLY (x y z float, red green blue
 // uchar, side char; morphology/ply_io.h).
 
 #include <algorithm>

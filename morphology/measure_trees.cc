@@ -116,6 +116,20 @@ std::optional<double> CrownSideOffset(
   return diffs[diffs.size() / 2];
 }
 
+namespace {
+
+// Moves each point of side s (0 front, 1 back) by shift[s] along `up`;
+// points of no side stay.
+void MoveSides(const std::vector<int8_t>& sides, const double shift[2],
+               const Eigen::Vector3d& up, std::vector<Eigen::Vector3d>* points) {
+  for (size_t i = 0; i < points->size(); ++i) {
+    const int s = sides[i];
+    if (s == 0 || s == 1) (*points)[i] += shift[s] * up;
+  }
+}
+
+}  // namespace
+
 TreeMeasurement MeasureTree(
     const std::vector<Eigen::Vector3d>& tree_points, const TreeInput& tree,
     const Plane& ground_in, const Eigen::Vector3d& along,
@@ -154,10 +168,7 @@ TreeMeasurement MeasureTree(
     m.side_offset_m = offset[0] - offset[1];  // back above front
     if (std::abs(*m.side_offset_m) <= options.max_side_offset_m) {
       registered = tree_points;
-      for (size_t i = 0; i < registered.size(); ++i) {
-        const int s = (*sides)[i];
-        if (s == 0 || s == 1) registered[i] += offset[s] * up;
-      }
+      MoveSides(*sides, offset, up, &registered);
       m.sides_registered = true;
     }
   }
@@ -183,26 +194,25 @@ TreeMeasurement MeasureTree(
   }
   if (!base_height) return finish("no_canopy");
   m.canopy_base_height_m = *base_height;
+  const bool at_crown =
+      sides && options.side_registration == SideRegistration::kCrown;
   std::vector<Eigen::Vector3d> canopy;
   std::vector<int8_t> canopy_sides;
   for (size_t i = 0; i < points.size(); ++i) {
     if (ground.SignedDistance(points[i]) >= *base_height) {
       canopy.push_back(points[i]);
-      if (sides) canopy_sides.push_back((*sides)[i]);
+      if (at_crown) canopy_sides.push_back((*sides)[i]);
     }
   }
-  if (sides && options.side_registration == SideRegistration::kCrown) {
+  if (at_crown) {
     m.side_offset_m =
         CrownSideOffset(canopy, canopy_sides, up, options.crown_cell_m,
                         options.crown_min_cells);
     if (m.side_offset_m &&
         std::abs(*m.side_offset_m) <= options.max_side_offset_m) {
-      for (size_t i = 0; i < canopy.size(); ++i) {
-        const int s = canopy_sides[i];
-        if (s == 0 || s == 1) {
-          canopy[i] += (s == 0 ? 0.5 : -0.5) * *m.side_offset_m * up;
-        }
-      }
+      const double half[2] = {0.5 * *m.side_offset_m,
+                              -0.5 * *m.side_offset_m};
+      MoveSides(canopy_sides, half, up, &canopy);
       m.sides_registered = true;
     }
   }

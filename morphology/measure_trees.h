@@ -36,9 +36,8 @@ struct TreeInput {
   std::optional<double> trunk_diameter_m;
   std::optional<double> trunk_diameter_front_m;
   std::optional<double> trunk_diameter_back_m;
-  // Each side's own local ground (trees.json "ground_front"/"ground_back").
-  // With them and a cloud whose points carry their side, the height is read
-  // within each side (see MeasureTree).
+  // Each side's own local ground (trees.json "ground_front"/"ground_back"),
+  // for MeasureTree's registration of the sides at the ground.
   std::optional<Plane> ground_front, ground_back;
 };
 
@@ -98,9 +97,10 @@ struct TreeMeasurement {
   std::optional<bool> top_observed;
   std::optional<double> trunk_diameter_front_m;
   std::optional<double> trunk_diameter_back_m;
-  // Where the trunk axis meets the back's ground minus where it meets the
-  // front's, along the ground normal (both sides' grounds known), and
-  // whether the sides were registered by it (see MeasureTree).
+  // The back side's height above the front's, along the ground normal, as
+  // side_registration estimated it (ground: where the trunk axis meets the
+  // back's ground minus where it meets the front's; crown: CrownSideOffset),
+  // and whether the sides were moved by it (see MeasureTree).
   std::optional<double> side_offset_m;
   bool sides_registered = false;
   std::string alpha_selection;  // "fixed", "automatic", or the failure

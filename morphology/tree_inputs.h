@@ -21,8 +21,9 @@
 //      "ground_front": {...}, "ground_back": {...},
 //                                           (optional, as "ground": each
 //                                            side's own local ground; with
-//                                            both and a cloud with sides the
-//                                            height is read per side)
+//                                            both and a cloud with sides,
+//                                            the sides are registered at
+//                                            the ground before measuring)
 //      "pole": {"point": [x, y, z], "axis": [0, 0, 1], "radius_m": 0.04},
 //                                           (optional; absent -> detected)
 //      "canopy_base_height_m": 0.7}         (optional; absent -> detected)

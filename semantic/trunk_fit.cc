@@ -398,10 +398,12 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
       return ia != ib && da < max_angle && db < max_angle;
     };
   }
+  const auto enough = [&](const CylinderRansacResult& r) {
+    return r.success && r.num_inliers >= options.min_points / 2;
+  };
   CylinderRansacResult rr = RansacCylinder(points, normals, ransac, gate);
   result.ransac_iterations = rr.num_iterations;
-  if ((!rr.success || rr.num_inliers < options.min_points / 2) &&
-      ransac.solver == CylinderSolver::kTwoOrientedPoints) {
+  if (!enough(rr) && ransac.solver == CylinderSolver::kTwoOrientedPoints) {
     // Too few usable normals (a trunk a few pixels wide, or depth noise
     // comparable to the normal window: the local plane fits are rejected
     // as degenerate): sample nine points instead, normals only scoring.
@@ -410,7 +412,7 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
     result.ransac_iterations += rr.num_iterations;
     result.ransac_nine_point_fallback = true;
   }
-  if (!rr.success || rr.num_inliers < options.min_points / 2) {
+  if (!enough(rr)) {
     result.status = TrunkFitStatus::kRansacFailed;
     result.message = rr.success ? "too few RANSAC inliers"
                                 : "no admissible cylinder hypothesis";

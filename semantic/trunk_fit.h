@@ -144,8 +144,8 @@ struct TrunkFitResult {
   int num_points = 0;   // trunk points after masking
   int num_inliers = 0;  // within the inlier threshold after refinement
   int ransac_iterations = 0;
-  // The two-oriented-point RANSAC found nothing and the nine-point solver
-  // was used.
+  // The two-oriented-point RANSAC found no cylinder, or one with too few
+  // inliers, and the nine-point solver was used.
   bool ransac_nine_point_fallback = false;
   double rms_distance_m = 0.0;  // over the inliers
   double depth_sigma_m = 0.0;   // sigma_d used
