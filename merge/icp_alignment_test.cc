@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -65,13 +66,8 @@ TEST(IcpAlignment, VoxelDownsampleAveragesEachCell) {
 TEST(IcpAlignment, OptionsCheckNamesTheField) {
   IcpOptions o;
   o.max_correspondence_distance_m = 0;
-  try {
-    o.Check();
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("max_correspondence_distance_m"),
-              std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); },
+                                    "max_correspondence_distance_m");
   EXPECT_THROW(AlignPointCloudsIcp({}, Structure(1, 10)),
                std::invalid_argument);
 }

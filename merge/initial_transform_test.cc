@@ -397,13 +397,7 @@ TEST(InitialTransform, AxisSignsAreOrientedByTheGround) {
 TEST(InitialTransform, OptionsCheckNamesTheField) {
   InitialTransformOptions o;
   o.inlier_distance_m = 0;
-  try {
-    o.Check();
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("inlier_distance_m"),
-              std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); }, "inlier_distance_m");
   InitialTransformOptions h;
   h.max_hypotheses = 0;
   EXPECT_THROW(h.Check(), std::invalid_argument);

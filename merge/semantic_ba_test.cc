@@ -221,12 +221,7 @@ TEST(SemanticBa, ExcludedCorrespondencesGetNoObject) {
 TEST(SemanticBa, OptionsCheckNamesTheField) {
   SemanticBundleAdjustmentOptions o;
   o.lambda_s = 0;
-  try {
-    o.Check();
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("lambda_s"), std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); }, "lambda_s");
   SemanticBundleAdjustmentOptions p;
   p.max_points_per_observation = 0;
   EXPECT_THROW(p.Check(), std::invalid_argument);
@@ -238,13 +233,7 @@ TEST(SemanticBa, OptionsCheckNamesTheField) {
   EXPECT_THROW(h.Check(), std::invalid_argument);
   SemanticBundleAdjustmentOptions g;
   g.ground_height_weight = -1;
-  try {
-    g.Check();
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("ground_height_weight"),
-              std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { g.Check(); }, "ground_height_weight");
 }
 
 TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <random>
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -256,13 +257,7 @@ TEST(CanopyVolumeTest, OptionsAreChecked) {
   EXPECT_THROW(c.Check(), std::invalid_argument);
   AlphaSelectionOptions s;
   s.max_void_fraction = 1.5;
-  try {
-    s.Check();
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("max_void_fraction"),
-              std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { s.Check(); }, "max_void_fraction");
   CanopyWidthOptions w;
   w.lower_percentile = 60;
   EXPECT_THROW(w.Check(), std::invalid_argument);
@@ -271,13 +266,7 @@ TEST(CanopyVolumeTest, OptionsAreChecked) {
   EXPECT_THROW(b.Check(), std::invalid_argument);
   CanopyBaseOptions f;
   f.foliage_min_share = 1.5;
-  try {
-    f.Check();
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("foliage_min_share"),
-              std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { f.Check(); }, "foliage_min_share");
 }
 
 }  // namespace

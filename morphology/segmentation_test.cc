@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <random>
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -618,13 +619,7 @@ TEST(SegmentationTest, VoxelComponentsAndPoleDetectionAlone) {
 TEST(SegmentationTest, OptionsAreChecked) {
   SegmentationOptions o;
   o.pole_max_radius_m = 0.001;
-  try {
-    o.Check();
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("pole_max_radius_m"),
-              std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); }, "pole_max_radius_m");
   o = SegmentationOptions{};
   o.component_voxel_m = 0;
   EXPECT_THROW(o.Check(), std::invalid_argument);
@@ -633,12 +628,7 @@ TEST(SegmentationTest, OptionsAreChecked) {
   EXPECT_THROW(o.Check(), std::invalid_argument);
   o = SegmentationOptions{};
   o.wire_tube_max_m = 0.5 * o.wire_tube_min_m;
-  try {
-    o.Check();
-    FAIL();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("wire_tube_max_m"), std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); }, "wire_tube_max_m");
 }
 
 }  // namespace

@@ -6,6 +6,7 @@
 #include <random>
 
 #include "semantic/trunk_fit.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -539,11 +540,8 @@ TEST(TwoSidedTrunkTest, RejectsBadOptionsAndInput) {
                std::invalid_argument);
   EXPECT_THROW(bad([](auto* o) { o->max_num_iterations = 0; }).Check(),
                std::invalid_argument);
-  try {
-    bad([](auto* o) { o->gate_sigmas = 0; }).Check();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("gate_sigmas"), std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming(
+      [&] { bad([](auto* o) { o->gate_sigmas = 0; }).Check(); }, "gate_sigmas");
   TwoSidedTrunkInput in;
   in.ground.normal = Eigen::Vector3d(0, 0, 2);
   EXPECT_THROW(FitTwoSidedTrunk(in), std::invalid_argument);

@@ -5,6 +5,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "semantic/synthetic_depth_test_util.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -47,13 +48,8 @@ TEST(PropagationOptions, CheckNamesTheBadField) {
   PropagationOptions o;
   EXPECT_NO_THROW(o.Check());
   o.max_off_trunk_fraction = 1.5;
-  try {
-    o.Check();
-    ADD_FAILURE();
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("max_off_trunk_fraction"),
-              std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); },
+                                    "max_off_trunk_fraction");
   o = {};
   o.min_trunk_points = 2;
   EXPECT_THROW(o.Check(), std::invalid_argument);

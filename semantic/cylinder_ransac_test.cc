@@ -6,6 +6,7 @@
 #include <random>
 
 #include "semantic/cylinder.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -149,13 +150,7 @@ TEST(CylinderRansacTest, RejectsBadInputAndOptions) {
   EXPECT_THROW(RansacCylinder(s.points, short_normals, CylinderRansacOptions()),
                std::invalid_argument);
   auto expect_field = [](CylinderRansacOptions o, const std::string& field) {
-    try {
-      o.Check();
-      ADD_FAILURE() << "no throw for " << field;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos)
-          << e.what();
-    }
+    test::ExpectInvalidArgumentNaming([&] { o.Check(); }, field);
   };
   CylinderRansacOptions o;
   o.min_radius_m = 0;

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "semantic/synthetic_depth_test_util.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -17,13 +18,7 @@ using test::CameraAt;
 
 TEST(DepthRefinementOptions, CheckNamesTheBadField) {
   auto expect_bad = [](const DepthRefinementOptions& o, const char* field) {
-    try {
-      o.Check();
-      ADD_FAILURE() << "no throw for " << field;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos)
-          << e.what();
-    }
+    test::ExpectInvalidArgumentNaming([&] { o.Check(); }, field);
   };
   DepthRefinementOptions o;
   EXPECT_NO_THROW(o.Check());

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <random>
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -161,13 +162,7 @@ TEST(GroundPlaneTest, RejectsBadOptionsAndPrior) {
       EstimateGroundPlane(pts, Eigen::Vector3d::Zero(), GroundPlaneOptions()),
       std::invalid_argument);
   auto expect_field = [](GroundPlaneOptions o, const std::string& field) {
-    try {
-      o.Check();
-      ADD_FAILURE() << "no throw for " << field;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos)
-          << e.what();
-    }
+    test::ExpectInvalidArgumentNaming([&] { o.Check(); }, field);
   };
   GroundPlaneOptions o;
   o.inlier_threshold_m = 0;

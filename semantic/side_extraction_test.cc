@@ -7,6 +7,7 @@
 
 #include "colmap_ext/row_dataset.h"
 #include "semantic/synthetic_depth_test_util.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -293,13 +294,8 @@ TEST(SideExtraction, BadOptionsAndInputAreRejected) {
   const AnalyticSide side;
   SideExtractionOptions o = TestOptions();
   o.max_observation_points = 0;
-  try {
-    ExtractSideSemantics(side.input, o);
-    FAIL() << "expected std::invalid_argument";
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("max_observation_points"),
-              std::string::npos);
-  }
+  test::ExpectInvalidArgumentNaming(
+      [&] { ExtractSideSemantics(side.input, o); }, "max_observation_points");
   SideExtractionInput in = side.input;
   in.side = "left";
   EXPECT_THROW(ExtractSideSemantics(in, TestOptions()), std::invalid_argument);

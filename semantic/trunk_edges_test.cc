@@ -5,6 +5,7 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <random>
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -124,13 +125,7 @@ TEST(TrunkEdgesTest, RejectsBadInputAndOptions) {
       DetectTrunkBoundaryLines(img, {{1, 1}, {2, 1}}, TrunkEdgeOptions()),
       std::invalid_argument);
   auto expect_field = [](TrunkEdgeOptions o, const std::string& field) {
-    try {
-      o.Check();
-      ADD_FAILURE() << "no throw for " << field;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos)
-          << e.what();
-    }
+    test::ExpectInvalidArgumentNaming([&] { o.Check(); }, field);
   };
   TrunkEdgeOptions o;
   o.search_px = 0;

@@ -302,13 +302,7 @@ TEST(TrunkFitTest, RejectsInvalidInput) {
   const SyntheticFrame f = RenderTrunk(truth, 0.0, 5);
   const TrunkFitOptions opt;
   auto expect_message = [&](TrunkFrameInput in, const std::string& text) {
-    try {
-      FitTrunkFrame(in, opt);
-      ADD_FAILURE() << "no throw: " << text;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(text), std::string::npos)
-          << e.what();
-    }
+    test::ExpectInvalidArgumentNaming([&] { FitTrunkFrame(in, opt); }, text);
   };
   TrunkFrameInput in = f.input;
   in.polygon.resize(2);
@@ -336,13 +330,7 @@ TEST(TrunkFitTest, RejectsInvalidInput) {
   expect_message(in, "neighbour trunk polygon");
 
   auto expect_field = [](TrunkFitOptions o, const std::string& field) {
-    try {
-      o.Check();
-      ADD_FAILURE() << "no throw for " << field;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos)
-          << e.what();
-    }
+    test::ExpectInvalidArgumentNaming([&] { o.Check(); }, field);
   };
   TrunkFitOptions o;
   o.depth_sigma_at_1m_m = 0;

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "semantic/synthetic_depth_test_util.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -82,13 +83,7 @@ Errors Compare(const cv::Mat& cast, const cv::Mat& truth) {
 
 TEST(TsdfOptions, CheckNamesTheBadField) {
   auto expect_bad = [](TsdfOptions o, const char* field) {
-    try {
-      o.Check();
-      ADD_FAILURE() << "no throw for " << field;
-    } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find(field), std::string::npos)
-          << e.what();
-    }
+    test::ExpectInvalidArgumentNaming([&] { o.Check(); }, field);
   };
   TsdfOptions o;
   EXPECT_NO_THROW(o.Check());

@@ -6,17 +6,13 @@
 #include <set>
 
 #include "colmap_ext/error.h"
+#include "tests/test_support.h"
 
 namespace treemorph::synth {
 namespace {
 
 void ExpectRejected(const SynthConfig& config, const std::string& field) {
-  try {
-    config.Check();
-    ADD_FAILURE() << "accepted a bad " << field;
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
-  }
+  test::ExpectInvalidArgumentNaming([&] { config.Check(); }, field);
 }
 
 TEST(SynthConfig, PresetsPassCheck) {

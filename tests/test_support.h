@@ -2,7 +2,10 @@
 
 // Helpers shared by the test suite.
 
+#include <gtest/gtest.h>
+
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -46,5 +49,17 @@ CommandResult RunCommand(const std::string& command_line);
 
 // Quotes a string for /bin/sh.
 std::string ShellQuote(const std::string& s);
+
+// Expects f() to throw std::invalid_argument whose message contains `text`
+// (the Options::Check() convention: the message names the bad field).
+template <typename F>
+void ExpectInvalidArgumentNaming(F&& f, const std::string& text) {
+  try {
+    f();
+    ADD_FAILURE() << "no std::invalid_argument naming " << text;
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+  }
+}
 
 }  // namespace treemorph::test
