@@ -94,8 +94,9 @@ int RunMeasureTrees(int argc, char** argv) {
                 "automatic alpha: largest share of enclosed voids");
     options.Add("surface_smoothing_radius_m", &m.surface_smoothing_radius_m,
                 "canopy points replaced by their neighbourhood mean within "
-                "this radius before widths, volumes and height, against the "
-                "hull's noise bias (0 = off)");
+                "this radius before widths, volumes and height (0 = off, "
+                "the default: it also pulls in the crown's outermost "
+                "leaves)");
     options.Add("voxel_subsample_m", &m.voxel_subsample_m,
                 "one canopy point per voxel before the alpha shape (0 = all)");
     options.Add("ground_band_m", &m.segmentation.ground_band_m,
@@ -106,6 +107,10 @@ int RunMeasureTrees(int argc, char** argv) {
     options.Add("cut_at_density_valley", &m.segmentation.cut_at_density_valley,
                 "cutting planes at the point-density valley between "
                 "neighbouring trunks (0 = midway)");
+    options.Add("cut_band_m", &m.segmentation.cut_band_m,
+                "the density-valley cut searched per height band of this "
+                "size, for crowns that interleave in height (0 = one "
+                "vertical plane per pair of trees)");
     options.Add("end_half_length_m", &m.segmentation.end_half_length_m,
                 "end trees: half-length beyond the trunk (0 = mirrored)");
     options.Add("detect_pole", &m.segmentation.detect_pole,
@@ -122,6 +127,15 @@ int RunMeasureTrees(int argc, char** argv) {
     options.Add("canopy_base_by_colour", &m.canopy_base.use_foliage_colour,
                 "canopy base at the lowest foliage-coloured (excess green) "
                 "slice, not at bare branches (0 = any off-trunk point)");
+    options.Add("canopy_foliage_only", &m.canopy_foliage_only,
+                "volumes, widths and height of the canopy's foliage-coloured "
+                "(excess green) points only, without bare wood (0 = every "
+                "point above the canopy base)");
+    options.Add("min_foliage_component_points",
+                &m.min_foliage_component_points,
+                "with canopy_foliage_only: foliage components (voxels of "
+                "the segmentation's component size) smaller than this are "
+                "specks and left out (<= 1 keeps all)");
     options.Add("side_registration", &side_registration,
                 "per tree, move each side's points along the ground normal "
                 "(needs a cloud with sides, from fuse_cloud): ground = its "

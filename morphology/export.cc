@@ -137,6 +137,8 @@ std::string MeasurementsJson(const RowMeasurement& row) {
     d["volume_vs_alpha_radius"] = curve;
     d["num_points"] = t.num_points;
     d["num_canopy_points"] = t.num_canopy_points;
+    d["num_wood_points"] = t.num_wood_points;
+    d["num_isolated_foliage_points"] = t.num_isolated_foliage_points;
     d["num_alpha_input_points"] = t.num_alpha_input_points;
     d["num_pole_points"] = t.num_pole_points;
     d["num_small_component_points"] = t.num_small_component_points;

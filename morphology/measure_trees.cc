@@ -1,5 +1,6 @@
 #include "morphology/measure_trees.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -29,6 +30,10 @@ void MeasureOptions::Check() const {
   if (min_canopy_points < 4) {
     throw std::invalid_argument(
         "MeasureOptions.min_canopy_points must be >= 4");
+  }
+  if (min_foliage_component_points < 0) {
+    throw std::invalid_argument(
+        "MeasureOptions.min_foliage_component_points must be >= 0");
   }
   if (!(crown_cell_m > 0)) {
     throw std::invalid_argument("MeasureOptions.crown_cell_m must be > 0");
@@ -196,13 +201,54 @@ TreeMeasurement MeasureTree(
   m.canopy_base_height_m = *base_height;
   const bool at_crown =
       sides && options.side_registration == SideRegistration::kCrown;
-  std::vector<Eigen::Vector3d> canopy;
-  std::vector<int8_t> canopy_sides;
+  std::vector<size_t> canopy_indices;
   for (size_t i = 0; i < points.size(); ++i) {
     if (ground.SignedDistance(points[i]) >= *base_height) {
-      canopy.push_back(points[i]);
-      if (at_crown) canopy_sides.push_back((*sides)[i]);
+      canopy_indices.push_back(i);
     }
+  }
+  if (colors && options.canopy_foliage_only &&
+      options.canopy_base.use_foliage_colour) {
+    std::vector<size_t> foliage;
+    for (size_t i : canopy_indices) {
+      if (ExcessGreen((*colors)[i]) >=
+          options.canopy_base.foliage_min_excess_green) {
+        foliage.push_back(i);
+      }
+    }
+    if (!foliage.empty() &&
+        foliage.size() >=
+            options.canopy_base.foliage_min_tree_share * canopy_indices.size()) {
+      m.num_wood_points = canopy_indices.size() - foliage.size();
+      canopy_indices = std::move(foliage);
+      // A foliage-coloured pixel among bare wood (a leaf's mixed pixel on a
+      // branch) is a foliage speck of its own (voxel components at the
+      // segmentation's component_voxel_m): one such point 22 cm below a
+      // crown made its hull +8 % (default row, seed 2). A crown's lobe is
+      // hundreds of points and stays.
+      if (options.min_foliage_component_points > 1) {
+        std::vector<Eigen::Vector3d> leaf_points;
+        for (size_t i : canopy_indices) leaf_points.push_back(points[i]);
+        std::vector<size_t> sizes;
+        const std::vector<int> comp = VoxelComponents(
+            leaf_points, options.segmentation.component_voxel_m, &sizes);
+        std::vector<size_t> kept;
+        for (size_t k = 0; k < canopy_indices.size(); ++k) {
+          if (sizes[comp[k]] >=
+              static_cast<size_t>(options.min_foliage_component_points)) {
+            kept.push_back(canopy_indices[k]);
+          }
+        }
+        m.num_isolated_foliage_points = canopy_indices.size() - kept.size();
+        canopy_indices = std::move(kept);
+      }
+    }
+  }
+  std::vector<Eigen::Vector3d> canopy;
+  std::vector<int8_t> canopy_sides;
+  for (size_t i : canopy_indices) {
+    canopy.push_back(points[i]);
+    if (at_crown) canopy_sides.push_back((*sides)[i]);
   }
   if (at_crown) {
     m.side_offset_m =

@@ -54,9 +54,26 @@ struct MeasureOptions {
   VisibilityOptions visibility;
   // > 0: the canopy's points are replaced by their neighbourhood means
   // within this radius (morphology/surface_smoothing.h) before the widths,
-  // the cylinder model, the hull, the alpha shape and the height: the
-  // cloud's surface noise inflates each of them. 0 = the points as fused.
-  double surface_smoothing_radius_m = 0.03;
+  // the cylinder model, the hull, the alpha shape and the height.
+  // 0 (the default) = the points as fused: with the ground-truth poses the
+  // foliage's hull is within 1 % of the truth unsmoothed (default rows,
+  // seeds 1 and 2) and 3 cm of smoothing takes it 5-8 % below; what the
+  // smoothing used to remove was wood and specks (canopy_foliage_only) and
+  // the sides' misregistration, which it only hid (see surface_smoothing.h).
+  double surface_smoothing_radius_m = 0.0;
+  // With the points' colours: the canopy's volumes, widths and height are
+  // of its foliage-coloured points (CanopyBaseOptions' excess-green test),
+  // when the tree has any foliage colour (the canopy base's tree share).
+  // Bare wood outside the leaves (scaffold branches below and between
+  // them) is not canopy: the hull of the foliage is (the synthetic
+  // ground truth's hull is of the leaf vertices). Without colours, or on a
+  // leafless-coloured tree, every canopy point counts.
+  bool canopy_foliage_only = true;
+  // ... and its foliage components (26-connected voxels of the
+  // segmentation's component_voxel_m) of fewer points than this are specks
+  // (a leaf-coloured mixed pixel on a branch), not canopy. At the fused
+  // cloud's 2 cm voxel a single leaf is a few points. <= 1 keeps all.
+  int min_foliage_component_points = 5;
   // > 0: one point per voxel of this edge (the first in input order) before
   // the alpha shape. The subsample lies inside the full cloud's hull, so
   // volumes can only drop, by at most about (hull area x voxel edge); at
@@ -115,6 +132,8 @@ struct TreeMeasurement {
   bool pole_detected = false;
   size_t num_points = 0;         // segmented tree
   size_t num_canopy_points = 0;  // above the canopy base (before subsample)
+  size_t num_wood_points = 0;    // ... of them left out as not foliage
+  size_t num_isolated_foliage_points = 0;  // ... and as foliage specks
   size_t num_alpha_input_points = 0;  // after the subsample
   size_t num_pole_points = 0;
   size_t num_small_component_points = 0;

@@ -123,6 +123,10 @@ void SegmentationOptions::Check() const {
   Require(cut_search_margin >= 0 && cut_search_margin < 0.5,
           "cut_search_margin", "must be in [0, 0.5)");
   Require(cut_min_points >= 0, "cut_min_points", "must be >= 0");
+  Require(cut_band_m >= 0, "cut_band_m", "must be >= 0");
+  Require(cut_band_min_points >= 1, "cut_band_min_points", "must be >= 1");
+  Require(cut_band_max_valley_depth >= 0 && cut_band_max_valley_depth <= 1,
+          "cut_band_max_valley_depth", "must be in [0, 1]");
   Require(pole_ransac_iterations > 0, "pole_ransac_iterations", "must be > 0");
   Require(wire_radius_m > 0, "wire_radius_m", "must be > 0");
   Require(wire_min_neighbors >= 3, "wire_min_neighbors", "must be >= 3");
@@ -341,10 +345,19 @@ namespace {
 // (0..span). Counts in bins of cut_bin_m, box-smoothed over
 // cut_smoothing_m, searched in [cut_search_margin, 1 - cut_search_margin]
 // of the span; the centre of the run of minimal bins nearest the midpoint.
-// Midway (0.5) when there are fewer than cut_min_points points.
+// Midway (0.5) when there are fewer than min_points points.
+// The height band (of cut_band_m, counted from the pair's first trunk base
+// along `up`) that x is in.
+long CutBand(const Eigen::Vector3d& x, const Eigen::Vector3d& b0,
+             const Eigen::Vector3d& up, const SegmentationOptions& options) {
+  return static_cast<long>(std::floor((x - b0).dot(up) / options.cut_band_m));
+}
+
 double DensityValley(const std::vector<double>& t, double span,
-                     const SegmentationOptions& options) {
-  if (!(span > 0) || static_cast<int>(t.size()) < options.cut_min_points) {
+                     const SegmentationOptions& options, int min_points,
+                     double* depth = nullptr) {
+  if (depth) *depth = 1;
+  if (!(span > 0) || static_cast<int>(t.size()) < min_points) {
     return 0.5;
   }
   const int nbins = std::max(1, static_cast<int>(std::ceil(span / options.cut_bin_m)));
@@ -372,8 +385,12 @@ double DensityValley(const std::vector<double>& t, double span,
   const int hi = std::clamp(
       static_cast<int>(std::floor((1 - options.cut_search_margin) * nbins)) - 1,
       lo, nbins - 1);
-  double best = std::numeric_limits<double>::infinity();
-  for (int i = lo; i <= hi; ++i) best = std::min(best, smooth[i]);
+  double best = std::numeric_limits<double>::infinity(), mean = 0;
+  for (int i = lo; i <= hi; ++i) {
+    best = std::min(best, smooth[i]);
+    mean += smooth[i] / (hi - lo + 1);
+  }
+  if (depth) *depth = mean > 0 ? best / mean : 1;
   // Runs of minimal bins; the one whose centre is nearest the midpoint.
   double choice = 0.5, choice_gap = std::numeric_limits<double>::infinity();
   for (int i = lo; i <= hi;) {
@@ -1024,6 +1041,8 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   // (see the header; without the pole, whose tall narrow peak hid the gap
   // between the crowns beside it), else midway.
   std::vector<double> cut_fraction(n > 1 ? n - 1 : 0, 0.5);
+  // pair -> height band -> cut fraction (only bands with enough points)
+  std::vector<std::map<long, double>> band_cut(n > 1 ? n - 1 : 0);
   const bool poles_between = options.remove_pole && options.detect_pole;
   for (size_t k = 0; k + 1 < n; ++k) {
     if (!options.cut_at_density_valley && !poles_between) break;
@@ -1080,7 +1099,25 @@ Segmentation SegmentTrees(const PointCloud& cloud,
       for (size_t p : strip) {
         t.push_back(Horizontal(cloud.positions[p] - b0, up).dot(seg_dir[k]));
       }
-      cut_fraction[k] = DensityValley(t, span, options);
+      cut_fraction[k] = DensityValley(t, span, options, options.cut_min_points);
+      // Per height band: the valley of the band's own points (see the
+      // header); bands with too few points keep the pair's cut.
+      if (options.cut_band_m > 0) {
+        std::map<long, std::vector<double>> bands;
+        for (size_t j = 0; j < strip.size(); ++j) {
+          bands[CutBand(cloud.positions[strip[j]], b0, up, options)].push_back(
+              t[j]);
+        }
+        for (const auto& [band, tb] : bands) {
+          double depth = 1;
+          const double cut = DensityValley(tb, span, options,
+                                           options.cut_band_min_points, &depth);
+          if (static_cast<int>(tb.size()) >= options.cut_band_min_points &&
+              depth <= options.cut_band_max_valley_depth) {
+            band_cut[k][band] = cut;
+          }
+        }
+      }
     }
   }
 
@@ -1143,6 +1180,26 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     ts.half_length_after_m = r.d_after;
   }
 
+  // The cutting plane's point at x's height band: the band's own cut where
+  // the pair has one, else the pair's (the region's plane). End trees'
+  // outer planes have no pair.
+  std::vector<size_t> rank(n);
+  for (size_t k = 0; k < n; ++k) rank[order[k]] = k;
+  auto CutPoint = [&](const Region& r, bool before, const Eigen::Vector3d& x,
+                      size_t tree) -> Eigen::Vector3d {
+    const size_t k = rank[tree];
+    if (before ? k == 0 : k + 1 == n) {
+      return before ? r.before_point : r.after_point;
+    }
+    const size_t pair = before ? k - 1 : k;
+    const Eigen::Vector3d& b0 = base[order[pair]];
+    const auto& cuts = band_cut[pair];
+    if (cuts.empty()) return before ? r.before_point : r.after_point;
+    const auto it = cuts.find(CutBand(x, b0, up, options));
+    if (it == cuts.end()) return before ? r.before_point : r.after_point;
+    return b0 + it->second * Horizontal(base[order[pair + 1]] - b0, up);
+  };
+
   // Assign every point.
   const double kSqrt2 = std::sqrt(2.0);
   for (size_t p = 0; p < cloud.size(); ++p) {
@@ -1156,8 +1213,8 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     int owner = -1;
     for (size_t i = 0; i < n && owner < 0; ++i) {
       const Region& r = region[i];
-      if ((x - r.before_point).dot(r.before_normal) < 0) continue;
-      if ((x - r.after_point).dot(r.after_normal) >= 0) continue;
+      if ((x - CutPoint(r, true, x, i)).dot(r.before_normal) < 0) continue;
+      if ((x - CutPoint(r, false, x, i)).dot(r.after_normal) >= 0) continue;
       const double half_width =
           options.cuboid_half_width_m > 0
               ? options.cuboid_half_width_m

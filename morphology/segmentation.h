@@ -25,7 +25,16 @@
 //    `cut_smoothing_m`; the cut is the centre of the run of minimal bins
 //    (nearest the midpoint) in [cut_search_margin, 1 - cut_search_margin]
 //    of the span. Midway when `cut_at_density_valley` is off or fewer than
-//    `cut_min_points` points lie between the trunks. (Midway, a small crown
+//    `cut_min_points` points lie between the trunks. Neighbouring crowns
+//    interleave in height: a lobe of one reaches under or over the other's
+//    (row30, seed 1: T-06's lobe at 1.0-1.4 m comes to 0.34 m from T-05's
+//    trunk, T-05's crown at 1.6-2.2 m reaches 0.56 m; no vertical plane
+//    parts them, and T-05's hull was +35 % with the ground-truth poses).
+//    So, with `cut_band_m` > 0, the same valley is searched again in each
+//    height band of that size (heights along up from the pair's first trunk
+//    base) that holds at least `cut_band_min_points` of the strip's points,
+//    and a point is cut by its band's plane; a band with fewer points keeps
+//    the pair's. The cuboids' and half-cylinders' d_s stay the pair's. (Midway, a small crown
 //    beside a large one took the large one's overhang: 19 cm of the
 //    neighbour's crown, +85 % hull, on the default row.) End trees get a
 //    mirrored plane half the spacing to their neighbour beyond their trunk
@@ -170,6 +179,13 @@ struct SegmentationOptions {
   double cut_smoothing_m = 0.10;
   double cut_search_margin = 0.25;  // of the trunk-to-trunk span
   int cut_min_points = 200;
+  // > 0: the cut is placed per height band of this size (see above); 0 =
+  // one vertical plane per pair (the paper's).
+  double cut_band_m = 0.2;
+  int cut_band_min_points = 100;  // a band with fewer keeps the pair's cut
+  // ... as does a band without a gap: its valley's smoothed density above
+  // this share of the band's mean density over the search range.
+  double cut_band_max_valley_depth = 0.1;
   bool use_half_cylinders = true;
   // Pole.
   bool remove_pole = true;

@@ -237,6 +237,66 @@ TEST(SegmentationTest, CutAtTheDensityValleyBetweenUnequalCrowns) {
               0.6, 1e-9);
 }
 
+// Crowns that interleave in height (as on row30, seed 1): the first tree's
+// crown reaches 0.56 m towards its neighbour at 1.6-2.2 m, the second's low
+// lobe comes to 0.34 m from the first trunk at 1.0-1.4 m. The crowns do not
+// touch, but no vertical plane parts them: the cut per height band does.
+TEST(SegmentationTest, CrownsInterleavedInHeightAreCutPerBand) {
+  PointCloud cloud;
+  std::vector<int> truth;
+  std::mt19937_64 rng(9);
+  std::uniform_real_distribution<double> u(-1, 1);
+  const double xs[2] = {0.0, 0.9};
+  const Eigen::Vector3d centres[2] = {{0.0, 0, 1.9}, {0.9, 0, 1.2}};
+  const Eigen::Vector3d semi[2] = {{0.56, 0.4, 0.3}, {0.56, 0.4, 0.2}};
+  std::vector<TreeSeed> trees(2);
+  for (int t = 0; t < 2; ++t) {
+    trees[t].id = "T-" + std::to_string(t);
+    trees[t].trunk_point = Eigen::Vector3d(xs[t], 0, 0.3);
+    trees[t].trunk_radius_m = 0.03;
+    Plane g;
+    g.point = Eigen::Vector3d(xs[t], 0, 0);
+    g.normal = Eigen::Vector3d::UnitZ();
+    trees[t].ground = g;
+    const double volume = 4.0 / 3.0 * M_PI * semi[t].prod();
+    const int count = static_cast<int>(15000 * volume);
+    for (int made = 0; made < count;) {
+      const Eigen::Vector3d q(u(rng), u(rng), u(rng));
+      if (q.norm() > 1) continue;
+      cloud.positions.push_back(centres[t] + semi[t].cwiseProduct(q));
+      cloud.colors.push_back({0, 0, 0});
+      truth.push_back(t);
+      ++made;
+    }
+  }
+  const auto stolen = [&](const Segmentation& seg) {
+    size_t n = 0;
+    for (size_t i = 0; i < cloud.size(); ++i) {
+      n += seg.labels[i] >= 0 && seg.labels[i] != truth[i];
+    }
+    return n;
+  };
+  const Segmentation banded = SegmentTrees(cloud, trees);
+  SegmentationOptions plane;
+  plane.cut_band_m = 0;
+  const Segmentation one = SegmentTrees(cloud, trees, plane);
+  std::printf("points given to the other tree (of %zu): per band %zu, "
+              "one plane %zu\n",
+              cloud.size(), stolen(banded), stolen(one));
+  EXPECT_EQ(stolen(banded), 0u);
+  EXPECT_GT(stolen(one), 200u);
+  // The bands' valleys here are empty gaps: the strictest gap test (an
+  // empty valley) keeps them.
+  SegmentationOptions strict;
+  strict.cut_band_max_valley_depth = 0;
+  EXPECT_EQ(stolen(SegmentTrees(cloud, trees, strict)), 0u);
+  strict.cut_band_max_valley_depth = 1.5;
+  EXPECT_THROW(strict.Check(), std::invalid_argument);
+  strict.cut_band_max_valley_depth = 0.1;
+  strict.cut_band_m = -0.1;
+  EXPECT_THROW(strict.Check(), std::invalid_argument);
+}
+
 // The pole stands plumb while "up" follows the 3.8 degree ground slope, and
 // the crown hides it from 0.8 to 1.9 m: above the crown it is 7+ cm off
 // where it was last seen. Tracked along the line of its centres, its top

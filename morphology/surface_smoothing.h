@@ -12,8 +12,19 @@
 // square root of the neighbour count, while the crown's shape at scales
 // above the radius stays (a sphere of radius R shrinks by about
 // radius^2 / (4 R): 0.5 mm at R = 0.44 m, radius 3 cm).
-// The default radius, 3 cm, is 1.5 times the fused cloud's 2 cm voxel:
-// a point's 3x3x3 voxel neighbourhood, a few to a dozen points on a surface.
+// A radius of 3 cm is 1.5 times the fused cloud's 2 cm voxel: a point's
+// 3x3x3 voxel neighbourhood, a few to a dozen points on a surface.
+//
+// measure_trees no longer smooths by default (session 8). Run on the
+// ground-truth camera poses (no SfM, no semantic BA; same depth
+// refinement, cloud and segmentation), the canopy's foliage points are
+// within 1 % of the true hull as fused, and 3 cm of smoothing takes them
+// 5-8 % below it: a crown's hull is made of single protruding leaves, and
+// the neighbourhood mean pulls those in. What inflated the hulls were bare
+// wood below and beside the leaves and leaf-coloured specks on it (now left
+// out, MeasureOptions::canopy_foliage_only) and, with estimated poses, the
+// two sides' residual misregistration, which smoothing hid rather than
+// removed.
 #pragma once
 
 #include <Eigen/Core>

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <random>
 
@@ -282,6 +283,93 @@ TEST(TreeHeightTest, SidesRegisteredAtTheCrownTopBothSidesSee) {
 // A camera 4 m away looking horizontally at a ball of radius 0.5 (wide
 // field of view): it faces the cap with cos(theta) > R / D, a share
 // (1 - R / D) / 2 of the sphere's area.
+// The canopy's volumes are of its foliage. A green ball crown (radius 0.5 m
+// at 1.6 m) on a bark trunk, with a bare branch leaving the crown at 1.3 m
+// and reaching 0.8 m from the axis (0.4 m beyond the crown there), and one
+// leaf-coloured pixel at the branch's tip (a mixed pixel): the hull of every
+// point above the canopy base takes in the branch; the foliage's hull does
+// not, nor, once its specks are left out, the leaf-coloured tip (+7 % by
+// itself: the cone from a point 1.7 R from the centre). A tree of bark
+// colour alone keeps every point.
+TEST(MeasureTreeTest, HullIsOfTheFoliageWithoutBareWoodOrSpecks) {
+  const std::array<uint8_t, 3> bark = {92, 84, 70}, leaf = {60, 95, 45};
+  const Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d center = 1.6 * n;
+  const double radius = 0.5;
+  std::vector<Eigen::Vector3d> points;
+  std::vector<std::array<uint8_t, 3>> colors;
+  const int num = 4000;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (int i = 0; i < num; ++i) {
+    const double z = 1.0 - (i + 0.5) * 2.0 / num;
+    const double r = std::sqrt(1.0 - z * z);
+    points.push_back(center + radius * Eigen::Vector3d(r * std::cos(golden * i),
+                                                       r * std::sin(golden * i),
+                                                       z));
+    colors.push_back(leaf);
+  }
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int k = 0; k < 1500;) {
+    const Eigen::Vector3d q(u(rng), u(rng), u(rng));
+    if (q.norm() >= 0.9) continue;
+    points.push_back(center + radius * q);
+    colors.push_back(leaf);
+    ++k;
+  }
+  for (int i = 0; i < 400; ++i) {  // trunk, radius 3 cm, to 1.0 m
+    const double a = M_PI * (u(rng) + 1);
+    points.emplace_back(0.03 * std::cos(a), 0.03 * std::sin(a),
+                        0.5 * (u(rng) + 1));
+    colors.push_back(bark);
+  }
+  for (int i = 0; i <= 200; ++i) {  // the branch at 1.3 m, axis to 0.8 m
+    points.emplace_back(0.8 * i / 200.0, 0.01 * u(rng), 1.3 + 0.01 * u(rng));
+    colors.push_back(bark);
+  }
+  points.emplace_back(0.8, 0.0, 1.3);  // its leaf-coloured tip
+  colors.push_back(leaf);
+
+  Plane flat;
+  flat.point = Eigen::Vector3d::Zero();
+  flat.normal = n;
+  const TreeInput tree = UprightTree(flat);
+  const double ball = 4.0 / 3.0 * M_PI * std::pow(radius, 3);
+  const Eigen::Vector3d along = Eigen::Vector3d::UnitX();
+  MeasureOptions options = ExactPointOptions();
+  const TreeMeasurement m =
+      MeasureTree(points, tree, flat, along, options, nullptr, &colors);
+  ASSERT_EQ(m.status, "ok");
+  EXPECT_NEAR(*m.canopy_volume_convex_hull_m3, ball, 0.01 * ball);
+  EXPECT_EQ(m.num_wood_points, 201u);
+  EXPECT_EQ(m.num_isolated_foliage_points, 1u);
+
+  options.min_foliage_component_points = 0;  // specks kept
+  const TreeMeasurement with_speck =
+      MeasureTree(points, tree, flat, along, options, nullptr, &colors);
+  EXPECT_GT(*with_speck.canopy_volume_convex_hull_m3, 1.05 * ball);
+  EXPECT_EQ(with_speck.num_isolated_foliage_points, 0u);
+
+  options = ExactPointOptions();
+  options.canopy_foliage_only = false;
+  const TreeMeasurement all =
+      MeasureTree(points, tree, flat, along, options, nullptr, &colors);
+  EXPECT_GT(*all.canopy_volume_convex_hull_m3, 1.05 * ball);
+  EXPECT_EQ(all.num_wood_points, 0u);
+
+  // Bark-coloured alone (no foliage colour at all): every point counts.
+  const std::vector<std::array<uint8_t, 3>> leafless(points.size(), bark);
+  const TreeMeasurement bare = MeasureTree(
+      points, tree, flat, along, ExactPointOptions(), nullptr, &leafless);
+  ASSERT_EQ(bare.status, "ok");
+  EXPECT_NEAR(*bare.canopy_volume_convex_hull_m3,
+              *all.canopy_volume_convex_hull_m3, 1e-12);
+
+  options = ExactPointOptions();
+  options.min_foliage_component_points = -1;
+  EXPECT_THROW(options.Check(), std::invalid_argument);
+}
+
 TEST(TreeHeightTest, ObservedShareAndTopVisibility) {
   std::vector<Eigen::Vector3d> sphere;
   const int num = 6000;
