@@ -102,6 +102,12 @@ int RunSemanticBa(int argc, char** argv) {
     options.Add("huber_semantic_m", &o.huber_semantic_m,
                 "Huber threshold of phi (m)");
     options.Add("depth_weight", &o.depth_weight, "weight of E_i");
+    options.Add("depth_gate_sigmas", &o.depth_gate_sigmas,
+                "E_i association gate as in depth_ba: a depth further than "
+                "max(this x sigma_z, depth_gate_min_m) from its point's model "
+                "depth is another surface and left out (0 = off)");
+    options.Add("depth_gate_min_m", &o.depth_gate_min_m,
+                "floor of the E_i association gate (m)");
     options.Add("ground_height_weight", &o.ground_height_weight,
                 "weight of the ground-height terms that keep the two sides' "
                 "grounds at one height inside the phi_0 slab (0, the "

@@ -95,6 +95,20 @@ void DepthObservationOptions::Check() const {
   }
 }
 
+bool DepthAssociated(const Rig& rig, double z_model, double z_measured,
+                     double gate_sigmas, double gate_min_m,
+                     double sigma_disparity_px) {
+  if (!(gate_sigmas > 0)) return true;
+  const double f_ir = rig.has_ir ? rig.ir.FocalX() : rig.color.FocalX();
+  const double sigma_z =
+      rig.stereo_baseline_m && *rig.stereo_baseline_m > 0 && f_ir > 0
+          ? z_measured * z_measured * sigma_disparity_px /
+                (f_ir * *rig.stereo_baseline_m)
+          : 0.01 * z_measured;
+  return std::abs(z_model - z_measured) <=
+         std::max(gate_sigmas * sigma_z, gate_min_m);
+}
+
 void DepthBundleAdjustmentOptions::Check() const {
   if (!(huber_reprojection_px > 0)) {
     throw std::invalid_argument("huber_reprojection_px must be positive");
@@ -306,30 +320,18 @@ DepthBundleAdjustmentReport DepthBundleAdjust(
   }
   report.num_reprojection_residuals = residuals.size();
   if (options.use_depth) {
-    const double f_ir = rig.has_ir ? rig.ir.FocalX() : rig.color.FocalX();
-    auto sigma_z = [&](double z) {
-      if (rig.stereo_baseline_m && *rig.stereo_baseline_m > 0 && f_ir > 0) {
-        return z * z * options.sigma_disparity_px /
-               (f_ir * *rig.stereo_baseline_m);
-      }
-      return 0.01 * z;
-    };
     for (const auto& o : obs) {
       const auto it = point_index.find(o.point3D_id);
       if (it == point_index.end() || o.image_index >= rec->images.size()) {
         continue;
       }
-      if (options.depth_gate_sigmas > 0) {
-        const double z_model =
-            (rec->images[o.image_index].cam_from_world * points[it->second])
-                .z();
-        const double gate = std::max(options.depth_gate_sigmas *
-                                         sigma_z(o.depth_m),
-                                     options.depth_gate_min_m);
-        if (!(std::abs(z_model - o.depth_m) <= gate)) {
-          ++report.num_depth_gated;
-          continue;
-        }
+      const double z_model =
+          (rec->images[o.image_index].cam_from_world * points[it->second]).z();
+      if (!DepthAssociated(rig, z_model, o.depth_m, options.depth_gate_sigmas,
+                           options.depth_gate_min_m,
+                           options.sigma_disparity_px)) {
+        ++report.num_depth_gated;
+        continue;
       }
       residuals.push_back({MakeDepthCost(depth_model, o), o.image_index,
                            it->second, true, o.depth_m});

@@ -103,6 +103,15 @@ DepthResidualModel MakeDepthResidualModel(const Rig& rig);
 ceres::CostFunction* MakeDepthCost(const DepthResidualModel& model,
                                    const DepthObservation& observation);
 
+// The association gate of E_i (see DepthBundleAdjustmentOptions): whether a
+// measured depth is the surface of a 3D point the model puts at z_model in
+// that camera, |z_model - z_measured| <= max(gate_sigmas * sigma_z,
+// gate_min_m). gate_sigmas <= 0 passes everything. Shared by Eq. (2) and
+// the E_i terms of Eq. (9).
+bool DepthAssociated(const Rig& rig, double z_model, double z_measured,
+                     double gate_sigmas, double gate_min_m,
+                     double sigma_disparity_px);
+
 struct DepthBundleAdjustmentOptions {
   double huber_reprojection_px = 1.0;  // Huber threshold of E_o (colour px)
   double huber_depth_px = 1.0;         // Huber threshold of E_i (IR px)

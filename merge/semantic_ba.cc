@@ -259,6 +259,12 @@ void SemanticBundleAdjustmentOptions::Check() const {
   CheckPositive(prealignment_function_tolerance,
                 "prealignment_function_tolerance");
   CheckPositive(depth_weight, "depth_weight");
+  if (!(depth_gate_sigmas >= 0) || !(depth_gate_min_m >= 0) ||
+      !(sigma_disparity_px > 0)) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions: depth_gate_sigmas and "
+        "depth_gate_min_m must be >= 0, sigma_disparity_px > 0");
+  }
   if (!(ground_height_weight >= 0)) {
     throw std::invalid_argument(
         "SemanticBundleAdjustmentOptions.ground_height_weight must be >= 0");
@@ -317,6 +323,33 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   for (int s = 0; s < 2; ++s) LoadParams(*recs[s], &params[s]);
   const DepthResidualModel depth_model = MakeDepthResidualModel(rig);
   report.depth_residual_kind = depth_model.KindName();
+  // The association gate of Eq. (2)'s E_i (DepthAssociated), decided once
+  // on the initial models: without it the other-surface observations that
+  // depth_ba left out (2 % of them, at silhouettes) came back here, and the
+  // solve bent each side towards them.
+  std::vector<char> depth_used[2];
+  for (int s = 0; s < 2 && options.use_depth; ++s) {
+    const Reconstruction& rec = *recs[s];
+    depth_used[s].assign(depth[s]->size(), 0);
+    for (size_t j = 0; j < depth[s]->size(); ++j) {
+      const DepthObservation& o = (*depth[s])[j];
+      if (o.image_index >= rec.images.size()) continue;
+      const auto it = params[s].point_index.find(o.point3D_id);
+      if (it == params[s].point_index.end()) continue;
+      const std::array<double, 3>& x = params[s].points[it->second];
+      const double z_model =
+          (rec.images[o.image_index].cam_from_world *
+           Eigen::Vector3d(x[0], x[1], x[2]))
+              .z();
+      if (DepthAssociated(rig, z_model, o.depth_m, options.depth_gate_sigmas,
+                          options.depth_gate_min_m,
+                          options.sigma_disparity_px)) {
+        depth_used[s][j] = 1;
+      } else {
+        ++report.num_depth_gated;
+      }
+    }
+  }
 
   // Eq. (2) for both sides, into `problem`.
   auto add_single_side_terms = [&](ceres::Problem* problem, Terms* terms) {
@@ -339,8 +372,9 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         }
       }
       if (!options.use_depth) continue;
-      for (const auto& o : *depth[s]) {
-        if (o.image_index >= rec.images.size()) continue;
+      for (size_t j = 0; j < depth[s]->size(); ++j) {
+        if (!depth_used[s][j]) continue;
+        const DepthObservation& o = (*depth[s])[j];
         auto it = p.point_index.find(o.point3D_id);
         if (it == p.point_index.end()) continue;
         ceres::CostFunction* cost = MakeDepthCost(depth_model, o);
@@ -661,7 +695,8 @@ std::string SemanticBundleAdjustmentReport::ToString() const {
   std::ostringstream s;
   s << "images " << num_images << ", points " << num_points
     << ", residuals: reprojection " << num_reprojection_residuals << ", depth "
-    << num_depth_residuals << " (" << depth_residual_kind << "), semantic "
+    << num_depth_residuals << " (" << depth_residual_kind << ", "
+    << num_depth_gated << " gated), semantic "
     << num_semantic_residuals << " on " << num_objects << " objects ("
     << num_missing_observation_images
     << " observations of images not in the models)\n"
@@ -721,6 +756,7 @@ std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
       {"num_points", rep.num_points},
       {"num_reprojection_residuals", rep.num_reprojection_residuals},
       {"num_depth_residuals", rep.num_depth_residuals},
+      {"num_depth_gated", rep.num_depth_gated},
       {"depth_residual_kind", rep.depth_residual_kind},
       {"num_semantic_residuals", rep.num_semantic_residuals},
       {"num_objects", rep.num_objects},

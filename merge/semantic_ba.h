@@ -100,6 +100,11 @@ struct SemanticBundleAdjustmentOptions {
   double huber_depth_px = 1.0;
   double huber_semantic_m = 0.01;  // Huber threshold on phi (metres)
   double depth_weight = 1.0;
+  // E_i's association gate, as in Eq. (2) (DepthBundleAdjustmentOptions:
+  // the same defaults); depth_gate_sigmas 0 disables it.
+  double depth_gate_sigmas = 3.0;
+  double depth_gate_min_m = 0.10;
+  double sigma_disparity_px = 0.1;
   bool use_depth = true;      // E_i terms of Eq. (2)
   bool use_semantics = true;  // false: Eq. (2) on both sides only
   bool use_trunks = true;
@@ -149,6 +154,7 @@ struct SemanticObjectResult {
 struct SemanticBundleAdjustmentReport {
   size_t num_images = 0, num_points = 0;
   size_t num_reprojection_residuals = 0, num_depth_residuals = 0;
+  size_t num_depth_gated = 0;  // left out of E_i by the association gate
   size_t num_semantic_residuals = 0, num_objects = 0;
   size_t num_missing_observation_images = 0;  // skipped observations
   std::string depth_residual_kind;

@@ -145,6 +145,44 @@ TEST(SemanticBa, DoesNotMakeADriftFreeSceneWorse) {
   EXPECT_LT(ate_sba, ate_plain + 0.002);
 }
 
+// E_i keeps Eq. (2)'s association gate: depth observations of another
+// surface (a keypoint on a silhouette whose depth pixel is the background;
+// here every 5th of the back side's, 0.3 m too far) are left out, and the
+// cameras end as close to the truth as without them; ungated, the solve
+// bends the back side towards them.
+TEST(SemanticBa, OtherSurfaceDepthsAreGatedAsInEq2) {
+  const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(SceneOptions());
+  InitialTransformResult initial;
+  const SemanticBundleAdjustmentInput clean = MakeInput(s, &initial);
+  ASSERT_TRUE(initial.ok()) << initial.message;
+  SemanticBundleAdjustmentInput dirty = clean;
+  size_t corrupted = 0;
+  for (size_t j = 0; j < dirty.back_depth.size(); j += 5) {
+    DepthObservation& o = dirty.back_depth[j];
+    const double far = o.depth_m + 0.3;
+    o.x_color *= far / o.depth_m;
+    o.depth_m = far;
+    ++corrupted;
+  }
+  ASSERT_GT(corrupted, 50u);
+  const auto r_clean = SemanticBundleAdjust(s.rig, clean, Quiet());
+  const auto r_gated = SemanticBundleAdjust(s.rig, dirty, Quiet());
+  SemanticBundleAdjustmentOptions off = Quiet();
+  off.depth_gate_sigmas = 0;
+  const auto r_ungated = SemanticBundleAdjust(s.rig, dirty, off);
+  const double ate_clean = CameraAte(s, r_clean);
+  const double ate_gated = CameraAte(s, r_gated);
+  const double ate_ungated = CameraAte(s, r_ungated);
+  std::cout << "camera ATE: clean " << ate_clean * 1000 << " mm, gated "
+            << ate_gated * 1000 << " mm, ungated " << ate_ungated * 1000
+            << " mm; gated " << r_gated.report.num_depth_gated << " of "
+            << corrupted << " corrupted" << std::endl;
+  EXPECT_GE(r_gated.report.num_depth_gated, corrupted);
+  EXPECT_EQ(r_ungated.report.num_depth_gated, 0u);
+  EXPECT_LT(ate_gated, ate_clean + 0.0005);
+  EXPECT_GT(ate_ungated, ate_gated + 0.001);
+}
+
 // Eq. (9)'s phi_0 is zero inside the ground slab (t_s = 5 cm, as the local
 // ground fits give it), so only weak forces hold the two sides' relative
 // height. Started 2.5 cm apart along the ground normal (trunks still on one
