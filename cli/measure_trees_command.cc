@@ -157,6 +157,15 @@ int RunMeasureTrees(int argc, char** argv) {
     m.Check();
 
     const std::vector<TreeInput> trees = ReadTreeInputs(trees_path);
+    for (const TreeInput& t : trees) {
+      for (const std::string& key : t.rejected_grounds) {
+        std::cerr << "measure_trees: " << trees_path << ": " << t.seed.id
+                  << ": " << key
+                  << " left out (its normal is more than 60 degrees from the "
+                     "trunk axis: a failed fit)"
+                  << std::endl;
+      }
+    }
     PointCloud cloud;
     std::vector<ViewCamera> cameras;
     if (!points_path.empty()) {

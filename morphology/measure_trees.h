@@ -39,6 +39,9 @@ struct TreeInput {
   // Each side's own local ground (trees.json "ground_front"/"ground_back"),
   // for MeasureTree's registration of the sides at the ground.
   std::optional<Plane> ground_front, ground_back;
+  // Grounds of the file left out as more than 60 degrees from the trunk
+  // axis ("ground", "ground_front", "ground_back"; ReadTreeInputs).
+  std::vector<std::string> rejected_grounds;
 };
 
 enum class SideRegistration { kNone, kGround, kCrown };

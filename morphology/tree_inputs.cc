@@ -79,8 +79,13 @@ std::vector<TreeInput> ParseTreeInputs(const std::string& json_text,
           c + ".normal");
       if (plane.normal.dot(in.seed.trunk_axis) < 0)
         plane.normal = -plane.normal;
-      RequireInput(std::abs(plane.normal.dot(in.seed.trunk_axis)) > 0.5, path,
-                   c + ".normal: more than 60 degrees from the trunk axis");
+      // Well-formed but no ground for this trunk (a failed fit): that
+      // tree's problem, not the file's. It goes without this ground (no
+      // "ground": status no_ground; a side's: no side registration).
+      if (!(std::abs(plane.normal.dot(in.seed.trunk_axis)) > 0.5)) {
+        in.rejected_grounds.push_back(key);
+        return std::nullopt;
+      }
       return plane;
     };
     in.seed.ground = ground("ground");

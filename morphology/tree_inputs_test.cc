@@ -64,12 +64,9 @@ TEST(TreeInputsTest, BadFilesAreRejectedNamingFileAndField) {
        R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0], "axis": [0,0,0]}}]})"},
       {"negradius.json",
        R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0], "radius_m": -1}}]})"},
-      {"sideground.json",
+      {"groundnotobject.json",
        R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0]},
-                     "ground": {"point": [0,0,0], "normal": [1,0,0]}}]})"},
-      {"sidegroundback.json",
-       R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0]},
-                     "ground_back": {"point": [0,0,0], "normal": [1,0,0]}}]})"},
+                     "ground_back": [0,0,1]}]})"},
       {"polenoradius.json",
        R"({"trees": [{"id": "A", "trunk": {"point": [0,0,0]},
                      "pole": {"point": [0,0,0]}}]})"},
@@ -85,6 +82,25 @@ TEST(TreeInputsTest, BadFilesAreRejectedNamingFileAndField) {
     }
   }
   EXPECT_THROW(ReadTreeInputs(dir / "missing.json"), InputError);
+
+  // A well-formed ground that is no ground for its trunk (a failed fit, its
+  // normal more than 60 degrees from the axis) is that tree's problem: the
+  // tree goes without it, the others keep theirs.
+  WriteStringAtomically(dir / "sideground.json", R"({"trees": [
+      {"id": "A", "trunk": {"point": [0,0,0]},
+       "ground": {"point": [0,0,0], "normal": [1,0,0]},
+       "ground_back": {"point": [0,0,0], "normal": [0,1,0.2]}},
+      {"id": "B", "trunk": {"point": [1,0,0]},
+       "ground": {"point": [1,0,0], "normal": [0,0,1]},
+       "ground_back": {"point": [1,0,0], "normal": [0,0,1]}}]})");
+  const std::vector<TreeInput> t = ReadTreeInputs(dir / "sideground.json");
+  ASSERT_EQ(t.size(), 2u);
+  EXPECT_FALSE(t[0].seed.ground);
+  EXPECT_FALSE(t[0].ground_back);
+  EXPECT_EQ(t[0].rejected_grounds,
+            (std::vector<std::string>{"ground", "ground_back"}));
+  EXPECT_TRUE(t[1].seed.ground && t[1].ground_back);
+  EXPECT_TRUE(t[1].rejected_grounds.empty());
 }
 
 }  // namespace

@@ -52,8 +52,10 @@ void WriteRow(const test::TempDir& dir) {
   json << R"({"trees": [
     {"id": "T-01", "trunk": {"point": [0, 0, 0.3], "radius_m": 0.03,
                              "diameter_m": 0.06},
-     "ground": {"point": [0, 0, 0], "normal": [0, 0, 1]}},
-    {"id": "T-02", "trunk": {"point": [2, 0, 0.3]}}]})";
+     "ground": {"point": [0, 0, 0], "normal": [0, 0, 1]},
+     "ground_back": {"point": [0, 0, 0], "normal": [1, 0, 0]}},
+    {"id": "T-02", "trunk": {"point": [2, 0, 0.3]},
+     "ground": {"point": [2, 0, 0], "normal": [0, 1, 0.1]}}]})";
 }
 
 std::string ReadAll(const std::string& path) {
@@ -73,6 +75,13 @@ TEST(MeasureTreesCommandTest, MeasuresGoodTreeAndReportsTheFailingOne) {
       " --output_path " + test::ShellQuote(dir / "out") +
       " --alpha_radius_m 0.8");
   ASSERT_EQ(r.exit_code, 0) << r.output;
+  // Grounds that are no ground for their trunk (failed fits: T-01's back
+  // side, T-02's only one) are that tree's problem, said once each; T-02
+  // has no ground, T-01 is measured without registering its sides.
+  EXPECT_NE(r.output.find("T-01: ground_back left out"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("T-02: ground left out"), std::string::npos)
+      << r.output;
   const std::string csv = ReadAll(dir / "out/measurements.csv");
   std::istringstream in(csv);
   std::string header, t1, t2;
