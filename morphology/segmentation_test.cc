@@ -9,6 +9,46 @@
 namespace treemorph {
 namespace {
 
+// A tree on flat ground at (x, 0, 0): trunk point 0.3 m up, radius 3 cm.
+TreeSeed FlatGroundTree(int t, double x) {
+  TreeSeed tree;
+  tree.id = "T-" + std::to_string(t);
+  tree.trunk_point = Eigen::Vector3d(x, 0, 0.3);
+  tree.trunk_radius_m = 0.03;
+  Plane g;
+  g.point = Eigen::Vector3d(x, 0, 0);
+  g.normal = Eigen::Vector3d::UnitZ();
+  tree.ground = g;
+  return tree;
+}
+
+// 15000 points per m^3, uniform in the ellipsoid, labelled t in `truth`.
+void AddEllipsoidCrown(const Eigen::Vector3d& centre,
+                       const Eigen::Vector3d& semi, int t, std::mt19937_64* rng,
+                       PointCloud* cloud, std::vector<int>* truth) {
+  std::uniform_real_distribution<double> u(-1, 1);
+  const int count =
+      static_cast<int>(15000 * 4.0 / 3.0 * M_PI * semi.prod());
+  for (int made = 0; made < count;) {
+    const Eigen::Vector3d q(u(*rng), u(*rng), u(*rng));
+    if (q.norm() > 1) continue;
+    cloud->positions.push_back(centre + semi.cwiseProduct(q));
+    cloud->colors.push_back({0, 0, 0});
+    truth->push_back(t);
+    ++made;
+  }
+}
+
+// Points assigned to a tree other than their own.
+size_t PointsGivenToAnotherTree(const Segmentation& seg,
+                                const std::vector<int>& truth) {
+  size_t n = 0;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    n += seg.labels[i] >= 0 && seg.labels[i] != truth[i];
+  }
+  return n;
+}
+
 constexpr int kPoleTruth = 100;
 constexpr int kGroundTruth = 101;
 constexpr int kClutterTruth = 102;
@@ -187,36 +227,17 @@ TEST(SegmentationTest, CutAtTheDensityValleyBetweenUnequalCrowns) {
   PointCloud cloud;
   std::vector<int> truth;
   std::mt19937_64 rng(5);
-  std::uniform_real_distribution<double> u(-1, 1);
   const double xs[2] = {0.0, 1.2}, radii[2] = {0.45, 0.85};
-  std::vector<TreeSeed> trees(2);
+  std::vector<TreeSeed> trees;
   for (int t = 0; t < 2; ++t) {
-    trees[t].id = "T-" + std::to_string(t);
-    trees[t].trunk_point = Eigen::Vector3d(xs[t], 0, 0.3);
-    trees[t].trunk_radius_m = 0.03;
-    Plane g;
-    g.point = Eigen::Vector3d(xs[t], 0, 0);
-    g.normal = Eigen::Vector3d::UnitZ();
-    trees[t].ground = g;
-    const Eigen::Vector3d centre(xs[t], 0, 1.0 + radii[t]);
-    // The same density in both crowns: 15000 points per m^3.
-    const int count =
-        static_cast<int>(15000 * 4.0 / 3.0 * M_PI * std::pow(radii[t], 3));
-    for (int made = 0; made < count;) {
-      const Eigen::Vector3d q(u(rng), u(rng), u(rng));
-      if (q.norm() > 1) continue;
-      cloud.positions.push_back(centre + radii[t] * q);
-      cloud.colors.push_back({0, 0, 0});
-      truth.push_back(t);
-      ++made;
-    }
+    trees.push_back(FlatGroundTree(t, xs[t]));
+    // The same density in both crowns.
+    AddEllipsoidCrown(Eigen::Vector3d(xs[t], 0, 1.0 + radii[t]),
+                      Eigen::Vector3d::Constant(radii[t]), t, &rng, &cloud,
+                      &truth);
   }
   const auto stolen = [&](const Segmentation& seg) {
-    size_t n = 0;
-    for (size_t i = 0; i < cloud.size(); ++i) {
-      n += seg.labels[i] >= 0 && seg.labels[i] != truth[i];
-    }
-    return n;
+    return PointsGivenToAnotherTree(seg, truth);
   };
   const Segmentation valley = SegmentTrees(cloud, trees);
   SegmentationOptions midway;
@@ -245,36 +266,16 @@ TEST(SegmentationTest, CrownsInterleavedInHeightAreCutPerBand) {
   PointCloud cloud;
   std::vector<int> truth;
   std::mt19937_64 rng(9);
-  std::uniform_real_distribution<double> u(-1, 1);
   const double xs[2] = {0.0, 0.9};
   const Eigen::Vector3d centres[2] = {{0.0, 0, 1.9}, {0.9, 0, 1.2}};
   const Eigen::Vector3d semi[2] = {{0.56, 0.4, 0.3}, {0.56, 0.4, 0.2}};
-  std::vector<TreeSeed> trees(2);
+  std::vector<TreeSeed> trees;
   for (int t = 0; t < 2; ++t) {
-    trees[t].id = "T-" + std::to_string(t);
-    trees[t].trunk_point = Eigen::Vector3d(xs[t], 0, 0.3);
-    trees[t].trunk_radius_m = 0.03;
-    Plane g;
-    g.point = Eigen::Vector3d(xs[t], 0, 0);
-    g.normal = Eigen::Vector3d::UnitZ();
-    trees[t].ground = g;
-    const double volume = 4.0 / 3.0 * M_PI * semi[t].prod();
-    const int count = static_cast<int>(15000 * volume);
-    for (int made = 0; made < count;) {
-      const Eigen::Vector3d q(u(rng), u(rng), u(rng));
-      if (q.norm() > 1) continue;
-      cloud.positions.push_back(centres[t] + semi[t].cwiseProduct(q));
-      cloud.colors.push_back({0, 0, 0});
-      truth.push_back(t);
-      ++made;
-    }
+    trees.push_back(FlatGroundTree(t, xs[t]));
+    AddEllipsoidCrown(centres[t], semi[t], t, &rng, &cloud, &truth);
   }
   const auto stolen = [&](const Segmentation& seg) {
-    size_t n = 0;
-    for (size_t i = 0; i < cloud.size(); ++i) {
-      n += seg.labels[i] >= 0 && seg.labels[i] != truth[i];
-    }
-    return n;
+    return PointsGivenToAnotherTree(seg, truth);
   };
   const Segmentation banded = SegmentTrees(cloud, trees);
   SegmentationOptions plane;
