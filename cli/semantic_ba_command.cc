@@ -118,6 +118,12 @@ int RunSemanticBa(int argc, char** argv) {
     options.Add("max_points_per_observation", &o.max_points_per_observation,
                 "annotated depth points used per frame and object");
     options.Add("max_num_iterations", &o.max_num_iterations, "LM iterations");
+    options.Add("use_trunks", &o.use_trunks,
+                "include the trunk (cylinder, phi_1) objects");
+    options.Add("use_grounds", &o.use_grounds,
+                "include the ground (plane, phi_0) objects");
+    options.Add("prealignment", &o.prealignment,
+                "run the pre-alignment stage (trunk axis terms) before Eq. (9)");
     options.Add("num_threads", &o.num_threads, "Ceres threads");
     options.Add("allow_missing_depth", &allow_missing_depth,
                 "accept frames without depth");
