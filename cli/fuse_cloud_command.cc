@@ -23,8 +23,9 @@
 // side that gave most of its points (`side`: 0 front, 1 back): the sides'
 // frames agree to a few centimetres only (the semantic BA leaves them free
 // to slide inside the trunk slab), and measure_trees registers the two
-// sides of each tree along the ground normal before measuring it. Written as a binary PLY (x y z float, red green blue
-// uchar, side char; morphology/ply_io.h).
+// sides of each tree along the ground normal before measuring it. Written
+// as a binary PLY (x y z float, red green blue uchar, side char;
+// morphology/ply_io.h).
 
 #include <algorithm>
 #include <array>

@@ -9,19 +9,7 @@
 namespace treemorph {
 namespace {
 
-std::vector<Eigen::Vector3d> FibonacciSphere(int n, double radius,
-                                             const Eigen::Vector3d& center) {
-  std::vector<Eigen::Vector3d> points;
-  const double golden = M_PI * (3.0 - std::sqrt(5.0));
-  for (int i = 0; i < n; ++i) {
-    const double z = 1.0 - (i + 0.5) * 2.0 / n;
-    const double r = std::sqrt(1.0 - z * z);
-    points.push_back(center + radius * Eigen::Vector3d(r * std::cos(golden * i),
-                                                       r * std::sin(golden * i),
-                                                       z));
-  }
-  return points;
-}
+using test::FibonacciSphere;
 
 // A "hollow-ish canopy": a dense foliage layer (a 10 cm thick shell of
 // jittered samples with its outer surface sampled) around a sparse interior

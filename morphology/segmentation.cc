@@ -340,12 +340,6 @@ std::vector<int> VoxelComponents(const std::vector<Eigen::Vector3d>& points,
 
 namespace {
 
-// The cut between two trunks `span` apart, as a fraction of the span from
-// the first: `t` are the track coordinates of the points between them
-// (0..span). Counts in bins of cut_bin_m, box-smoothed over
-// cut_smoothing_m, searched in [cut_search_margin, 1 - cut_search_margin]
-// of the span; the centre of the run of minimal bins nearest the midpoint.
-// Midway (0.5) when there are fewer than min_points points.
 // The height band (of cut_band_m, counted from the pair's first trunk base
 // along `up`) that x is in.
 long CutBand(const Eigen::Vector3d& x, const Eigen::Vector3d& b0,
@@ -353,6 +347,14 @@ long CutBand(const Eigen::Vector3d& x, const Eigen::Vector3d& b0,
   return static_cast<long>(std::floor((x - b0).dot(up) / options.cut_band_m));
 }
 
+// The cut between two trunks `span` apart, as a fraction of the span from
+// the first: `t` are the track coordinates of the points between them
+// (0..span). Counts in bins of cut_bin_m, box-smoothed over
+// cut_smoothing_m, searched in [cut_search_margin, 1 - cut_search_margin]
+// of the span; the centre of the run of minimal bins nearest the midpoint.
+// Midway (0.5) when there are fewer than min_points points. `depth`
+// (optional): the valley's smoothed density over the mean of the searched
+// range (0 = an empty gap; 1 when there is no profile).
 double DensityValley(const std::vector<double>& t, double span,
                      const SegmentationOptions& options, int min_points,
                      double* depth = nullptr) {
@@ -1109,11 +1111,13 @@ Segmentation SegmentTrees(const PointCloud& cloud,
               t[j]);
         }
         for (const auto& [band, tb] : bands) {
+          if (static_cast<int>(tb.size()) < options.cut_band_min_points) {
+            continue;
+          }
           double depth = 1;
           const double cut = DensityValley(tb, span, options,
                                            options.cut_band_min_points, &depth);
-          if (static_cast<int>(tb.size()) >= options.cut_band_min_points &&
-              depth <= options.cut_band_max_valley_depth) {
+          if (depth <= options.cut_band_max_valley_depth) {
             band_cut[k][band] = cut;
           }
         }
@@ -1187,16 +1191,13 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   for (size_t k = 0; k < n; ++k) rank[order[k]] = k;
   auto CutPoint = [&](const Region& r, bool before, const Eigen::Vector3d& x,
                       size_t tree) -> Eigen::Vector3d {
+    const Eigen::Vector3d& plane_point = before ? r.before_point : r.after_point;
     const size_t k = rank[tree];
-    if (before ? k == 0 : k + 1 == n) {
-      return before ? r.before_point : r.after_point;
-    }
+    if (before ? k == 0 : k + 1 == n) return plane_point;
     const size_t pair = before ? k - 1 : k;
     const Eigen::Vector3d& b0 = base[order[pair]];
-    const auto& cuts = band_cut[pair];
-    if (cuts.empty()) return before ? r.before_point : r.after_point;
-    const auto it = cuts.find(CutBand(x, b0, up, options));
-    if (it == cuts.end()) return before ? r.before_point : r.after_point;
+    const auto it = band_cut[pair].find(CutBand(x, b0, up, options));
+    if (it == band_cut[pair].end()) return plane_point;
     return b0 + it->second * Horizontal(base[order[pair + 1]] - b0, up);
   };
 

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "morphology/measure_trees.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -156,14 +157,7 @@ TwoSidedBall MakeTwoSidedBall(double offset, double overlap_m) {
     if (p.y() < overlap) add(p, 0);
     if (p.y() >= -overlap) add(p, 1);
   };
-  const int num = 4000;
-  const double golden = M_PI * (3.0 - std::sqrt(5.0));
-  for (int i = 0; i < num; ++i) {
-    const double z = 1.0 - (i + 0.5) * 2.0 / num;
-    const double r = std::sqrt(1.0 - z * z);
-    const Eigen::Vector3d p =
-        center + radius * Eigen::Vector3d(r * std::cos(golden * i),
-                                          r * std::sin(golden * i), z);
+  for (const Eigen::Vector3d& p : test::FibonacciSphere(4000, radius, center)) {
     b.top = std::max(b.top, p.z());
     add_seen(p, overlap_m);
   }
@@ -296,18 +290,9 @@ TEST(MeasureTreeTest, HullIsOfTheFoliageWithoutBareWoodOrSpecks) {
   const Eigen::Vector3d n = Eigen::Vector3d::UnitZ();
   const Eigen::Vector3d center = 1.6 * n;
   const double radius = 0.5;
-  std::vector<Eigen::Vector3d> points;
-  std::vector<std::array<uint8_t, 3>> colors;
-  const int num = 4000;
-  const double golden = M_PI * (3.0 - std::sqrt(5.0));
-  for (int i = 0; i < num; ++i) {
-    const double z = 1.0 - (i + 0.5) * 2.0 / num;
-    const double r = std::sqrt(1.0 - z * z);
-    points.push_back(center + radius * Eigen::Vector3d(r * std::cos(golden * i),
-                                                       r * std::sin(golden * i),
-                                                       z));
-    colors.push_back(leaf);
-  }
+  std::vector<Eigen::Vector3d> points =
+      test::FibonacciSphere(4000, radius, center);
+  std::vector<std::array<uint8_t, 3>> colors(points.size(), leaf);
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(-1, 1);
   for (int k = 0; k < 1500;) {
@@ -371,17 +356,9 @@ TEST(MeasureTreeTest, HullIsOfTheFoliageWithoutBareWoodOrSpecks) {
 }
 
 TEST(TreeHeightTest, ObservedShareAndTopVisibility) {
-  std::vector<Eigen::Vector3d> sphere;
-  const int num = 6000;
-  const double golden = M_PI * (3.0 - std::sqrt(5.0));
   const Eigen::Vector3d center(0, 0, 1.5);
-  for (int i = 0; i < num; ++i) {
-    const double z = 1.0 - (i + 0.5) * 2.0 / num;
-    const double r = std::sqrt(1.0 - z * z);
-    sphere.push_back(center + 0.5 * Eigen::Vector3d(r * std::cos(golden * i),
-                                                    r * std::sin(golden * i),
-                                                    z));
-  }
+  const std::vector<Eigen::Vector3d> sphere =
+      test::FibonacciSphere(6000, 0.5, center);
   const AlphaShape shape(sphere);
   const TriangleMesh hull = shape.ConvexHullMesh();
   // Camera at y = -4 looking along +y: x right, y down (= -z world), z fwd.

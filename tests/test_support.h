@@ -2,7 +2,10 @@
 
 // Helpers shared by the test suite.
 
+#include <Eigen/Core>
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include <optional>
 #include <stdexcept>
@@ -10,6 +13,22 @@
 #include <vector>
 
 namespace treemorph::test {
+
+// n points of the sphere (centre, radius) on the Fibonacci lattice: nearly
+// even spacing; the i-th at height z = 1 - (i + 0.5) 2 / n (in radii).
+inline std::vector<Eigen::Vector3d> FibonacciSphere(
+    int n, double radius, const Eigen::Vector3d& center) {
+  std::vector<Eigen::Vector3d> points;
+  const double golden = M_PI * (3.0 - std::sqrt(5.0));
+  for (int i = 0; i < n; ++i) {
+    const double z = 1.0 - (i + 0.5) * 2.0 / n;
+    const double r = std::sqrt(1.0 - z * z);
+    points.push_back(center + radius * Eigen::Vector3d(r * std::cos(golden * i),
+                                                       r * std::sin(golden * i),
+                                                       z));
+  }
+  return points;
+}
 
 // A fresh temporary folder, removed (with its contents) on destruction
 // unless TREEMORPH_KEEP_TEST_DIRS is set in the environment.
