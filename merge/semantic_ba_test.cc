@@ -272,6 +272,16 @@ TEST(SemanticBa, OptionsCheckNamesTheField) {
   SemanticBundleAdjustmentOptions g;
   g.ground_height_weight = -1;
   test::ExpectInvalidArgumentNaming([&] { g.Check(); }, "ground_height_weight");
+  SemanticBundleAdjustmentOptions gate;
+  gate.depth_gate_sigmas = -1;
+  test::ExpectInvalidArgumentNaming([&] { gate.Check(); }, "depth_gate_sigmas");
+  gate = SemanticBundleAdjustmentOptions();
+  gate.depth_gate_min_m = -0.1;
+  test::ExpectInvalidArgumentNaming([&] { gate.Check(); }, "depth_gate_min_m");
+  gate = SemanticBundleAdjustmentOptions();
+  gate.sigma_disparity_px = 0;
+  test::ExpectInvalidArgumentNaming([&] { gate.Check(); },
+                                    "sigma_disparity_px");
 }
 
 TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {
