@@ -122,6 +122,8 @@ int RunSemanticBa(int argc, char** argv) {
                 "include the trunk (cylinder, phi_1) objects");
     options.Add("use_grounds", &o.use_grounds,
                 "include the ground (plane, phi_0) objects");
+    options.Add("keep_initial_tilt", &o.keep_initial_tilt,
+                "undo the sides' relative tilt change (0: Eq. (9) as solved)");
     options.Add("prealignment", &o.prealignment,
                 "run the pre-alignment stage (trunk axis terms) before Eq. (9)");
     options.Add("num_threads", &o.num_threads, "Ceres threads");

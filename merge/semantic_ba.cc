@@ -105,6 +105,37 @@ Rigid3d GetPose(const ObjectBlock& o) {
   return Rigid3d(r, Eigen::Vector3d(o.t[0], o.t[1], o.t[2]));
 }
 
+// Mean over a side's images of the world correction new_world_from_cam *
+// old_cam_from_world (the side's rigid motion in the solve).
+Rigid3d MeanSideMotion(const SideParams& p, const Reconstruction& old_rec) {
+  std::vector<Rigid3d> moves;
+  for (size_t i = 0; i < old_rec.images.size(); ++i) {
+    const Rigid3d new_cam_from_world(
+        QuaternionFromColmap(p.images[i].q).normalized(),
+        Eigen::Vector3d(p.images[i].t[0], p.images[i].t[1], p.images[i].t[2]));
+    moves.push_back(new_cam_from_world.Inverse() *
+                    old_rec.images[i].cam_from_world);
+  }
+  return AverageRigid(moves);
+}
+
+// world' = c * world for every camera and point of a side.
+void MoveSide(const Rigid3d& c, SideParams* p) {
+  const Rigid3d c_inv = c.Inverse();
+  for (auto& ib : p->images) {
+    const Rigid3d cam_from_world(
+        QuaternionFromColmap(ib.q).normalized(),
+        Eigen::Vector3d(ib.t[0], ib.t[1], ib.t[2]));
+    const Rigid3d moved = cam_from_world * c_inv;
+    QuaternionToColmap(moved.rotation.normalized(), ib.q);
+    for (int k = 0; k < 3; ++k) ib.t[k] = moved.translation[k];
+  }
+  for (auto& x : p->points) {
+    const Eigen::Vector3d y = c * Eigen::Vector3d(x[0], x[1], x[2]);
+    for (int k = 0; k < 3; ++k) x[k] = y[k];
+  }
+}
+
 double Rms(ceres::Problem* problem,
            const std::vector<ceres::ResidualBlockId>& ids, double scale) {
   if (ids.empty()) return 0;
@@ -161,6 +192,7 @@ class Progress : public ceres::IterationCallback {
         std::cout << ", ground heights "
                   << TermCost(*problem_, terms_->ground_offset);
       }
+
       std::cout << ") |step| " << std::setprecision(3) << s.step_norm
                 << (s.step_is_successful ? "" : " (rejected)") << std::endl;
     }
@@ -208,7 +240,7 @@ struct SolveOutcome {
 SolveOutcome Solve(const SemanticBundleAdjustmentOptions& options,
                    int max_iterations, double function_tolerance,
                    const std::string& stage, const Terms& terms,
-                   ceres::Problem* problem) {
+                   ceres::Problem* problem, bool dense = false) {
   SolveOutcome out;
   if (problem->NumResidualBlocks() == 0 || max_iterations <= 0) {
     out.message = "no iterations run";
@@ -227,6 +259,9 @@ SolveOutcome Solve(const SemanticBundleAdjustmentOptions& options,
   } else {
     so.linear_solver_type = ceres::DENSE_SCHUR;
   }
+  // A few objects with the cameras held: small and dense (a cylinder's
+  // slide along its axis is free, which CHOLMOD reports as indefinite).
+  if (dense) so.linear_solver_type = ceres::DENSE_QR;
   so.max_num_iterations = max_iterations;
   so.function_tolerance = function_tolerance;
   so.gradient_tolerance = options.gradient_tolerance;
@@ -256,6 +291,10 @@ void SemanticBundleAdjustmentOptions::Check() const {
   CheckPositive(huber_depth_px, "huber_depth_px");
   CheckPositive(huber_semantic_m, "huber_semantic_m");
   CheckPositive(prealignment_huber_m, "prealignment_huber_m");
+  if (!std::isfinite(tilt_free_play_m)) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.tilt_free_play_m must be finite");
+  }
   CheckPositive(prealignment_function_tolerance,
                 "prealignment_function_tolerance");
   CheckPositive(depth_weight, "depth_weight");
@@ -454,6 +493,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         }
       }
     }
+
     object_points.push_back(std::move(pts));
     object_axis_points.push_back(std::move(axis_pts));
     object_centroids.push_back(std::move(centroids));
@@ -514,10 +554,37 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   }
   report.num_objects = objects.size();
 
+  // The ground slabs' free play at the initial poses: t_s less the largest
+  // distance of the object's points from its mid-plane, median over the
+  // ground objects (see "The sides' relative tilt and height").
+  {
+    std::vector<double> play;
+    for (size_t i = 0; i < objects.size(); ++i) {
+      if (objects[i]->kind != "ground" || object_points[i].empty()) continue;
+      double spread = 0;
+      for (const auto& sp : object_points[i]) {
+        const Rigid3d cam_from_world(
+            QuaternionFromColmap(sp.image->q).normalized(),
+            Eigen::Vector3d(sp.image->t[0], sp.image->t[1], sp.image->t[2]));
+        const Eigen::Vector3d x =
+            objects[i]->initial * (cam_from_world.Inverse() * sp.x_cam);
+        spread = std::max(spread, std::abs(x.z()));
+      }
+      play.push_back(objects[i]->shape - spread);
+    }
+    if (!play.empty()) {
+      std::nth_element(play.begin(), play.begin() + play.size() / 2,
+                       play.end());
+      report.slab_free_play_m = play[play.size() / 2];
+    }
+  }
+
   // The semantic terms into `problem`: phi_0 for grounds; phi_1 for trunks
   // (Eq. (9)), or the axis terms of the pre-alignment when `axis_stage`.
+  // `record`: the object's residual ids are kept for its report (the
+  // problem of Eq. (9) only).
   auto add_semantic_terms = [&](ceres::Problem* problem, bool axis_stage,
-                                Terms* terms) {
+                                bool record, Terms* terms) {
     for (size_t i = 0; i < objects.size(); ++i) {
       ObjectBlock* obj = objects[i].get();
       const bool trunk = obj->kind == "trunk";
@@ -556,9 +623,10 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         const ceres::ResidualBlockId id = problem->AddResidualBlock(
             cost, new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m),
             sp.image->q, sp.image->t, obj->aa, obj->t);
-        if (!axis_stage) obj->residuals.push_back(id);
+        if (record) obj->residuals.push_back(id);
         terms->semantic.push_back(id);
       }
+
     }
   };
 
@@ -597,7 +665,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   ceres::Problem problem(po);
   Terms terms;
   add_single_side_terms(&problem, &terms);
-  add_semantic_terms(&problem, false, &terms);
+  add_semantic_terms(&problem, false, true, &terms);
   set_manifolds_and_gauge(&problem);
   report.num_reprojection_residuals = terms.reprojection.size();
   report.num_depth_residuals = terms.depth.size();
@@ -625,7 +693,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     ceres::Problem pre(po);
     Terms pre_terms;
     add_single_side_terms(&pre, &pre_terms);
-    add_semantic_terms(&pre, true, &pre_terms);
+    add_semantic_terms(&pre, true, false, &pre_terms);
     set_manifolds_and_gauge(&pre);
     report.num_axis_residuals = pre_terms.axis.size();
     const SolveOutcome o =
@@ -637,12 +705,85 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     report.prealignment_termination = o.message;
   }
 
+  // The objects alone fitted to their points, every camera held.
+  auto fit_objects = [&](const std::string& stage) {
+    ceres::Problem fit(po);
+    Terms fit_terms;
+    add_semantic_terms(&fit, false, false, &fit_terms);
+    for (int s = 0; s < 2; ++s) {
+      for (auto& ib : params[s].images) {
+        if (fit.HasParameterBlock(ib.q)) fit.SetParameterBlockConstant(ib.q);
+        if (fit.HasParameterBlock(ib.t)) fit.SetParameterBlockConstant(ib.t);
+      }
+    }
+    return Solve(options, options.max_num_iterations,
+                 options.function_tolerance, stage, fit_terms, &fit,
+                 /*dense=*/true);
+  };
+
   const SolveOutcome o = Solve(options, options.max_num_iterations,
                                options.function_tolerance, "", terms, &problem);
   report.iteration_costs = o.costs;
   report.num_iterations = o.iterations;
   report.converged = o.converged;
   report.termination = o.message;
+
+  // Keep the initial tilt and height (see "The sides' relative tilt and
+  // height" in semantic_ba.h): of the back side's mean rigid motion
+  // relative to the front's, the rotation about horizontal axes is undone
+  // about the trunk objects' centre, then the shift along the vertical (the
+  // mean trunk axis, or ground normal); the rotation about the vertical,
+  // the horizontal shifts and the per-frame corrections are kept. The
+  // objects are then refitted to their points.
+  if (options.keep_initial_tilt && !objects.empty() && o.iterations > 0 &&
+      report.slab_free_play_m >= options.tilt_free_play_m) {
+    Eigen::Vector3d up = Eigen::Vector3d::Zero(), centre = Eigen::Vector3d::Zero();
+    int num_trunks = 0;
+    for (const auto& obj : objects) {
+      const Rigid3d world_from_object = GetPose(*obj).Inverse();
+      const Eigen::Matrix3d rw = world_from_object.RotationMatrix();
+      const bool trunk = obj->kind == "trunk";
+      if (trunk) {
+        centre += world_from_object.translation;
+        ++num_trunks;
+      }
+      Eigen::Vector3d a = trunk ? rw.col(0) : rw.col(2);
+      if (up.norm() > 0 && a.dot(up) < 0) a = -a;
+      if (trunk || num_trunks == 0) up += a;
+    }
+    if (num_trunks == 0) {
+      for (const auto& obj : objects) centre += GetPose(*obj).Inverse().translation;
+      centre /= static_cast<double>(objects.size());
+    } else {
+      centre /= num_trunks;
+    }
+    up.normalize();
+    const Rigid3d move_front = MeanSideMotion(params[0], front_initial);
+    const Rigid3d move_back = MeanSideMotion(params[1], back_initial);
+    const Eigen::Quaterniond relative =
+        (move_back.rotation * move_front.rotation.inverse()).normalized();
+    // Swing-twist about `up`: relative = swing * twist.
+    const Eigen::Vector3d v = relative.vec();
+    const Eigen::Vector3d proj = v.dot(up) * up;
+    Eigen::Quaterniond twist(relative.w(), proj.x(), proj.y(), proj.z());
+    if (twist.norm() < 1e-12) twist = Eigen::Quaterniond::Identity();
+    twist.normalize();
+    const Eigen::Quaterniond swing = (relative * twist.inverse()).normalized();
+    report.tilt_reset_rad = Eigen::AngleAxisd(swing).angle();
+    const Eigen::Matrix3d undo = swing.inverse().toRotationMatrix();
+    MoveSide(Rigid3d(undo, centre - undo * centre), &params[1]);
+    // The height: the two sides' motion of the centre along `up`.
+    const Eigen::Vector3d shift =
+        MeanSideMotion(params[1], back_initial) * centre -
+        MeanSideMotion(params[0], front_initial) * centre;
+    // With the ground-height terms the height is observed and kept.
+    if (options.ground_height_weight == 0) {
+      report.height_reset_m = shift.dot(up);
+      MoveSide(Rigid3d(Eigen::Matrix3d::Identity(), -shift.dot(up) * up),
+               &params[1]);
+    }
+    fit_objects("tilt reset: object fit ");
+  }
 
   report.rms_reprojection_px = Rms(&problem, terms.reprojection, 1.0);
   report.rms_depth_px = Rms(&problem, terms.depth, 1.0);
@@ -711,6 +852,11 @@ std::string SemanticBundleAdjustmentReport::ToString() const {
       << prealignment_num_iterations << " iterations, "
       << prealignment_termination;
   }
+  if (tilt_reset_rad > 0 || height_reset_m != 0) {
+    s << "\ninitial tilt and height kept: undone " << tilt_reset_rad * 1000
+      << " mrad of tilt and " << height_reset_m * 1000
+      << " mm along the vertical";
+  }
   return s.str();
 }
 
@@ -771,6 +917,9 @@ std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
       {"termination", rep.termination},
       {"num_axis_residuals", rep.num_axis_residuals},
       {"prealignment_num_iterations", rep.prealignment_num_iterations},
+      {"slab_free_play_m", rep.slab_free_play_m},
+      {"tilt_reset_rad", rep.tilt_reset_rad},
+      {"height_reset_m", rep.height_reset_m},
       {"prealignment_termination", rep.prealignment_termination},
       {"prealignment_iteration_costs", rep.prealignment_iteration_costs},
       {"time_s", rep.time_s}};

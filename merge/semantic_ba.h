@@ -78,11 +78,48 @@
 // couples the sides' height to their tilt; until that is found it is an
 // option for height-first studies.
 //
+// The sides' relative tilt and height (`keep_initial_tilt`, on by
+// default; an addition to Eq. (9)). With annotated trunk bands 6-10 cm
+// tall (where the diameter is measured) and ground slabs of half-thickness
+// 5 cm, Eq. (9) all but cannot observe three of the back side's rigid
+// motions relative to the front: the rotations about horizontal axes (roll
+// about the row, pitch along it) and the shift along the vertical. Measured
+// at the true poses of the rendered default rows: turning the back side's
+// trunk points about the row line by up to +-50 mrad changes the trunk
+// cost by 0.3 %, with its minimum at -38 and -4.6 mrad (seeds 1 and 2), or
+// at +15 and +42 mrad with phi_1 measured along the viewing ray instead:
+// set by the depth noise on a short band, not by the trunks. (A depth
+// camera's error lies along its rays, so on a band seen from above a point
+// measured too near is also too high, and the orthogonal distance of phi_1
+// tilts each side's half of a trunk towards its own camera.) The ground
+// slabs are flat inside. Solved as printed, Eq. (9) turned the back side
+// by 17-29 mrad and lifted it by 3-5 cm against the truth on all five
+// benchmark rows (the initial transformation: 5-17 mrad, under 1 cm), which
+// moves a crown 1.5 m up by 2.5-4.5 cm across the row and made the convex
+// hulls 3.4 % too large. So after the solve, the horizontal-axis part of the
+// back side's mean rigid motion relative to the front's (swing-twist about
+// the mean trunk axis) is undone about the trunk objects' centre, and then
+// its shift along that axis (unless ground_height_weight > 0, whose terms
+// observe it); the objects are refitted with the cameras held. The
+// rotation about the vertical, the horizontal shifts and every per-frame
+// correction (drift) of the solve are kept, and the tilt and height are
+// those of the initial transformation (Eqs. (6)-(7) over all trees).
+// report.tilt_reset_rad / height_reset_m give what was undone. This is
+// done only when the slabs do leave the sides free: when t_s less the
+// ground points' own spread from the object's mid-plane at the initial
+// poses (median over the grounds, report.slab_free_play_m) is at least
+// tilt_free_play_m (1 cm). On the rendered rows t_s = 5 cm and the ground
+// points lie within 2-2.5 cm of the plane; the synthetic merge benchmark's
+// 3 mm slabs with 1 mm noise leave none, and there the grounds do hold the
+// tilt (a reset there undid real corrections: 30-tree rows with strong
+// drift, trunks 0.2 -> 2.6 mm).
+//
 // Units: lambda_s is in 1/m^2 so that sqrt(lambda_s) * phi is comparable to
 // the pixel residuals of J; the default 1/(5 mm)^2 weighs 5 mm of semantic
 // misfit like 1 px of reprojection error.
 
 #include <functional>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -109,6 +146,14 @@ struct SemanticBundleAdjustmentOptions {
   bool use_semantics = true;  // false: Eq. (2) on both sides only
   bool use_trunks = true;
   bool use_grounds = true;
+  // See "The sides' relative tilt and height" above; false: Eq. (9)'s
+  // solution as is.
+  bool keep_initial_tilt = true;
+  // ... when the ground slabs leave at least this much free play (t_s less
+  // the spread of the ground points, median over the grounds); with
+  // thinner slabs the grounds observe the tilt and height and the solve
+  // keeps them.
+  double tilt_free_play_m = 0.01;
   double ground_height_weight = 0.0;  // see "Ground heights" above
   int max_points_per_observation = 50;
   int max_num_iterations = 50;  // of the Eq. (9) solve
@@ -167,6 +212,10 @@ struct SemanticBundleAdjustmentReport {
   std::vector<double> prealignment_iteration_costs;
   int prealignment_num_iterations = 0;
   std::string prealignment_termination;
+  // The ground slabs' free play at the initial poses (-inf: no ground).
+  double slab_free_play_m = -std::numeric_limits<double>::infinity();
+  double tilt_reset_rad = 0;  // keep_initial_tilt: the rotation undone
+  double height_reset_m = 0;  // and the shift along the vertical undone
   int num_iterations = 0;
   bool converged = false;
   std::string termination;

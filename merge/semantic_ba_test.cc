@@ -115,6 +115,99 @@ TEST(SemanticBa, RemovesInjectedDriftMisalignment) {
   EXPECT_LT(CameraAte(truth, r), CameraAte(truth, p));
 }
 
+// The sides' relative roll about the row (x) axis against the truth, in
+// radians: the mean rotation error about x of the back side's cameras less
+// that of the front side's.
+double RelativeRollRad(const SyntheticTwoSidedScene& s,
+                       const SemanticBundleAdjustmentResult& r) {
+  double roll[2] = {0, 0};
+  for (int side = 0; side < 2; ++side) {
+    const Reconstruction& e = side == 0 ? r.front : r.back;
+    const Reconstruction& t = side == 0 ? s.front : s.back;
+    const Rigid3d world_from_side =
+        side == 0 ? Rigid3d() : s.front_from_back_true();
+    int n = 0;
+    for (const auto& im : e.images) {
+      const Eigen::Matrix3d est = im.cam_from_world.Inverse().RotationMatrix();
+      const Eigen::Matrix3d truth =
+          (world_from_side *
+           t.FindImageByName(im.name)->cam_from_world.Inverse())
+              .RotationMatrix();
+      const Eigen::AngleAxisd err(est * truth.transpose());
+      roll[side] += err.angle() * err.axis().x();
+      ++n;
+    }
+    roll[side] /= std::max(n, 1);
+  }
+  return roll[1] - roll[0];
+}
+
+// The sides' relative height against the truth: the mean z error of the
+// back side's 3D points less that of the front side's (metres).
+double RelativeHeightM(const SyntheticTwoSidedScene& s,
+                       const SemanticBundleAdjustmentResult& r) {
+  double dz[2] = {0, 0};
+  for (int side = 0; side < 2; ++side) {
+    const Reconstruction& e = side == 0 ? r.front : r.back;
+    const Reconstruction& t = side == 0 ? s.front : s.back;
+    const Rigid3d world_from_side =
+        side == 0 ? Rigid3d() : s.front_from_back_true();
+    for (size_t i = 0; i < e.points3D.size(); ++i) {
+      dz[side] += e.points3D[i].xyz.z() - (world_from_side * t.points3D[i].xyz).z();
+    }
+    dz[side] /= std::max<size_t>(e.points3D.size(), 1);
+  }
+  return dz[1] - dz[0];
+}
+
+// The sides' relative tilt and height are all but unobservable in Eq. (9)
+// when the annotated trunk bands are short: here 8 cm, as drawn on the
+// rendered rows, seen from above with a depth camera's noise (along the
+// rays, 6 mm), and the pipeline's 5 cm ground slabs. Orthogonal distances
+// on such a band tilt each side's half of a trunk towards its own camera (a
+// point measured too near is also too high), and the shared cylinder holds
+// both halves by rolling one side about the row, by 30 mrad here and as on
+// the rendered rows. keep_initial_tilt leaves the tilt and height where the
+// (exact, drift-free) initial transformation put them and keeps the trunks
+// aligned.
+TEST(SemanticBa, ShortTrunkBandsDoNotTiltTheSidesWithTheInitialTiltKept) {
+  SyntheticTwoSidedOptions so = SceneOptions();
+  so.trunk_band_min_m = 0.26;
+  so.trunk_band_max_m = 0.34;
+  so.semantic_noise_along_ray_m = 0.006;
+  so.ground_t_s_m = 0.05;
+  SemanticBundleAdjustmentOptions as_solved = Quiet();
+  as_solved.keep_initial_tilt = false;
+  double max_height_as_solved = 0;
+  for (const uint64_t seed : {21, 22, 23}) {
+    so.seed = seed;
+    const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(so);
+    InitialTransformResult initial;
+    const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+    ASSERT_TRUE(initial.ok()) << initial.message;
+    const auto rs = SemanticBundleAdjust(s.rig, in, as_solved);
+    const auto rk = SemanticBundleAdjust(s.rig, in, Quiet());
+    std::cout << "seed " << seed << ": relative roll as solved "
+              << RelativeRollRad(s, rs) * 1000 << " mrad, tilt kept "
+              << RelativeRollRad(s, rk) * 1000 << " mrad (undone "
+              << rk.report.tilt_reset_rad * 1000 << " mrad, "
+              << rk.report.height_reset_m * 1000 << " mm); relative height "
+              << RelativeHeightM(s, rs) * 1000 << " / "
+              << RelativeHeightM(s, rk) * 1000
+              << " mm; trunk misalignment after "
+              << Summarize(rs.alignment_final).mean_m * 1000 << " / "
+              << Summarize(rk.alignment_final).mean_m * 1000 << " mm"
+              << std::endl;
+    EXPECT_GT(std::abs(RelativeRollRad(s, rs)), 0.02);
+    EXPECT_LT(std::abs(RelativeRollRad(s, rk)), 0.002);
+    max_height_as_solved =
+        std::max(max_height_as_solved, std::abs(RelativeHeightM(s, rs)));
+    EXPECT_LT(std::abs(RelativeHeightM(s, rk)), 0.003);
+    EXPECT_LT(Summarize(rk.alignment_final).mean_m, 0.004);
+  }
+  EXPECT_GT(max_height_as_solved, 0.015);
+}
+
 TEST(SemanticBa, DoesNotMakeADriftFreeSceneWorse) {
   const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(SceneOptions());
   InitialTransformResult initial;
@@ -212,6 +305,7 @@ TEST(SemanticBa, GroundHeightTermsKeepTheSidesAtOneHeightInsideTheSlab) {
   };
   SemanticBundleAdjustmentOptions printed = Quiet();
   printed.ground_height_weight = 0;
+  printed.keep_initial_tilt = false;
   const auto p = SemanticBundleAdjust(s.rig, in, printed);
   SemanticBundleAdjustmentOptions heights = Quiet();
   heights.ground_height_weight = 1;

@@ -121,6 +121,13 @@ void SyntheticTwoSidedOptions::Check() const {
   positive(camera_distance_m, "camera_distance_m");
   positive(camera_step_m, "camera_step_m");
   positive(annotate_within_m, "annotate_within_m");
+  positive(ground_t_s_m, "ground_t_s_m");
+  if (!(trunk_band_min_m >= 0 && trunk_band_max_m > trunk_band_min_m) ||
+      !(semantic_noise_along_ray_m >= 0)) {
+    throw std::invalid_argument(
+        "SyntheticTwoSidedOptions: trunk_band_min_m < trunk_band_max_m and "
+        "semantic_noise_along_ray_m >= 0 required");
+  }
   if (surface_points_per_frame < 0 || canopy_leaves_per_tree < 1) {
     throw std::invalid_argument(
         "SyntheticTwoSidedOptions.surface_points_per_frame must be >= 0 and "
@@ -311,7 +318,7 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
       ground.tree_id = t.id;
       ground.plane.point = side_from_world * t.ground.point;
       ground.plane.normal = side_from_world.RotationMatrix() * t.ground.normal;
-      ground.t_s = 0.003;  // 3 sigma of the default semantic noise
+      ground.t_s = o.ground_t_s_m;  // default: 3 sigma of the semantic noise
       const Eigen::Vector3d e1 =
           t.axis.cross(Eigen::Vector3d::UnitX()).normalized();
       const Eigen::Vector3d e2 = t.axis.cross(e1).normalized();
@@ -328,10 +335,17 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
             const double phi = u(0, 2 * M_PI);
             radial = std::cos(phi) * e1 + std::sin(phi) * e2;
           } while (radial.y() * sy < 0.3);
+          const double h = u(o.trunk_band_min_m, o.trunk_band_max_m);
+          const bool ray = o.semantic_noise_along_ray_m > 0;
           const Eigen::Vector3d x =
-              t.base + u(0.2, 0.45) * t.axis +
-              (t.radius + o.semantic_noise_m * gauss(rng)) * radial;
-          to.points_in_camera.push_back(cam_from_world[c] * x);
+              t.base + h * t.axis +
+              (t.radius + (ray ? 0.0 : o.semantic_noise_m * gauss(rng))) *
+                  radial;
+          Eigen::Vector3d xc = cam_from_world[c] * x;
+          if (ray) {
+            xc *= 1 + o.semantic_noise_along_ray_m * gauss(rng) / xc.norm();
+          }
+          to.points_in_camera.push_back(xc);
           Eigen::Vector3d gp;
           do {
             const double a = u(-0.5, 0.5), b = u(-0.5, 0.5);

@@ -38,6 +38,12 @@ struct SyntheticTwoSidedOptions {
   int semantic_points_per_frame = 40;
   double annotate_within_m = 0.5;  // frames this close (along x) annotate
   double max_tilt_deg = 3.0;
+  double ground_t_s_m = 0.003;  // the grounds' slab half-thickness t_s
+  // The annotated trunk band (metres along the axis from the base) and its
+  // noise: radial (semantic_noise_m) or, when semantic_noise_along_ray_m > 0,
+  // along each frame's viewing ray instead, as a depth camera's.
+  double trunk_band_min_m = 0.2, trunk_band_max_m = 0.45;
+  double semantic_noise_along_ray_m = 0.0;
   // Dense surface samples per frame, as a fused depth cloud would hold them
   // (for cloud-based baselines such as ICP); 0 = none. Drawn after
   // everything else, so a scene without them is unchanged. Surfaces: the
