@@ -136,6 +136,64 @@ void MoveSide(const Rigid3d& c, SideParams* p) {
   }
 }
 
+// keep_initial_tilt (semantic_ba.h, "The sides' relative tilt and
+// height"): of the back side's mean rigid motion relative to the front's,
+// the rotation about horizontal axes (swing-twist about the mean trunk axis,
+// or the mean ground normal without trunks) is undone about the trunk
+// objects' centre, then, if `undo_height`, the shift of that centre along
+// the axis. Moves params[1] only.
+struct TiltReset {
+  double tilt_rad = 0, height_m = 0;
+};
+
+TiltReset UndoRelativeTilt(
+    const std::vector<std::unique_ptr<ObjectBlock>>& objects,
+    const Reconstruction& front_initial, const Reconstruction& back_initial,
+    bool undo_height, SideParams params[2]) {
+  TiltReset out;
+  Eigen::Vector3d up = Eigen::Vector3d::Zero();
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  int n = 0;
+  for (const bool trunks : {true, false}) {
+    for (const auto& obj : objects) {
+      if ((obj->kind == "trunk") != trunks) continue;
+      const Rigid3d world_from_object = GetPose(*obj).Inverse();
+      Eigen::Vector3d a =
+          world_from_object.RotationMatrix().col(trunks ? 0 : 2);
+      if (a.dot(up) < 0) a = -a;
+      up += a;
+      centre += world_from_object.translation;
+      ++n;
+    }
+    if (n > 0) break;  // trunks if any, else grounds
+  }
+  if (n == 0 || up.norm() == 0) return out;
+  up.normalize();
+  centre /= n;
+  const Eigen::Quaterniond relative =
+      (MeanSideMotion(params[1], back_initial).rotation *
+       MeanSideMotion(params[0], front_initial).rotation.inverse())
+          .normalized();
+  // relative = swing * twist, twist about `up`.
+  const Eigen::Vector3d along = relative.vec().dot(up) * up;
+  Eigen::Quaterniond twist(relative.w(), along.x(), along.y(), along.z());
+  twist = twist.norm() < 1e-12 ? Eigen::Quaterniond::Identity()
+                               : twist.normalized();
+  const Eigen::Quaterniond swing = (relative * twist.inverse()).normalized();
+  out.tilt_rad = Eigen::AngleAxisd(swing).angle();
+  const Eigen::Matrix3d undo = swing.inverse().toRotationMatrix();
+  MoveSide(Rigid3d(undo, centre - undo * centre), &params[1]);
+  if (undo_height) {
+    const Eigen::Vector3d shift =
+        MeanSideMotion(params[1], back_initial) * centre -
+        MeanSideMotion(params[0], front_initial) * centre;
+    out.height_m = shift.dot(up);
+    MoveSide(Rigid3d(Eigen::Matrix3d::Identity(), -out.height_m * up),
+             &params[1]);
+  }
+  return out;
+}
+
 double Rms(ceres::Problem* problem,
            const std::vector<ceres::ResidualBlockId>& ids, double scale) {
   if (ids.empty()) return 0;
@@ -728,60 +786,19 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   report.converged = o.converged;
   report.termination = o.message;
 
-  // Keep the initial tilt and height (see "The sides' relative tilt and
-  // height" in semantic_ba.h): of the back side's mean rigid motion
-  // relative to the front's, the rotation about horizontal axes is undone
-  // about the trunk objects' centre, then the shift along the vertical (the
-  // mean trunk axis, or ground normal); the rotation about the vertical,
-  // the horizontal shifts and the per-frame corrections are kept. The
-  // objects are then refitted to their points.
+  // Keep the initial tilt and height where the slabs leave them free
+  // (UndoRelativeTilt; the height is observed with the ground-height
+  // terms). The rotation about the vertical, the horizontal shifts and the
+  // per-frame corrections of the solve are kept; the objects are then
+  // refitted to their points.
   if (options.keep_initial_tilt && !objects.empty() && o.iterations > 0 &&
       report.slab_free_play_m >= options.tilt_free_play_m) {
-    Eigen::Vector3d up = Eigen::Vector3d::Zero(), centre = Eigen::Vector3d::Zero();
-    int num_trunks = 0;
-    for (const auto& obj : objects) {
-      const Rigid3d world_from_object = GetPose(*obj).Inverse();
-      const Eigen::Matrix3d rw = world_from_object.RotationMatrix();
-      const bool trunk = obj->kind == "trunk";
-      if (trunk) {
-        centre += world_from_object.translation;
-        ++num_trunks;
-      }
-      Eigen::Vector3d a = trunk ? rw.col(0) : rw.col(2);
-      if (up.norm() > 0 && a.dot(up) < 0) a = -a;
-      if (trunk || num_trunks == 0) up += a;
-    }
-    if (num_trunks == 0) {
-      for (const auto& obj : objects) centre += GetPose(*obj).Inverse().translation;
-      centre /= static_cast<double>(objects.size());
-    } else {
-      centre /= num_trunks;
-    }
-    up.normalize();
-    const Rigid3d move_front = MeanSideMotion(params[0], front_initial);
-    const Rigid3d move_back = MeanSideMotion(params[1], back_initial);
-    const Eigen::Quaterniond relative =
-        (move_back.rotation * move_front.rotation.inverse()).normalized();
-    // Swing-twist about `up`: relative = swing * twist.
-    const Eigen::Vector3d v = relative.vec();
-    const Eigen::Vector3d proj = v.dot(up) * up;
-    Eigen::Quaterniond twist(relative.w(), proj.x(), proj.y(), proj.z());
-    if (twist.norm() < 1e-12) twist = Eigen::Quaterniond::Identity();
-    twist.normalize();
-    const Eigen::Quaterniond swing = (relative * twist.inverse()).normalized();
-    report.tilt_reset_rad = Eigen::AngleAxisd(swing).angle();
-    const Eigen::Matrix3d undo = swing.inverse().toRotationMatrix();
-    MoveSide(Rigid3d(undo, centre - undo * centre), &params[1]);
-    // The height: the two sides' motion of the centre along `up`.
-    const Eigen::Vector3d shift =
-        MeanSideMotion(params[1], back_initial) * centre -
-        MeanSideMotion(params[0], front_initial) * centre;
-    // With the ground-height terms the height is observed and kept.
-    if (options.ground_height_weight == 0) {
-      report.height_reset_m = shift.dot(up);
-      MoveSide(Rigid3d(Eigen::Matrix3d::Identity(), -shift.dot(up) * up),
-               &params[1]);
-    }
+    const TiltReset undone =
+        UndoRelativeTilt(objects, front_initial, back_initial,
+                         /*undo_height=*/options.ground_height_weight == 0,
+                         params);
+    report.tilt_reset_rad = undone.tilt_rad;
+    report.height_reset_m = undone.height_m;
     fit_objects("tilt reset: object fit ");
   }
 

@@ -216,6 +216,11 @@ TEST(SemanticBa, DoesNotMakeADriftFreeSceneWorse) {
   const auto r = SemanticBundleAdjust(s.rig, in, Quiet());
   const AlignmentSummary before = Summarize(r.alignment_initial);
   const AlignmentSummary after = Summarize(r.alignment_final);
+  // 3 mm slabs around 1 mm of ground noise leave no free play: the grounds
+  // hold the tilt and height, and nothing is reset.
+  EXPECT_LT(r.report.slab_free_play_m, 0.01);
+  EXPECT_EQ(r.report.tilt_reset_rad, 0.0);
+  EXPECT_EQ(r.report.height_reset_m, 0.0);
   // The fits are exact, so the initial alignment is (nearly) perfect; the
   // adjustment moves it by at most the observation noise (1 mm).
   EXPECT_LT(before.mean_m, 1e-4);
