@@ -39,16 +39,26 @@ SemanticBundleAdjustmentInput MakeInput(const SyntheticTwoSidedScene& s,
   return in;
 }
 
+// One side (0 front, 1 back) of a result and of the truth `s`, with the
+// truth's side frame in the world (= the merged front frame).
+struct SideVsTruth {
+  const Reconstruction& e;
+  const Reconstruction& t;
+  Rigid3d world_from_side;
+};
+SideVsTruth Side(const SyntheticTwoSidedScene& s,
+                 const SemanticBundleAdjustmentResult& r, int side) {
+  return {side == 0 ? r.front : r.back, side == 0 ? s.front : s.back,
+          side == 0 ? Rigid3d() : s.front_from_back_true()};
+}
+
 // ATE of every camera of both sides (merged frame) against the truth.
 // `s` holds the true (drift-free) poses.
 double CameraAte(const SyntheticTwoSidedScene& s,
                  const SemanticBundleAdjustmentResult& r) {
   std::vector<Eigen::Vector3d> est, truth;
   for (int side = 0; side < 2; ++side) {
-    const Reconstruction& e = side == 0 ? r.front : r.back;
-    const Reconstruction& t = side == 0 ? s.front : s.back;
-    const Rigid3d world_from_side =
-        side == 0 ? Rigid3d() : s.front_from_back_true();
+    const auto [e, t, world_from_side] = Side(s, r, side);
     for (const auto& im : e.images) {
       est.push_back(e.ProjectionCenter(im.image_id));
       truth.push_back(world_from_side *
@@ -122,10 +132,7 @@ double RelativeRollRad(const SyntheticTwoSidedScene& s,
                        const SemanticBundleAdjustmentResult& r) {
   double roll[2] = {0, 0};
   for (int side = 0; side < 2; ++side) {
-    const Reconstruction& e = side == 0 ? r.front : r.back;
-    const Reconstruction& t = side == 0 ? s.front : s.back;
-    const Rigid3d world_from_side =
-        side == 0 ? Rigid3d() : s.front_from_back_true();
+    const auto [e, t, world_from_side] = Side(s, r, side);
     int n = 0;
     for (const auto& im : e.images) {
       const Eigen::Matrix3d est = im.cam_from_world.Inverse().RotationMatrix();
@@ -148,12 +155,10 @@ double RelativeHeightM(const SyntheticTwoSidedScene& s,
                        const SemanticBundleAdjustmentResult& r) {
   double dz[2] = {0, 0};
   for (int side = 0; side < 2; ++side) {
-    const Reconstruction& e = side == 0 ? r.front : r.back;
-    const Reconstruction& t = side == 0 ? s.front : s.back;
-    const Rigid3d world_from_side =
-        side == 0 ? Rigid3d() : s.front_from_back_true();
+    const auto [e, t, world_from_side] = Side(s, r, side);
     for (size_t i = 0; i < e.points3D.size(); ++i) {
-      dz[side] += e.points3D[i].xyz.z() - (world_from_side * t.points3D[i].xyz).z();
+      dz[side] +=
+          e.points3D[i].xyz.z() - (world_from_side * t.points3D[i].xyz).z();
     }
     dz[side] /= std::max<size_t>(e.points3D.size(), 1);
   }
