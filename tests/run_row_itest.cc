@@ -87,19 +87,34 @@ TEST(RunRow, SmallRowEndToEndAgainstGroundTruth) {
     EXPECT_LT(j["ate_rms_m"].get<double>(), 0.006) << side;
   }
 
-  // Merge (Eqs. (5)-(7), (9)): all four trees seen from both sides; the
-  // semantic BA must not leave the trunks worse aligned than the initial
-  // transformation (0.5 mm slack), and within 4 mm.
+  // Merge (Eqs. (5)-(7), (9)): all four trees seen from both sides. The
+  // merged cameras of both sides, after one SE(3), against the truth: the
+  // semantic BA keeps the sides' relative tilt and height (semantic_ba.h);
+  // on this row Eq. (9) as solved turns the back side by 57 mrad, and the
+  // ATE is then 17.6 mm, against 2.7 mm (3.5 mm after the initial
+  // transformation alone).
+  {
+    const std::string out = dir / "merged_eval.json";
+    const auto eval = RunCommand(
+        ShellQuote(test::TreemorphExecutable()) +
+        " evaluate_trajectory --ground_truth " +
+        ShellQuote(row + "/ground_truth.json") + " --input_path " +
+        ShellQuote(ws + "/merged") + " --alignment se3 --output " +
+        ShellQuote(out));
+    ASSERT_EQ(eval.exit_code, 0) << eval.output;
+    const auto j = ReadJson(out);
+    EXPECT_EQ(j["poses"].get<int>(), 40) << j.dump(2);
+    EXPECT_LT(j["ate_rms_m"].get<double>(), 0.006) << j.dump(2);
+  }
+  // The trunks' front/back axis distance at the measurement height is
+  // between the two sides' own fits, whose depth-noise bias keeps it at
+  // 2-6.5 mm even on the true poses of the rendered rows; it cannot rank
+  // poses at the millimetre (observed here 2.8-3.5 -> 4.1-5.9 mm). It
+  // catches a merge that failed.
   const auto alignment = ReadJson(ws + "/alignment.json");
-  const auto& before = alignment["summary"]["initial"];
   const auto& after = alignment["summary"]["semantic_ba"];
   ASSERT_EQ(after["num_trees"].get<int>(), 4) << alignment.dump(2);
-  // (observed on this row: 3.17 -> 1.95 and 2.72 -> 2.16 mm; seed 1 of the
-  // same preset: 5.68 -> 1.71 mm)
-  EXPECT_LE(after["mean_m"].get<double>(),
-            before["mean_m"].get<double>() + 0.0005)
-      << alignment["summary"].dump(2);
-  EXPECT_LT(after["mean_m"].get<double>(), 0.004)
+  EXPECT_LT(after["mean_m"].get<double>(), 0.010)
       << alignment["summary"].dump(2);
 
   // Per-tree diameters (Eq. (8)) against the ground truth: every tree
