@@ -55,12 +55,15 @@ void LoadParams(const Reconstruction& rec, SideParams* p) {
   }
 }
 
+// The pose an image block holds now.
+Rigid3d CamFromWorld(const ImageBlock& ib) {
+  return Rigid3d(QuaternionFromColmap(ib.q).normalized(),
+                 Eigen::Vector3d(ib.t[0], ib.t[1], ib.t[2]));
+}
+
 void StoreParams(const SideParams& p, Reconstruction* rec) {
   for (size_t i = 0; i < rec->images.size(); ++i) {
-    Eigen::Quaterniond q = QuaternionFromColmap(p.images[i].q).normalized();
-    rec->images[i].cam_from_world = Rigid3d(
-        q,
-        Eigen::Vector3d(p.images[i].t[0], p.images[i].t[1], p.images[i].t[2]));
+    rec->images[i].cam_from_world = CamFromWorld(p.images[i]);
   }
   for (size_t i = 0; i < rec->points3D.size(); ++i) {
     rec->points3D[i].xyz =
@@ -110,10 +113,7 @@ Rigid3d GetPose(const ObjectBlock& o) {
 Rigid3d MeanSideMotion(const SideParams& p, const Reconstruction& old_rec) {
   std::vector<Rigid3d> moves;
   for (size_t i = 0; i < old_rec.images.size(); ++i) {
-    const Rigid3d new_cam_from_world(
-        QuaternionFromColmap(p.images[i].q).normalized(),
-        Eigen::Vector3d(p.images[i].t[0], p.images[i].t[1], p.images[i].t[2]));
-    moves.push_back(new_cam_from_world.Inverse() *
+    moves.push_back(CamFromWorld(p.images[i]).Inverse() *
                     old_rec.images[i].cam_from_world);
   }
   return AverageRigid(moves);
@@ -123,10 +123,7 @@ Rigid3d MeanSideMotion(const SideParams& p, const Reconstruction& old_rec) {
 void MoveSide(const Rigid3d& c, SideParams* p) {
   const Rigid3d c_inv = c.Inverse();
   for (auto& ib : p->images) {
-    const Rigid3d cam_from_world(
-        QuaternionFromColmap(ib.q).normalized(),
-        Eigen::Vector3d(ib.t[0], ib.t[1], ib.t[2]));
-    const Rigid3d moved = cam_from_world * c_inv;
+    const Rigid3d moved = CamFromWorld(ib) * c_inv;
     QuaternionToColmap(moved.rotation.normalized(), ib.q);
     for (int k = 0; k < 3; ++k) ib.t[k] = moved.translation[k];
   }
@@ -250,7 +247,6 @@ class Progress : public ceres::IterationCallback {
         std::cout << ", ground heights "
                   << TermCost(*problem_, terms_->ground_offset);
       }
-
       std::cout << ") |step| " << std::setprecision(3) << s.step_norm
                 << (s.step_is_successful ? "" : " (rejected)") << std::endl;
     }
@@ -551,7 +547,6 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         }
       }
     }
-
     object_points.push_back(std::move(pts));
     object_axis_points.push_back(std::move(axis_pts));
     object_centroids.push_back(std::move(centroids));
@@ -621,11 +616,9 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
       if (objects[i]->kind != "ground" || object_points[i].empty()) continue;
       double spread = 0;
       for (const auto& sp : object_points[i]) {
-        const Rigid3d cam_from_world(
-            QuaternionFromColmap(sp.image->q).normalized(),
-            Eigen::Vector3d(sp.image->t[0], sp.image->t[1], sp.image->t[2]));
-        const Eigen::Vector3d x =
-            objects[i]->initial * (cam_from_world.Inverse() * sp.x_cam);
+        const Eigen::Vector3d x_world =
+            CamFromWorld(*sp.image).Inverse() * sp.x_cam;
+        const Eigen::Vector3d x = objects[i]->initial * x_world;
         spread = std::max(spread, std::abs(x.z()));
       }
       play.push_back(objects[i]->shape - spread);
@@ -684,7 +677,6 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         if (record) obj->residuals.push_back(id);
         terms->semantic.push_back(id);
       }
-
     }
   };
 
@@ -763,22 +755,6 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     report.prealignment_termination = o.message;
   }
 
-  // The objects alone fitted to their points, every camera held.
-  auto fit_objects = [&](const std::string& stage) {
-    ceres::Problem fit(po);
-    Terms fit_terms;
-    add_semantic_terms(&fit, false, false, &fit_terms);
-    for (int s = 0; s < 2; ++s) {
-      for (auto& ib : params[s].images) {
-        if (fit.HasParameterBlock(ib.q)) fit.SetParameterBlockConstant(ib.q);
-        if (fit.HasParameterBlock(ib.t)) fit.SetParameterBlockConstant(ib.t);
-      }
-    }
-    return Solve(options, options.max_num_iterations,
-                 options.function_tolerance, stage, fit_terms, &fit,
-                 /*dense=*/true);
-  };
-
   const SolveOutcome o = Solve(options, options.max_num_iterations,
                                options.function_tolerance, "", terms, &problem);
   report.iteration_costs = o.costs;
@@ -799,7 +775,18 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
                          params);
     report.tilt_reset_rad = undone.tilt_rad;
     report.height_reset_m = undone.height_m;
-    fit_objects("tilt reset: object fit ");
+    // The objects refitted to their points, every camera held.
+    ceres::Problem fit(po);
+    Terms fit_terms;
+    add_semantic_terms(&fit, false, false, &fit_terms);
+    for (int s = 0; s < 2; ++s) {
+      for (auto& ib : params[s].images) {
+        if (fit.HasParameterBlock(ib.q)) fit.SetParameterBlockConstant(ib.q);
+        if (fit.HasParameterBlock(ib.t)) fit.SetParameterBlockConstant(ib.t);
+      }
+    }
+    Solve(options, options.max_num_iterations, options.function_tolerance,
+          "tilt reset: object fit ", fit_terms, &fit, /*dense=*/true);
   }
 
   report.rms_reprojection_px = Rms(&problem, terms.reprojection, 1.0);

@@ -360,6 +360,26 @@ TEST(SemanticBa, ExcludedCorrespondencesGetNoObject) {
   EXPECT_EQ(j["iteration_costs"].size(), r.report.iteration_costs.size());
 }
 
+// The scene options this file's tilt test relies on are checked, each
+// error naming its field.
+TEST(SyntheticTwoSidedScene, RejectsBadBandNoiseAndSlab) {
+  EXPECT_NO_THROW(SceneOptions().Check());
+  SyntheticTwoSidedOptions o = SceneOptions();
+  o.trunk_band_max_m = o.trunk_band_min_m;
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); }, "trunk_band_max_m");
+  o = SceneOptions();
+  o.trunk_band_min_m = -0.1;
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); }, "trunk_band_min_m");
+  o = SceneOptions();
+  o.semantic_noise_along_ray_m = -0.001;
+  test::ExpectInvalidArgumentNaming([&] { o.Check(); },
+                                    "semantic_noise_along_ray_m");
+  o = SceneOptions();
+  o.ground_t_s_m = std::nan("");
+  test::ExpectInvalidArgumentNaming([&] { MakeSyntheticTwoSidedScene(o); },
+                                    "ground_t_s_m");
+}
+
 TEST(SemanticBa, OptionsCheckNamesTheField) {
   SemanticBundleAdjustmentOptions o;
   o.lambda_s = 0;
@@ -386,6 +406,9 @@ TEST(SemanticBa, OptionsCheckNamesTheField) {
   gate.sigma_disparity_px = 0;
   test::ExpectInvalidArgumentNaming([&] { gate.Check(); },
                                     "sigma_disparity_px");
+  SemanticBundleAdjustmentOptions tilt;
+  tilt.tilt_free_play_m = std::nan("");
+  test::ExpectInvalidArgumentNaming([&] { tilt.Check(); }, "tilt_free_play_m");
 }
 
 TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {

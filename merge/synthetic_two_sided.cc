@@ -122,11 +122,14 @@ void SyntheticTwoSidedOptions::Check() const {
   positive(camera_step_m, "camera_step_m");
   positive(annotate_within_m, "annotate_within_m");
   positive(ground_t_s_m, "ground_t_s_m");
-  if (!(trunk_band_min_m >= 0 && trunk_band_max_m > trunk_band_min_m) ||
-      !(semantic_noise_along_ray_m >= 0)) {
+  if (!(trunk_band_min_m >= 0 && trunk_band_max_m > trunk_band_min_m)) {
     throw std::invalid_argument(
-        "SyntheticTwoSidedOptions: trunk_band_min_m < trunk_band_max_m and "
-        "semantic_noise_along_ray_m >= 0 required");
+        "SyntheticTwoSidedOptions.trunk_band_min_m / trunk_band_max_m must "
+        "satisfy 0 <= min < max");
+  }
+  if (!(semantic_noise_along_ray_m >= 0)) {
+    throw std::invalid_argument(
+        "SyntheticTwoSidedOptions.semantic_noise_along_ray_m must be >= 0");
   }
   if (surface_points_per_frame < 0 || canopy_leaves_per_tree < 1) {
     throw std::invalid_argument(
