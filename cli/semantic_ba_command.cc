@@ -112,6 +112,11 @@ int RunSemanticBa(int argc, char** argv) {
                 "weight of the ground-height terms that keep the two sides' "
                 "grounds at one height inside the phi_0 slab (0, the "
                 "default = Eq. (9) as printed; see merge/semantic_ba.h)");
+    options.Add("frame_point_correlation", &o.frame_point_correlation,
+                "intra-frame correlation of the annotated points' errors: "
+                "each frame's points weigh as m / (1 + (m - 1) rho) "
+                "independent ones (negative, the default: estimated from "
+                "the trunk residuals; 0: Eq. (9) as printed)");
     options.Add("use_depth", &use_depth, "include the E_i terms");
     options.Add("use_semantics", &use_semantics,
                 "include the semantic terms (0: Eq. (2) only)");

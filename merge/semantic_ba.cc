@@ -273,7 +273,9 @@ void CheckPositive(double v, const char* name) {
 struct SemanticPoint {
   ImageBlock* image;
   Eigen::Vector3d x_cam;
+  size_t frame_points;  // the frame's number of points of this object
 };
+
 
 // A point of a side's fitted trunk axis in the coordinates of an observing
 // frame (at the frame's initial pose), standing for `weight` annotated
@@ -339,6 +341,51 @@ SolveOutcome Solve(const SemanticBundleAdjustmentOptions& options,
 
 }  // namespace
 
+FrameCorrelation EstimateFrameCorrelation(
+    const std::vector<FrameResiduals>& frames, double clip) {
+  FrameCorrelation fc;
+  std::unordered_map<size_t, std::pair<double, double>> cell_sum;  // sum, n
+  for (const auto& f : frames) {
+    for (double v : f.r) {
+      auto& c = cell_sum[f.cell];
+      c.first += std::clamp(v, -clip, clip);
+      c.second += 1;
+    }
+  }
+  double ssw = 0, ssb = 0, n_total = 0, n_sq = 0;
+  size_t df_w = 0, groups = 0;
+  for (const auto& f : frames) {
+    if (f.r.size() < 2) continue;
+    const auto& c = cell_sum[f.cell];
+    const double cell_mean = c.first / c.second;
+    double mean = 0;
+    for (double v : f.r) mean += std::clamp(v, -clip, clip) - cell_mean;
+    mean /= static_cast<double>(f.r.size());
+    for (double v : f.r) {
+      const double d = std::clamp(v, -clip, clip) - cell_mean - mean;
+      ssw += d * d;
+    }
+    const double n = static_cast<double>(f.r.size());
+    ssb += n * mean * mean;
+    n_total += n;
+    n_sq += n * n;
+    df_w += f.r.size() - 1;
+    ++groups;
+  }
+  fc.num_frames = groups;
+  const size_t cells = cell_sum.size();
+  if (groups < 2 || groups <= cells || df_w == 0) return fc;
+  const double msw = ssw / static_cast<double>(df_w);
+  const double msb = ssb / static_cast<double>(groups - cells);
+  const double n0 =
+      (n_total - n_sq / n_total) / static_cast<double>(groups - 1);
+  const double sb2 = std::max(0.0, (msb - msw) / n0);
+  fc.sigma_within_m = std::sqrt(msw);
+  fc.sigma_between_m = std::sqrt(sb2);
+  fc.rho = sb2 + msw > 0 ? sb2 / (sb2 + msw) : 0.0;
+  return fc;
+}
+
 void SemanticBundleAdjustmentOptions::Check() const {
   CheckPositive(lambda_s, "lambda_s");
   CheckPositive(huber_reprojection_px, "huber_reprojection_px");
@@ -357,6 +404,12 @@ void SemanticBundleAdjustmentOptions::Check() const {
     throw std::invalid_argument(
         "SemanticBundleAdjustmentOptions: depth_gate_sigmas and "
         "depth_gate_min_m must be >= 0, sigma_disparity_px > 0");
+  }
+  if (!(frame_point_correlation <= 1) ||
+      !std::isfinite(frame_point_correlation)) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.frame_point_correlation must be at "
+        "most 1 (negative: estimated)");
   }
   if (!(ground_height_weight >= 0)) {
     throw std::invalid_argument(
@@ -493,6 +546,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   std::vector<std::vector<AxisPoint>> object_axis_points;
   // Per ground object: each frame's centroid of its subsampled points.
   std::vector<std::vector<AxisPoint>> object_centroids;
+  std::vector<FrameResiduals> frame_residuals;  // trunks only
   size_t missing_images = 0;
   const double sqrt_lambda = std::sqrt(options.lambda_s);
   // `cylinders`: the two sides' fitted trunks (front frame), for the axis
@@ -520,18 +574,22 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
             recs[s]->images[it->second].cam_from_world;
         const Rigid3d world_from_cam = cam_from_world.Inverse();
         Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        FrameResiduals fr{2 * objects.size() + s, {}};
         for (size_t k = 0; k < m; ++k) {
           const Eigen::Vector3d& x = ob.points_in_camera[k * n / m];
           sum += x;
-          pts.push_back({ib, x});
+          pts.push_back({ib, x, m});
           (s == 0 ? obj->num_front : obj->num_back)++;
           if (cylinders[s]) {
-            const double h = (world_from_cam * x - cylinders[s]->point)
-                                 .dot(cylinders[s]->axis.normalized());
+            const Eigen::Vector3d a = cylinders[s]->axis.normalized();
+            const Eigen::Vector3d d = world_from_cam * x - cylinders[s]->point;
+            const double h = d.dot(a);
             h_min = std::min(h_min, h);
             h_max = std::max(h_max, h);
+            fr.r.push_back((d - h * a).norm() - cylinders[s]->radius);
           }
         }
+        if (cylinders[s]) frame_residuals.push_back(std::move(fr));
         if (!cylinders[s]) {  // a ground: the frame's centroid
           centroids.push_back({ib, sum / static_cast<double>(m),
                                static_cast<double>(m)});
@@ -607,6 +665,21 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   }
   report.num_objects = objects.size();
 
+  // Each frame's points weighed as its effective number of independent
+  // points (see "Correlated points of a frame" in semantic_ba.h).
+  {
+    const FrameCorrelation fc =
+        EstimateFrameCorrelation(frame_residuals, options.huber_semantic_m);
+    report.frame_sigma_within_m = fc.sigma_within_m;
+    report.frame_sigma_between_m = fc.sigma_between_m;
+    report.frame_correlation_estimated = fc.rho;
+    report.frame_correlation =
+        options.frame_point_correlation < 0 ? fc.rho
+                                            : options.frame_point_correlation;
+  }
+  const double rho = report.frame_correlation;
+  auto frame_weight = [rho](double m) { return 1.0 / (1.0 + (m - 1.0) * rho); };
+
   // The ground slabs' free play at the initial poses: t_s less the largest
   // distance of the object's points from its mid-plane, median over the
   // ground objects (see "The sides' relative tilt and height").
@@ -653,7 +726,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
       if (!trunk && options.ground_height_weight > 0) {
         for (const auto& gc : object_centroids[i]) {
           const double lambda =
-              options.lambda_s * options.ground_height_weight * gc.weight;
+              options.lambda_s * options.ground_height_weight * gc.weight *
+              frame_weight(gc.weight);
           const ceres::ResidualBlockId id = problem->AddResidualBlock(
               // The frame's mean signed distance from the mid-plane:
               // phi_0 of its centroid with a slab of zero thickness (the
@@ -671,9 +745,14 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
                                                  options.lambda_s)
                   : SemanticPlaneCost::Create(sp.x_cam, obj->shape,
                                               options.lambda_s);
+        ceres::LossFunction* loss =
+            new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m);
+        const double w = frame_weight(static_cast<double>(sp.frame_points));
+        if (w != 1.0) {
+          loss = new ceres::ScaledLoss(loss, w, ceres::TAKE_OWNERSHIP);
+        }
         const ceres::ResidualBlockId id = problem->AddResidualBlock(
-            cost, new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m),
-            sp.image->q, sp.image->t, obj->aa, obj->t);
+            cost, loss, sp.image->q, sp.image->t, obj->aa, obj->t);
         if (record) obj->residuals.push_back(id);
         terms->semantic.push_back(id);
       }
@@ -856,6 +935,10 @@ std::string SemanticBundleAdjustmentReport::ToString() const {
       << prealignment_num_iterations << " iterations, "
       << prealignment_termination;
   }
+  s << "\nframe correlation " << frame_correlation << " (estimated "
+    << frame_correlation_estimated << ": sigma within a frame "
+    << frame_sigma_within_m * 1000 << " mm, between frames "
+    << frame_sigma_between_m * 1000 << " mm)";
   if (tilt_reset_rad > 0 || height_reset_m != 0) {
     s << "\ninitial tilt and height kept: undone " << tilt_reset_rad * 1000
       << " mrad of tilt and " << height_reset_m * 1000
@@ -921,6 +1004,10 @@ std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
       {"termination", rep.termination},
       {"num_axis_residuals", rep.num_axis_residuals},
       {"prealignment_num_iterations", rep.prealignment_num_iterations},
+      {"frame_correlation", rep.frame_correlation},
+      {"frame_correlation_estimated", rep.frame_correlation_estimated},
+      {"frame_sigma_within_m", rep.frame_sigma_within_m},
+      {"frame_sigma_between_m", rep.frame_sigma_between_m},
       {"slab_free_play_m", rep.slab_free_play_m},
       {"tilt_reset_rad", rep.tilt_reset_rad},
       {"height_reset_m", rep.height_reset_m},

@@ -114,6 +114,30 @@
 // tilt (a reset there undid real corrections: 30-tree rows with strong
 // drift, trunks 0.2 -> 2.6 mm).
 //
+// Correlated points of a frame (`frame_point_correlation`; a weighting of
+// Eq. (9)'s sum over p, not a new term). Eq. (9) sums lambda_s phi^2 over
+// every annotated point as if each were an independent measurement, so a
+// frame with m points pulls its pose m times as hard as one point. But the
+// points of one frame share errors: they come from one refined depth map
+// (TSDF-fused, so its noise is smooth over the image) and one pose, and
+// the band's depth error on a short band tilts and shifts all of it
+// together (see below). With the frame's error split into a part common to
+// its points (variance sigma_b^2) and a part of its own per point
+// (sigma_w^2), the information of a frame's m points is that of
+// m / (1 + (m - 1) rho) independent ones, rho = sigma_b^2 / (sigma_b^2 +
+// sigma_w^2), and each point's term is weighted by 1 / (1 + (m - 1) rho)
+// (a ScaledLoss on its Huber loss, so that the Huber threshold stays
+// huber_semantic_m of phi). rho is estimated on every run from the signed
+// phi_1 residuals of each frame's trunk points against its own side's
+// fitted cylinder at the initial poses (one-way random-effects ANOVA over
+// the frames, each (trunk, side) centred on its own mean, residuals
+// winsorised at huber_semantic_m): report.frame_correlation. Independent
+// point noise gives rho ~ 0 and Eq. (9) as printed. The ground points and
+// the ground-height terms get the same per-frame weight (their phi_0 is
+// zero inside the slab, so rho is not estimated on them). The pre-
+// alignment's axis terms keep their weight (they only bring the trunks
+// into phi_1's basin).
+//
 // Units: lambda_s is in 1/m^2 so that sqrt(lambda_s) * phi is comparable to
 // the pixel residuals of J; the default 1/(5 mm)^2 weighs 5 mm of semantic
 // misfit like 1 px of reprojection error.
@@ -154,6 +178,11 @@ struct SemanticBundleAdjustmentOptions {
   // thinner slabs the grounds observe the tilt and height and the solve
   // keeps them.
   double tilt_free_play_m = 0.01;
+  // See "Correlated points of a frame" above: the intra-frame correlation
+  // of the annotated points' errors; negative (the default): estimated from
+  // the frames' trunk residuals; 0: every point independent (Eq. (9) as
+  // printed); at most 1.
+  double frame_point_correlation = -1.0;
   double ground_height_weight = 0.0;  // see "Ground heights" above
   int max_points_per_observation = 50;
   int max_num_iterations = 50;  // of the Eq. (9) solve
@@ -214,6 +243,10 @@ struct SemanticBundleAdjustmentReport {
   std::string prealignment_termination;
   // The ground slabs' free play at the initial poses (-inf: no ground).
   double slab_free_play_m = -std::numeric_limits<double>::infinity();
+  // The intra-frame correlation used, its estimate and the estimate's
+  // variance components (per point within a frame, per frame).
+  double frame_correlation = 0, frame_correlation_estimated = 0;
+  double frame_sigma_within_m = 0, frame_sigma_between_m = 0;
   double tilt_reset_rad = 0;  // keep_initial_tilt: the rotation undone
   double height_reset_m = 0;  // and the shift along the vertical undone
   int num_iterations = 0;
@@ -235,6 +268,27 @@ struct SemanticBundleAdjustmentResult {
   std::vector<TrunkAlignment> alignment_initial, alignment_final;
   SemanticBundleAdjustmentReport report;
 };
+
+// The signed trunk residuals phi of one frame's (subsampled) annotated
+// points against its own side's fitted cylinder, for the frame correlation.
+struct FrameResiduals {
+  size_t cell;  // one per (object, side)
+  std::vector<double> r;
+};
+
+// The intra-frame correlation rho of the frames' residuals: a one-way
+// random-effects model r = b_frame + e_point (variance components
+// sigma_b^2, sigma_w^2; ANOVA estimator for unequal frame sizes, each
+// (object, side) centred on its own mean; residuals winsorised at +-clip,
+// the Huber threshold). rho = sigma_b^2 / (sigma_b^2 + sigma_w^2); 0 when
+// there are fewer than two frames of two points.
+struct FrameCorrelation {
+  double rho = 0, sigma_within_m = 0, sigma_between_m = 0;
+  size_t num_frames = 0;
+};
+
+FrameCorrelation EstimateFrameCorrelation(
+    const std::vector<FrameResiduals>& frames, double clip);
 
 // Throws std::invalid_argument for bad options. Observations whose image is
 // not in the side's model are skipped and counted

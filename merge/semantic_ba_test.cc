@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <random>
 #include <nlohmann/json.hpp>
 
 #include "colmap_ext/model_io.h"
@@ -409,6 +410,97 @@ TEST(SemanticBa, OptionsCheckNamesTheField) {
   SemanticBundleAdjustmentOptions tilt;
   tilt.tilt_free_play_m = std::nan("");
   test::ExpectInvalidArgumentNaming([&] { tilt.Check(); }, "tilt_free_play_m");
+  SemanticBundleAdjustmentOptions corr;
+  corr.frame_point_correlation = 1.5;
+  test::ExpectInvalidArgumentNaming([&] { corr.Check(); },
+                                    "frame_point_correlation");
+}
+
+// Variance components with known answers: frames of 20-60 points, a common
+// error per frame (sigma_b) and one per point (sigma_w), every (object,
+// side) cell with its own offset, which the estimate must ignore.
+TEST(FrameCorrelation, RecoversKnownVarianceComponents) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  std::uniform_int_distribution<int> size(20, 60);
+  struct Case {
+    double sigma_b, sigma_w;
+  };
+  for (const Case c : {Case{0.0, 0.002}, Case{0.002, 0.002},
+                       Case{0.004, 0.001}, Case{0.001, 0.003}}) {
+    std::vector<FrameResiduals> frames;
+    for (size_t cell = 0; cell < 16; ++cell) {
+      const double cell_offset = 0.003 * gauss(rng);
+      for (int f = 0; f < 25; ++f) {
+        FrameResiduals fr{cell, {}};
+        const double b = c.sigma_b * gauss(rng);
+        const int n = size(rng);
+        for (int k = 0; k < n; ++k) {
+          fr.r.push_back(cell_offset + b + c.sigma_w * gauss(rng));
+        }
+        frames.push_back(fr);
+      }
+    }
+    const FrameCorrelation fc = EstimateFrameCorrelation(frames, 1.0);
+    const double rho = c.sigma_b * c.sigma_b /
+                       (c.sigma_b * c.sigma_b + c.sigma_w * c.sigma_w);
+    std::cout << "sigma_b " << c.sigma_b * 1000 << " mm, sigma_w "
+              << c.sigma_w * 1000 << " mm: rho " << fc.rho << " (true " << rho
+              << "), sigma_b " << fc.sigma_between_m * 1000 << " mm, sigma_w "
+              << fc.sigma_within_m * 1000 << " mm" << std::endl;
+    EXPECT_EQ(fc.num_frames, 400u);
+    EXPECT_NEAR(fc.rho, rho, 0.05);
+    EXPECT_NEAR(fc.sigma_within_m, c.sigma_w, 0.05 * c.sigma_w);
+    EXPECT_NEAR(fc.sigma_between_m, c.sigma_b, 0.15 * c.sigma_b + 2e-4);
+  }
+  // Too little data: no correlation claimed.
+  EXPECT_EQ(EstimateFrameCorrelation({}, 1.0).rho, 0.0);
+  EXPECT_EQ(EstimateFrameCorrelation({{0, {0.001, 0.002}}}, 1.0).rho, 0.0);
+}
+
+// A frame's annotated points that share one error (an offset of the whole
+// depth map along the rays, 4 mm per frame and tree, against 1 mm per
+// point) are estimated as strongly correlated, and weighing each frame as
+// its effective number of points keeps the semantic terms from bending
+// the cameras towards those offsets: the cameras end closer to the truth
+// than with every point independent (Eq. (9) as printed), and the trunks
+// still coincide. Independent point noise is estimated as (nearly)
+// uncorrelated and leaves Eq. (9) as printed.
+TEST(SemanticBa, CorrelatedFramePointsWeighAsFewerPoints) {
+  SyntheticTwoSidedOptions so = SceneOptions();
+  const SyntheticTwoSidedScene plain = MakeSyntheticTwoSidedScene(so);
+  InitialTransformResult initial;
+  const auto rp = SemanticBundleAdjust(plain.rig, MakeInput(plain, &initial),
+                                       Quiet());
+  std::cout << "independent points: " << rp.report.ToString() << std::endl;
+  EXPECT_LT(rp.report.frame_correlation, 0.05);
+  EXPECT_EQ(rp.report.frame_correlation, rp.report.frame_correlation_estimated);
+
+  so.semantic_frame_noise_m = 0.004;
+  so.semantic_points_per_frame = 50;
+  SemanticBundleAdjustmentOptions independent = Quiet();
+  independent.frame_point_correlation = 0;
+  double ate_weighted = 0, ate_independent = 0;
+  for (const uint64_t seed : {21, 22}) {
+    so.seed = seed;
+    const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(so);
+    const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+    ASSERT_TRUE(initial.ok()) << initial.message;
+    const auto rw = SemanticBundleAdjust(s.rig, in, Quiet());
+    const auto ri = SemanticBundleAdjust(s.rig, in, independent);
+    std::cout << "seed " << seed << ": rho " << rw.report.frame_correlation
+              << "; camera ATE weighted " << CameraAte(s, rw) * 1000
+              << " mm, independent " << CameraAte(s, ri) * 1000
+              << " mm; trunk misalignment " << Summarize(rw.alignment_final).mean_m * 1000
+              << " / " << Summarize(ri.alignment_final).mean_m * 1000 << " mm"
+              << std::endl;
+    EXPECT_GT(rw.report.frame_correlation, 0.7);
+    EXPECT_EQ(ri.report.frame_correlation, 0.0);
+    EXPECT_LT(Summarize(rw.alignment_final).mean_m, 0.004);
+    ate_weighted += CameraAte(s, rw);
+    ate_independent += CameraAte(s, ri);
+  }
+  EXPECT_LT(ate_weighted, ate_independent);
 }
 
 TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {

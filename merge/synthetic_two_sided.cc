@@ -127,6 +127,10 @@ void SyntheticTwoSidedOptions::Check() const {
         "SyntheticTwoSidedOptions.trunk_band_min_m / trunk_band_max_m must "
         "satisfy 0 <= min < max");
   }
+  if (!(semantic_frame_noise_m >= 0)) {
+    throw std::invalid_argument(
+        "SyntheticTwoSidedOptions.semantic_frame_noise_m must be >= 0");
+  }
   if (!(semantic_noise_along_ray_m >= 0)) {
     throw std::invalid_argument(
         "SyntheticTwoSidedOptions.semantic_noise_along_ray_m must be >= 0");
@@ -332,6 +336,11 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
         if (std::abs(centre.x() - t.base.x()) > o.annotate_within_m) continue;
         ObjectObservation to, go;
         to.image_name = go.image_name = rec.images[c].name;
+        // The frame's error common to its points (a depth offset along the
+        // rays), drawn only when asked for (other scenes stay unchanged).
+        const double frame_offset = o.semantic_frame_noise_m > 0
+                                        ? o.semantic_frame_noise_m * gauss(rng)
+                                        : 0.0;
         for (int n = 0; n < o.semantic_points_per_frame; ++n) {
           Eigen::Vector3d radial;
           do {
@@ -348,6 +357,7 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
           if (ray) {
             xc *= 1 + o.semantic_noise_along_ray_m * gauss(rng) / xc.norm();
           }
+          xc *= 1 + frame_offset / xc.norm();
           to.points_in_camera.push_back(xc);
           Eigen::Vector3d gp;
           do {
@@ -355,7 +365,9 @@ SyntheticTwoSidedScene MakeSyntheticTwoSidedScene(
             gp = t.ground.point + a * g1 + b * g2;
           } while ((gp - t.base).y() * sy < 0.05);
           gp += o.semantic_noise_m * gauss(rng) * t.ground.normal;
-          go.points_in_camera.push_back(cam_from_world[c] * gp);
+          Eigen::Vector3d gc = cam_from_world[c] * gp;
+          gc *= 1 + frame_offset / gc.norm();
+          go.points_in_camera.push_back(gc);
         }
         trunk.observations.push_back(std::move(to));
         ground.observations.push_back(std::move(go));

@@ -44,6 +44,10 @@ struct SyntheticTwoSidedOptions {
   // along each frame's viewing ray instead, as a depth camera's.
   double trunk_band_min_m = 0.2, trunk_band_max_m = 0.45;
   double semantic_noise_along_ray_m = 0.0;
+  // A frame's error common to all its annotated points of one tree (trunk
+  // and ground): one offset along the rays per frame and tree, as a depth
+  // map's smooth error; 0 = none.
+  double semantic_frame_noise_m = 0.0;
   // Dense surface samples per frame, as a fused depth cloud would hold them
   // (for cloud-based baselines such as ICP); 0 = none. Drawn after
   // everything else, so a scene without them is unchanged. Surfaces: the
