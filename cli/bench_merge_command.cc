@@ -56,6 +56,10 @@ int RunBenchMerge(int argc, char** argv) {
     options.Add("prealignment_max_num_iterations",
                 &o.semantic_ba.prealignment_max_num_iterations,
                 "semantic BA: LM iterations of the pre-alignment");
+    options.Add("frame_point_correlation",
+                &o.semantic_ba.frame_point_correlation,
+                "semantic BA: intra-frame correlation of the annotated "
+                "points (negative: estimated; 0: Eq. (9) as printed)");
     options.Add("num_threads", &o.semantic_ba.num_threads, "Ceres threads");
     options.Add("output", &output, "also write the JSON here");
     if (!options.Parse(argc, argv)) return 0;
