@@ -132,7 +132,19 @@
 // fitted cylinder at the initial poses (one-way random-effects ANOVA over
 // the frames, each (trunk, side) centred on its own mean, residuals
 // winsorised at huber_semantic_m): report.frame_correlation. Independent
-// point noise gives rho ~ 0 and Eq. (9) as printed. The ground points and
+// point noise gives rho ~ 0 and Eq. (9) as printed. Measured: on the
+// rendered default row, seed 2 (the semantic points of refine_depth's
+// maps), rho = 0.001 (sigma within a frame 4.2 mm, between frames 0.14
+// mm): the per-pixel stereo noise dominates and the weighting changes
+// nothing there; with 4 mm of common error per frame and tree against 1 mm
+// per point (SemanticBa.CorrelatedFramePointsWeighAsFewerPoints) rho is
+// estimated at 0.81-0.82 and the cameras end at 3.0-3.4 mm ATE instead of
+// 5.3-6.8 mm. The estimate cannot tell a frame's pose error from its depth
+// error: on the synthetic merge benchmark's injected drift (a random walk
+// per frame) it reads rho = 0.17-0.18, and the solve then converges more
+// slowly (30 trees, strong drift: 104 iterations to camera ATE 8.3 mm
+// against 121 to 8.6 mm with rho = 0; bench/merge.md stops at 50). The
+// ground points and
 // the ground-height terms get the same per-frame weight (their phi_0 is
 // zero inside the slab, so rho is not estimated on them). The pre-
 // alignment's axis terms keep their weight (they only bring the trunks
