@@ -59,7 +59,7 @@ int RunBenchMerge(int argc, char** argv) {
     options.Add("frame_point_correlation",
                 &o.semantic_ba.frame_point_correlation,
                 "semantic BA: intra-frame correlation of the annotated "
-                "points (negative: estimated; 0: Eq. (9) as printed)");
+                "points (0, the default: Eq. (9) as printed; negative: estimated)");
     options.Add("num_threads", &o.semantic_ba.num_threads, "Ceres threads");
     options.Add("output", &output, "also write the JSON here");
     if (!options.Parse(argc, argv)) return 0;

@@ -115,8 +115,9 @@ int RunSemanticBa(int argc, char** argv) {
     options.Add("frame_point_correlation", &o.frame_point_correlation,
                 "intra-frame correlation of the annotated points' errors: "
                 "each frame's points weigh as m / (1 + (m - 1) rho) "
-                "independent ones (negative, the default: estimated from "
-                "the trunk residuals; 0: Eq. (9) as printed)");
+                "independent ones (0, the default: Eq. (9) as printed; "
+                "negative: the estimate from the trunk residuals, which "
+                "alignment.json reports either way)");
     options.Add("use_depth", &use_depth, "include the E_i terms");
     options.Add("use_semantics", &use_semantics,
                 "include the semantic terms (0: Eq. (2) only)");

@@ -132,7 +132,8 @@
 // fitted cylinder at the initial poses (one-way random-effects ANOVA over
 // the frames, each (trunk, side) centred on its own mean, residuals
 // winsorised at huber_semantic_m): report.frame_correlation. Independent
-// point noise gives rho ~ 0 and Eq. (9) as printed. Measured: on the
+// point noise gives rho ~ 0 and Eq. (9) as printed. Off by default (the
+// estimate is still computed and reported), for what it measured: on the
 // rendered default row, seed 2 (the semantic points of refine_depth's
 // maps), rho = 0.001 (sigma within a frame 4.2 mm, between frames 0.14
 // mm): the per-pixel stereo noise dominates and the weighting changes
@@ -143,7 +144,11 @@
 // error: on the synthetic merge benchmark's injected drift (a random walk
 // per frame) it reads rho = 0.17-0.18, and the solve then converges more
 // slowly (30 trees, strong drift: 104 iterations to camera ATE 8.3 mm
-// against 121 to 8.6 mm with rho = 0; bench/merge.md stops at 50). The
+// against 121 to 8.6 mm with rho = 0, but 18.5 against 5.9 mm at the
+// benchmark's 50). On the rendered default row, seed 1, rho = 0.016
+// changed nothing measurable (hull, height, trunks, cameras). So it is an
+// option for depth maps with correlated error (a real sensor's smoothed
+// depth), to be switched on when report.frame_correlation is large. The
 // ground points and
 // the ground-height terms get the same per-frame weight (their phi_0 is
 // zero inside the slab, so rho is not estimated on them). The pre-
@@ -191,10 +196,10 @@ struct SemanticBundleAdjustmentOptions {
   // keeps them.
   double tilt_free_play_m = 0.01;
   // See "Correlated points of a frame" above: the intra-frame correlation
-  // of the annotated points' errors; negative (the default): estimated from
-  // the frames' trunk residuals; 0: every point independent (Eq. (9) as
-  // printed); at most 1.
-  double frame_point_correlation = -1.0;
+  // of the annotated points' errors; 0 (the default): every point
+  // independent, Eq. (9) as printed; negative: the estimate (always
+  // computed and reported); at most 1.
+  double frame_point_correlation = 0.0;
   double ground_height_weight = 0.0;  // see "Ground heights" above
   int max_points_per_observation = 50;
   int max_num_iterations = 50;  // of the Eq. (9) solve

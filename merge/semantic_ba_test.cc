@@ -465,28 +465,29 @@ TEST(FrameCorrelation, RecoversKnownVarianceComponents) {
 // the cameras towards those offsets: the cameras end closer to the truth
 // than with every point independent (Eq. (9) as printed), and the trunks
 // still coincide. Independent point noise is estimated as (nearly)
-// uncorrelated and leaves Eq. (9) as printed.
+// uncorrelated. (The weighting is an option: frame_point_correlation < 0.)
 TEST(SemanticBa, CorrelatedFramePointsWeighAsFewerPoints) {
   SyntheticTwoSidedOptions so = SceneOptions();
   const SyntheticTwoSidedScene plain = MakeSyntheticTwoSidedScene(so);
   InitialTransformResult initial;
+  SemanticBundleAdjustmentOptions estimated = Quiet();
+  estimated.frame_point_correlation = -1;
   const auto rp = SemanticBundleAdjust(plain.rig, MakeInput(plain, &initial),
-                                       Quiet());
+                                       estimated);
   std::cout << "independent points: " << rp.report.ToString() << std::endl;
   EXPECT_LT(rp.report.frame_correlation, 0.05);
   EXPECT_EQ(rp.report.frame_correlation, rp.report.frame_correlation_estimated);
 
   so.semantic_frame_noise_m = 0.004;
   so.semantic_points_per_frame = 50;
-  SemanticBundleAdjustmentOptions independent = Quiet();
-  independent.frame_point_correlation = 0;
+  const SemanticBundleAdjustmentOptions independent = Quiet();  // default 0
   double ate_weighted = 0, ate_independent = 0;
   for (const uint64_t seed : {21, 22}) {
     so.seed = seed;
     const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(so);
     const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
     ASSERT_TRUE(initial.ok()) << initial.message;
-    const auto rw = SemanticBundleAdjust(s.rig, in, Quiet());
+    const auto rw = SemanticBundleAdjust(s.rig, in, estimated);
     const auto ri = SemanticBundleAdjust(s.rig, in, independent);
     std::cout << "seed " << seed << ": rho " << rw.report.frame_correlation
               << "; camera ATE weighted " << CameraAte(s, rw) * 1000
@@ -495,7 +496,10 @@ TEST(SemanticBa, CorrelatedFramePointsWeighAsFewerPoints) {
               << " / " << Summarize(ri.alignment_final).mean_m * 1000 << " mm"
               << std::endl;
     EXPECT_GT(rw.report.frame_correlation, 0.7);
+    // The default leaves Eq. (9) as printed and still reports the estimate.
     EXPECT_EQ(ri.report.frame_correlation, 0.0);
+    EXPECT_EQ(ri.report.frame_correlation_estimated,
+              rw.report.frame_correlation);
     EXPECT_LT(Summarize(rw.alignment_final).mean_m, 0.004);
     ate_weighted += CameraAte(s, rw);
     ate_independent += CameraAte(s, ri);
