@@ -276,7 +276,6 @@ struct SemanticPoint {
   size_t frame_points;  // the frame's number of points of this object
 };
 
-
 // A point of a side's fitted trunk axis in the coordinates of an observing
 // frame (at the frame's initial pose), standing for `weight` annotated
 // points of that frame (pre-alignment only).
@@ -344,32 +343,35 @@ SolveOutcome Solve(const SemanticBundleAdjustmentOptions& options,
 FrameCorrelation EstimateFrameCorrelation(
     const std::vector<FrameResiduals>& frames, double clip) {
   FrameCorrelation fc;
+  std::vector<std::vector<double>> clipped(frames.size());
   std::unordered_map<size_t, std::pair<double, double>> cell_sum;  // sum, n
-  for (const auto& f : frames) {
-    for (double v : f.r) {
-      auto& c = cell_sum[f.cell];
-      c.first += std::clamp(v, -clip, clip);
+  for (size_t i = 0; i < frames.size(); ++i) {
+    for (double v : frames[i].r) {
+      clipped[i].push_back(std::clamp(v, -clip, clip));
+      auto& c = cell_sum[frames[i].cell];
+      c.first += clipped[i].back();
       c.second += 1;
     }
   }
   double ssw = 0, ssb = 0, n_total = 0, n_sq = 0;
   size_t df_w = 0, groups = 0;
-  for (const auto& f : frames) {
-    if (f.r.size() < 2) continue;
-    const auto& c = cell_sum[f.cell];
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const std::vector<double>& r = clipped[i];
+    if (r.size() < 2) continue;
+    const auto& c = cell_sum[frames[i].cell];
     const double cell_mean = c.first / c.second;
+    const double n = static_cast<double>(r.size());
     double mean = 0;
-    for (double v : f.r) mean += std::clamp(v, -clip, clip) - cell_mean;
-    mean /= static_cast<double>(f.r.size());
-    for (double v : f.r) {
-      const double d = std::clamp(v, -clip, clip) - cell_mean - mean;
+    for (double v : r) mean += v - cell_mean;
+    mean /= n;
+    for (double v : r) {
+      const double d = v - cell_mean - mean;
       ssw += d * d;
     }
-    const double n = static_cast<double>(f.r.size());
     ssb += n * mean * mean;
     n_total += n;
     n_sq += n * n;
-    df_w += f.r.size() - 1;
+    df_w += r.size() - 1;
     ++groups;
   }
   fc.num_frames = groups;
@@ -574,6 +576,9 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
             recs[s]->images[it->second].cam_from_world;
         const Rigid3d world_from_cam = cam_from_world.Inverse();
         Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+        const Eigen::Vector3d a =
+            cylinders[s] ? cylinders[s]->axis.normalized()
+                         : Eigen::Vector3d::Zero();
         FrameResiduals fr{2 * objects.size() + s, {}};
         for (size_t k = 0; k < m; ++k) {
           const Eigen::Vector3d& x = ob.points_in_camera[k * n / m];
@@ -581,7 +586,6 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
           pts.push_back({ib, x, m});
           (s == 0 ? obj->num_front : obj->num_back)++;
           if (cylinders[s]) {
-            const Eigen::Vector3d a = cylinders[s]->axis.normalized();
             const Eigen::Vector3d d = world_from_cam * x - cylinders[s]->point;
             const double h = d.dot(a);
             h_min = std::min(h_min, h);
@@ -589,14 +593,13 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
             fr.r.push_back((d - h * a).norm() - cylinders[s]->radius);
           }
         }
-        if (cylinders[s]) frame_residuals.push_back(std::move(fr));
         if (!cylinders[s]) {  // a ground: the frame's centroid
           centroids.push_back({ib, sum / static_cast<double>(m),
                                static_cast<double>(m)});
         } else {
+          frame_residuals.push_back(std::move(fr));
           // The frame's annotated points, summarised by the segment of the
           // side's axis they span (two ends, m/2 points each).
-          const Eigen::Vector3d a = cylinders[s]->axis.normalized();
           for (const double h : {h_min, h_max}) {
             axis_pts.push_back({ib,
                                 cam_from_world * (cylinders[s]->point + h * a),

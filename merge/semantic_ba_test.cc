@@ -376,6 +376,10 @@ TEST(SyntheticTwoSidedScene, RejectsBadBandNoiseAndSlab) {
   test::ExpectInvalidArgumentNaming([&] { o.Check(); },
                                     "semantic_noise_along_ray_m");
   o = SceneOptions();
+  o.semantic_frame_noise_m = std::nan("");
+  test::ExpectInvalidArgumentNaming([&] { MakeSyntheticTwoSidedScene(o); },
+                                    "semantic_frame_noise_m");
+  o = SceneOptions();
   o.ground_t_s_m = std::nan("");
   test::ExpectInvalidArgumentNaming([&] { MakeSyntheticTwoSidedScene(o); },
                                     "ground_t_s_m");
@@ -442,6 +446,11 @@ TEST(FrameCorrelation, RecoversKnownVarianceComponents) {
       }
     }
     const FrameCorrelation fc = EstimateFrameCorrelation(frames, 1.0);
+    // Sampling error of the estimates, 400 frames of ~40 points in 16
+    // cells: sigma_w ~ 1 / sqrt(2 * 15600) = 0.6 % relative, sigma_b ~
+    // 1 / sqrt(2 * 384) = 3.6 % (plus sigma_w / sqrt(40) = 0.16 sigma_w of
+    // noise in each frame mean), rho ~ 0.01-0.02. The bounds are 4-8 of
+    // those.
     const double rho = c.sigma_b * c.sigma_b /
                        (c.sigma_b * c.sigma_b + c.sigma_w * c.sigma_w);
     std::cout << "sigma_b " << c.sigma_b * 1000 << " mm, sigma_w "
