@@ -35,6 +35,7 @@ int RunAlignSides(int argc, char** argv) {
     std::string front_path, back_path, output_path;
     InitialTransformOptions o;
     bool robust = o.robust;
+    bool use_poles = o.use_poles;
     int seed = static_cast<int>(o.seed);
     Options options("align_sides",
                     "Initial transformation front_from_back from the trunks "
@@ -65,9 +66,19 @@ int RunAlignSides(int argc, char** argv) {
                 "weight of e3 (per metre)");
     options.Add("ground_offset_weight", &o.ground_offset_weight,
                 "weight of e4 (per metre)");
+    options.Add("use_poles", &use_poles,
+                "trellis poles of both sides (semantics.json \"poles\") join "
+                "the final fit");
+    options.Add("pole_axis_weight", &o.pole_axis_weight,
+                "weight of a pole's axis rows (per radian)");
+    options.Add("pole_position_weight", &o.pole_position_weight,
+                "weight of a pole's line distance rows (per metre)");
+    options.Add("pole_match_distance_m", &o.pole_match_distance_m,
+                "largest distance of matched poles under the trunks' fit");
     options.Add("seed", &seed, "seed of the sampled hypotheses");
     if (!options.Parse(argc, argv)) return 0;
     o.robust = robust;
+    o.use_poles = use_poles;
     o.seed = static_cast<uint64_t>(seed);
     o.Check();
 

@@ -47,6 +47,7 @@ int RunExtractSemantics(int argc, char** argv) {
     bool joint_refit = o.joint_refit;
     bool ground_prior_from_frame = o.ground_prior_from_frame;
     bool allow_missing_depth = false;
+    bool detect_poles = o.detect_poles;
     double depth_sigma_at_1m_m = 0.0;
     double sigma_disparity_px = 0.1;
     int seed = static_cast<int>(o.trunk.ransac.seed);
@@ -120,6 +121,13 @@ int RunExtractSemantics(int argc, char** argv) {
                 "ground thresholds at least this x depth noise");
     options.Add("max_observation_points", &o.max_observation_points,
                 "annotated depth points kept per frame and object");
+    options.Add("detect_poles", &detect_poles,
+                "find trellis poles along the trunk line (for the sides' "
+                "relative tilt in align_sides)");
+    options.Add("pole_min_length_m", &o.poles.min_length_m,
+                "shortest pole (inlier extent along its axis)");
+    options.Add("pole_max_radius_m", &o.poles.max_radius_m,
+                "largest pole radius");
     options.Add("seed", &seed, "RANSAC seed");
     options.Add("num_threads", &o.num_threads, "worker threads (frames)");
     options.Add("allow_missing_depth", &allow_missing_depth,
@@ -131,6 +139,7 @@ int RunExtractSemantics(int argc, char** argv) {
     o.use_neighbor_masks = neighbor_masks;
     o.foreground_gate = foreground_gate;
     o.joint_refit = joint_refit;
+    o.detect_poles = detect_poles;
     o.ground_prior_from_frame = ground_prior_from_frame;
     o.trunk.ransac.seed = static_cast<unsigned int>(seed);
     o.ground.seed = static_cast<unsigned int>(seed) + 2;
@@ -266,6 +275,24 @@ int RunExtractSemantics(int argc, char** argv) {
               << (skipped.empty() ? "none" : skipped)
               << "; missing neighbour masks " << r.missing_neighbor_masks
               << std::endl;
+    if (o.detect_poles) {
+      std::cout << "extract_semantics: trellis poles: "
+                << r.semantics.poles.size() << " found ("
+                << r.poles.num_candidates << " candidates";
+      for (const auto& [k, v] : r.poles.rejected) {
+        std::cout << ", " << k << " " << v;
+      }
+      std::cout << ")";
+      if (!r.poles.message.empty()) std::cout << ": " << r.poles.message;
+      std::cout << std::endl;
+      for (const PoleObject& p : r.semantics.poles) {
+        std::cout << "  " << p.id << ": diameter "
+                  << 2000 * p.cylinder.radius << " mm, "
+                  << p.height_max - p.height_min << " m seen, "
+                  << p.num_inliers << " points, rms " << 1000 * p.rms_m
+                  << " mm" << std::endl;
+      }
+    }
 
     for (const std::string& p : {output_path, report_path}) {
       if (p.empty()) continue;

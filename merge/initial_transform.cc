@@ -89,14 +89,22 @@ struct GroundCost {
 struct Correspondences {
   std::vector<LineCorrespondence> trunks;
   std::vector<PlaneCorrespondence> grounds;
+  // Trellis poles (beyond the paper): lines like the trunks, with their own
+  // weights; not in A (the paper's system) nor in the consensus.
+  std::vector<LineCorrespondence> poles;
 };
 
 // Shifts every origin by the side's centroid (conditioning).
 void Centre(Correspondences* c, Eigen::Vector3d* c_back,
             Eigen::Vector3d* c_front) {
   Eigen::Vector3d sb = Eigen::Vector3d::Zero(), sf = Eigen::Vector3d::Zero();
-  const double n = static_cast<double>(c->trunks.size() + c->grounds.size());
+  const double n = static_cast<double>(c->trunks.size() + c->grounds.size() +
+                                       c->poles.size());
   for (const auto& t : c->trunks) {
+    sb += t.back_origin;
+    sf += t.front_origin;
+  }
+  for (const auto& t : c->poles) {
     sb += t.back_origin;
     sf += t.front_origin;
   }
@@ -106,9 +114,11 @@ void Centre(Correspondences* c, Eigen::Vector3d* c_back,
   }
   *c_back = sb / n;
   *c_front = sf / n;
-  for (auto& t : c->trunks) {
-    t.back_origin -= *c_back;
-    t.front_origin -= *c_front;
+  for (auto* lines : {&c->trunks, &c->poles}) {
+    for (auto& t : *lines) {
+      t.back_origin -= *c_back;
+      t.front_origin -= *c_front;
+    }
   }
   for (auto& g : c->grounds) {
     g.back_origin -= *c_back;
@@ -121,11 +131,13 @@ bool SolveTranslation(const Correspondences& c, const Eigen::Matrix3d& r,
                       Eigen::Vector3d* t) {
   Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
   Eigen::Vector3d atb = Eigen::Vector3d::Zero();
-  for (const auto& l : c.trunks) {
-    const Eigen::Matrix3d s = Skew(l.front_axis);
-    const Eigen::Vector3d rhs = s * (l.front_origin - r * l.back_origin);
-    ata += s.transpose() * s;
-    atb += s.transpose() * rhs;
+  for (const auto* lines : {&c.trunks, &c.poles}) {
+    for (const auto& l : *lines) {
+      const Eigen::Matrix3d s = Skew(l.front_axis);
+      const Eigen::Vector3d rhs = s * (l.front_origin - r * l.back_origin);
+      ata += s.transpose() * s;
+      atb += s.transpose() * rhs;
+    }
   }
   for (const auto& p : c.grounds) {
     const Eigen::Vector3d& n = p.front_normal;
@@ -232,6 +244,12 @@ void BuildProblem(const Correspondences& c, const InitialTransformOptions& o,
             new GroundCost(p, o.ground_normal_weight, o.ground_offset_weight)),
         nullptr, aa, t);
   }
+  for (const auto& l : c.poles) {
+    problem->AddResidualBlock(
+        new ceres::AutoDiffCostFunction<TrunkCost, 6, 3, 3>(
+            new TrunkCost(l, o.pole_axis_weight, o.pole_position_weight)),
+        nullptr, aa, t);
+  }
 }
 
 // LM over (angle-axis, t) on e1..e4 from (r0, t0).
@@ -336,6 +354,61 @@ std::vector<CorrespondenceResidual> ComputeResiduals(const Correspondences& c,
         std::abs(p.front_normal.dot(r * p.back_origin + t - p.front_origin));
     out.push_back(res);
   }
+  for (const auto& l : c.poles) {  // after every trunk and ground
+    CorrespondenceResidual res;
+    res.tree_id = l.tree_id;
+    res.kind = "pole";
+    res.angle_deg = AngleDeg(r * l.back_axis, l.front_axis);
+    res.distance_m =
+        l.front_axis.cross(r * l.back_origin + t - l.front_origin).norm();
+    out.push_back(res);
+  }
+  return out;
+}
+
+// The two sides' poles matched under (r, t): mutual nearest by the distance
+// of the back pole's point from the front pole's axis line, within
+// max_distance_m. Axes oriented like each side's trunk axes.
+std::vector<LineCorrespondence> MatchPoles(
+    const SideSemantics& front, const SideSemantics& back,
+    const std::vector<LineCorrespondence>& trunks, const Eigen::Matrix3d& r,
+    const Eigen::Vector3d& t, double max_distance_m) {
+  Eigen::Vector3d up_f = Eigen::Vector3d::Zero(), up_b = Eigen::Vector3d::Zero();
+  for (const auto& l : trunks) {
+    up_f += l.front_axis;
+    up_b += l.back_axis;
+  }
+  const auto dist = [&](const PoleObject& f, const PoleObject& b) {
+    return f.cylinder.axis.cross(r * b.cylinder.point + t - f.cylinder.point)
+        .norm();
+  };
+  std::vector<LineCorrespondence> out;
+  for (const PoleObject& b : back.poles) {
+    const PoleObject* best = nullptr;
+    double best_d = max_distance_m;
+    for (const PoleObject& f : front.poles) {
+      const double d = dist(f, b);
+      if (d <= best_d) {
+        best_d = d;
+        best = &f;
+      }
+    }
+    if (!best) continue;
+    bool mutual = true;
+    for (const PoleObject& b2 : back.poles) {
+      if (&b2 != &b && dist(*best, b2) < best_d) mutual = false;
+    }
+    if (!mutual) continue;
+    LineCorrespondence l;
+    l.tree_id = best->id + "~" + b.id;
+    l.front_axis = best->cylinder.axis.dot(up_f) < 0 ? -best->cylinder.axis
+                                                     : best->cylinder.axis;
+    l.back_axis = b.cylinder.axis.dot(up_b) < 0 ? -b.cylinder.axis
+                                                : b.cylinder.axis;
+    l.front_origin = best->cylinder.point;
+    l.back_origin = b.cylinder.point;
+    out.push_back(l);
+  }
   return out;
 }
 
@@ -349,6 +422,7 @@ Correspondences Subset(const Correspondences& all,
   for (size_t i = 0; i < all.grounds.size(); ++i) {
     if (ground_in[i]) s.grounds.push_back(all.grounds[i]);
   }
+  s.poles = all.poles;
   return s;
 }
 
@@ -418,6 +492,9 @@ void InitialTransformOptions::Check() const {
   CheckPositive(ground_normal_weight, "ground_normal_weight");
   CheckPositive(trunk_position_weight, "trunk_position_weight");
   CheckPositive(ground_offset_weight, "ground_offset_weight");
+  CheckPositive(pole_axis_weight, "pole_axis_weight");
+  CheckPositive(pole_position_weight, "pole_position_weight");
+  CheckPositive(pole_match_distance_m, "pole_match_distance_m");
   CheckPositive(inlier_distance_m, "inlier_distance_m");
   CheckPositive(inlier_angle_deg, "inlier_angle_deg");
   CheckPositive(outlier_sigma_factor, "outlier_sigma_factor");
@@ -668,13 +745,56 @@ InitialTransformResult EstimateInitialTransform(
     ground_in = ngi;
   }
 
+  // Step 5b (beyond the paper): the trellis poles of both sides, matched
+  // under the trunks' and grounds' transform, join the final fit with their
+  // own weights. A pair off by more than the outlier thresholds after it is
+  // dropped and the fit redone once.
+  if (options.use_poles && !front.poles.empty() && !back.poles.empty()) {
+    Correspondences consensus = Subset(all, trunk_in, ground_in);
+    consensus.poles = MatchPoles(front, back, consensus.trunks, fit.r, fit.t,
+                                 options.pole_match_distance_m);
+    result.report.num_pole_pairs = consensus.poles.size();
+    bool accepted = false;
+    for (int round = 0; round < 3 && !consensus.poles.empty(); ++round) {
+      InitialTransformReport pole_report = result.report;
+      const Fit with_poles = FitSubset(consensus, options, true, &pole_report);
+      std::vector<LineCorrespondence> kept;
+      for (const auto& l : consensus.poles) {
+        const double angle = AngleDeg(with_poles.r * l.back_axis, l.front_axis);
+        const double d =
+            l.front_axis
+                .cross(with_poles.r * l.back_origin + with_poles.t -
+                       l.front_origin)
+                .norm();
+        if (angle <= result.report.threshold_angle_deg &&
+            d <= result.report.threshold_distance_m) {
+          kept.push_back(l);
+        } else {
+          result.rejected.push_back("pole:" + l.tree_id);
+        }
+      }
+      if (kept.size() == consensus.poles.size()) {
+        fit = with_poles;
+        result.report = pole_report;
+        accepted = true;
+        break;
+      }
+      consensus.poles = kept;
+    }
+    if (!accepted) consensus.poles.clear();
+    result.report.num_pole_pairs_used = consensus.poles.size();
+    all.poles = consensus.poles;
+    res = ComputeResiduals(all, fit.r, fit.t);
+  }
+
   result.front_from_back = Rigid3d(fit.r, fit.t);
   result.report.initial_cost = fit.initial_cost;
   result.report.final_cost = fit.final_cost;
   result.report.num_iterations = fit.iterations;
   result.report.rigid_singular_values = fit.rigid_sv;
   for (size_t k = 0; k < res.size(); ++k) {
-    const bool in = k < nt ? trunk_in[k] : ground_in[k - nt];
+    const bool in =
+        k < nt ? trunk_in[k] : (k < nt + ng ? ground_in[k - nt] : true);
     res[k].inlier = in;
     if (!in) {
       std::ostringstream why;
@@ -715,7 +835,8 @@ std::string InitialTransformReport::ToString() const {
     << " -> " << final_cost << " in " << num_iterations
     << " iterations, noise sigma " << sigma_distance_m * 1000 << " mm / "
     << sigma_angle_deg << " deg, outlier threshold "
-    << threshold_distance_m * 1000 << " mm / " << threshold_angle_deg << " deg";
+    << threshold_distance_m * 1000 << " mm / " << threshold_angle_deg
+    << " deg, pole pairs " << num_pole_pairs_used << "/" << num_pole_pairs;
   return s.str();
 }
 
@@ -763,6 +884,8 @@ std::string InitialTransformToJson(const InitialTransformResult& r) {
                  {"sigma_angle_deg", rep.sigma_angle_deg},
                  {"threshold_distance_m", rep.threshold_distance_m},
                  {"threshold_angle_deg", rep.threshold_angle_deg},
+                 {"num_pole_pairs", rep.num_pole_pairs},
+                 {"num_pole_pairs_used", rep.num_pole_pairs_used},
                  {"flipped", rep.flipped}};
   return j.dump(1) + "\n";
 }

@@ -76,6 +76,23 @@ struct InitialTransformOptions {
   double trunk_position_weight = 1.0;
   double ground_offset_weight = 1.0;
 
+  // Trellis poles (beyond the paper; semantic/trellis_pole.h): when both
+  // sides found poles, they are matched under the trunks' and grounds'
+  // transform (mutual nearest, the back pole's point within
+  // pole_match_distance_m of the front pole's axis line) and join the final
+  // fit as lines: e1 rows weighted pole_axis_weight (per radian), e3 rows
+  // pole_position_weight (per metre). A pole's axis over 1.5-3 m is fixed
+  // an order of magnitude better than a trunk's over its 6-10 cm band: on
+  // the synthetic `default` rows 0.1-2.5 mrad per side against the truth,
+  // the trunk axes 7-19 mrad (bias) with 3-17 mrad of scatter. So the poles
+  // set the relative tilt, which the trunks and grounds cannot
+  // (bench/RESULTS.md, session 11). A pair off by more than the outlier
+  // thresholds after the fit is rejected ("pole:P-01~P-02").
+  bool use_poles = true;
+  double pole_axis_weight = 10.0;
+  double pole_position_weight = 1.0;
+  double pole_match_distance_m = 0.5;
+
   // Robust consensus (step 2). Initial inlier thresholds of a hypothesis.
   bool robust = true;
   // Distances are generous on purpose: accumulated drift leaves cm-level
@@ -114,7 +131,8 @@ const char* InitialTransformStatusName(InitialTransformStatus s);
 // One trunk or ground correspondence and its residuals under the result.
 struct CorrespondenceResidual {
   std::string tree_id;
-  std::string kind;       // "trunk" or "ground"
+  std::string kind;       // "trunk", "ground" or "pole" (tree_id "P-01~P-02":
+                          // front pole ~ back pole)
   double angle_deg = 0;   // angle between R n and n' (e1 / e2)
   double distance_m = 0;  // |e3| (back axis point to front axis line) or |e4|
   bool inlier = true;
@@ -134,6 +152,8 @@ struct InitialTransformReport {
       Eigen::Matrix<double, 6, 1>::Zero();
   double sigma_distance_m = 0, sigma_angle_deg = 0;  // noise estimates
   double threshold_distance_m = 0, threshold_angle_deg = 0;
+  size_t num_pole_pairs = 0;       // matched
+  size_t num_pole_pairs_used = 0;  // in the final fit
   std::vector<std::string> flipped;  // axes/normals whose sign was flipped
   std::string ToString() const;
 };

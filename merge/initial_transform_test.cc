@@ -394,6 +394,92 @@ TEST(InitialTransform, AxisSignsAreOrientedByTheGround) {
   EXPECT_LT(MaxPointError(d, rd.front_from_back), 1e-7);
 }
 
+// Trunk axes that lean towards their own side's camera (as the short
+// annotated bands do, bench/RESULTS.md) tilt the initial transformation;
+// two trellis poles seen by both sides set the tilt back. Known answer: the
+// truth of MakeScene.
+TEST(InitialTransform, PolesSetTheTiltThatBiasedTrunkAxesMiss) {
+  SceneSpec spec;
+  spec.num_trees = 6;
+  spec.vertical = true;
+  spec.seed = 21;
+  Scene s = MakeScene(spec);
+  // The bias, in each side's own frame: a turn about the row direction (the
+  // line through the trunks), opposite on the two sides.
+  const double bias = 0.015;  // rad, towards each side's camera
+  for (SideSemantics* sem : {&s.front, &s.back}) {
+    const Eigen::Vector3d row =
+        (sem->trunks.back().cylinder.point - sem->trunks.front().cylinder.point)
+            .normalized();
+    const double sign = sem == &s.front ? 1.0 : -1.0;
+    for (auto& t : sem->trunks) {
+      t.cylinder.axis = Eigen::AngleAxisd(sign * bias, row) * t.cylinder.axis;
+    }
+  }
+  // Two poles between the trees, 3 m long, leaning 2 degrees along the row
+  // (end posts lean outwards), in the back frame; the front sees the same.
+  const Eigen::Vector3d up_b = s.back.grounds[0].plane.normal;
+  const Eigen::Vector3d row_b = (s.back.trunks.back().cylinder.point -
+                                 s.back.trunks.front().cylinder.point)
+                                    .normalized();
+  const Eigen::Vector3d across_b = up_b.cross(row_b);
+  for (int k = 0; k < 2; ++k) {
+    const Eigen::Vector3d axis_b =
+        (Eigen::AngleAxisd((k == 0 ? 2.0 : -2.0) * kDeg, across_b) * up_b)
+            .normalized();
+    const Eigen::Vector3d point_b =
+        s.back.trunks[1 + 3 * k].cylinder.point + 0.5 * row_b + 1.2 * up_b;
+    PoleObject pb;
+    pb.id = k == 0 ? "P-02" : "P-01";  // the sides number them differently
+    pb.cylinder.point = point_b;
+    pb.cylinder.axis = axis_b;
+    pb.cylinder.radius = 0.05;
+    pb.height_min = -1.3;
+    pb.height_max = 1.7;
+    s.back.poles.push_back(pb);
+    PoleObject pf = pb;
+    pf.id = k == 0 ? "P-01" : "P-02";
+    pf.cylinder.axis = s.front_from_back.RotationMatrix() * axis_b;
+    // Each side's point anywhere on the axis (its own inliers' centroid).
+    pf.cylinder.point = s.front_from_back * point_b + 0.2 * pf.cylinder.axis;
+    s.front.poles.push_back(pf);
+  }
+  const auto tilt_mrad = [&](const InitialTransformResult& r) {
+    return RotationErrorDeg(r.front_from_back, s.front_from_back) * kDeg * 1e3;
+  };
+  InitialTransformOptions without;
+  without.use_poles = false;
+  const InitialTransformResult r0 =
+      EstimateInitialTransform(s.front, s.back, without);
+  ASSERT_TRUE(r0.ok()) << r0.message;
+  // Trunks biased by 2 x 15 mrad relative, grounds exact, equal weights.
+  EXPECT_GT(tilt_mrad(r0), 10.0);
+  EXPECT_EQ(r0.report.num_pole_pairs, 0u);
+  const InitialTransformResult r1 = EstimateInitialTransform(s.front, s.back);
+  ASSERT_TRUE(r1.ok()) << r1.message;
+  EXPECT_EQ(r1.report.num_pole_pairs, 2u);
+  EXPECT_EQ(r1.report.num_pole_pairs_used, 2u);
+  // Weighted least squares: 6 trunk pairs at 30 mrad with weight 1 against
+  // 6 exact grounds (1) and 2 exact poles (10^2 each): 30 * 6 / 212.
+  EXPECT_LT(tilt_mrad(r1), 1.5);
+  std::vector<std::string> pole_ids;
+  for (const auto& res : r1.residuals) {
+    if (res.kind == "pole") pole_ids.push_back(res.tree_id);
+  }
+  EXPECT_EQ(pole_ids, (std::vector<std::string>{"P-01~P-02", "P-02~P-01"}));
+  EXPECT_NE(InitialTransformToJson(r1).find("\"num_pole_pairs_used\": 2"),
+            std::string::npos);
+  // A pole that only one side has, or one the other side has elsewhere, is
+  // not matched.
+  Scene one = s;
+  one.front.poles.pop_back();
+  one.front.poles[0].cylinder.point += 0.8 * (s.front_from_back.RotationMatrix() * row_b);
+  const InitialTransformResult r2 = EstimateInitialTransform(one.front, one.back);
+  ASSERT_TRUE(r2.ok());
+  EXPECT_EQ(r2.report.num_pole_pairs, 0u);
+  EXPECT_NEAR(tilt_mrad(r2), tilt_mrad(r0), 1e-6);
+}
+
 TEST(InitialTransform, OptionsCheckNamesTheField) {
   InitialTransformOptions o;
   o.inlier_distance_m = 0;
@@ -401,6 +487,9 @@ TEST(InitialTransform, OptionsCheckNamesTheField) {
   InitialTransformOptions h;
   h.max_hypotheses = 0;
   EXPECT_THROW(h.Check(), std::invalid_argument);
+  InitialTransformOptions pw;
+  pw.pole_axis_weight = 0;
+  test::ExpectInvalidArgumentNaming([&] { pw.Check(); }, "pole_axis_weight");
   InitialTransformOptions w;
   w.trunk_axis_weight = -1;
   EXPECT_THROW(EstimateInitialTransform({}, {}, w), std::invalid_argument);

@@ -188,6 +188,8 @@ void CanopyBaseOptions::Check() const {
           "CanopyBaseOptions.foliage_min_share", "must be in [0, 1]");
   Require(foliage_min_tree_share >= 0 && foliage_min_tree_share <= 1,
           "CanopyBaseOptions.foliage_min_tree_share", "must be in [0, 1]");
+  Require(min_run_share >= 0 && min_run_share <= 1,
+          "CanopyBaseOptions.min_run_share", "must be in [0, 1]");
 }
 
 double ExcessGreen(const std::array<uint8_t, 3>& rgb) {
@@ -245,13 +247,30 @@ std::optional<double> DetectCanopyBase(
   if (bins.empty()) return std::nullopt;
   const long max_gap_bins =
       static_cast<long>(std::ceil(options.max_gap_m / options.bin_m - 1e-9));
-  auto it = bins.rbegin();
-  long lowest = it->first;
-  for (++it; it != bins.rend(); ++it) {
-    if (lowest - it->first - 1 >= max_gap_bins) break;
-    lowest = it->first;
+  // Runs of slices separated by gaps of at least max_gap_bins, top down.
+  struct Run {
+    long top, bottom;
+    int count;
+  };
+  std::vector<Run> runs;
+  int total = 0;
+  for (auto it = bins.rbegin(); it != bins.rend(); ++it) {
+    const int n = by_colour ? it->second.second : it->second.first;
+    total += n;
+    if (runs.empty() || runs.back().bottom - it->first - 1 >= max_gap_bins) {
+      runs.push_back({it->first, it->first, n});
+    } else {
+      runs.back().bottom = it->first;
+      runs.back().count += n;
+    }
   }
-  return lowest * options.bin_m;
+  // The walk down starts at the highest run that holds min_run_share of
+  // the points: a few stray points above a gap (a wire, a neighbour's leaf,
+  // a pole's top) do not stop it there.
+  for (const Run& r : runs) {
+    if (r.count >= options.min_run_share * total) return r.bottom * options.bin_m;
+  }
+  return runs.back().bottom * options.bin_m;
 }
 
 }  // namespace treemorph

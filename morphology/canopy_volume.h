@@ -137,7 +137,11 @@ CylinderModel MeasureCylinderModel(const std::vector<Eigen::Vector3d>& canopy,
 // heights are binned in `bin_m` slices; walking down from the highest
 // occupied slice, the canopy base is the bottom of the lowest slice reached
 // before a run of empty slices at least `max_gap_m` deep (weeds and the
-// pole's foot below a gap are not canopy). Documented failure: a tree whose
+// pole's foot below a gap are not canopy). The walk starts at the highest
+// run of slices (runs are separated by such gaps) that holds at least
+// `min_run_share` of the off-trunk points: on `default-s1` (session 11) 260
+// stray points of 17,000 above a 15 cm gap put one tree's base at 2.7 m
+// and its hull at -99 %. Documented failure: a tree whose
 // canopy touches the ground has its base at the ground band.
 // With the points' colours (and `use_foliage_colour`), a slice counts only
 // when at least `foliage_min_share` of its off-trunk points are foliage:
@@ -155,6 +159,7 @@ struct CanopyBaseOptions {
   double foliage_min_excess_green = 0.1;
   double foliage_min_share = 0.25;
   double foliage_min_tree_share = 0.2;
+  double min_run_share = 0.1;
   void Check() const;
 };
 

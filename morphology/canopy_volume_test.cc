@@ -182,6 +182,19 @@ TEST(CanopyVolumeTest, CanopyBaseAboveTrunkAndWeeds) {
   // The crown's lowest off-trunk points are at 1.3 - 0.5 + a few cm.
   EXPECT_GT(*base, 0.7);
   EXPECT_LT(*base, 0.95);
+  // A few stray points 30 cm above the crown's top (a wire, a neighbour's
+  // leaf) do not move the base up to them.
+  for (int i = 0; i < 40; ++i) {
+    points.emplace_back(0.2 + 0.1 * u(rng), 0.1 * u(rng), 0.2 + 2.1 + 0.05 * u(rng));
+  }
+  const auto with_strays =
+      DetectCanopyBase(points, ground, {0, 0, 0.5}, {0, 0, 1});
+  ASSERT_TRUE(with_strays);
+  EXPECT_EQ(*with_strays, *base);
+  CanopyBaseOptions first_run;
+  first_run.min_run_share = 0;  // the walk from the very top (before)
+  EXPECT_GT(*DetectCanopyBase(points, ground, {0, 0, 0.5}, {0, 0, 1}, first_run),
+            2.0);
 }
 
 // Bare scaffold branches (bark coloured) spread from the trunk at 0.9-1.05 m

@@ -101,11 +101,16 @@ DEFAULT_CONFIG = {
     },
     "extract_semantics": {
         "_doc": "trunk cylinders per annotated frame (RANSAC + 2D edges + "
-                "Ceres, Eq. (4)) and local ground planes (modified RANSAC)",
+                "Ceres, Eq. (4)), local ground planes (modified RANSAC) and, "
+                "beyond the paper, trellis poles along the trunk line "
+                "(args [\"--detect_poles\", \"0\"] turns them off)",
         "measurement_height_m": 0.3,
         "args": [],
     },
-    "align_sides": {"_doc": "initial transformation, Eqs. (5)-(7)",
+    "align_sides": {"_doc": "initial transformation, Eqs. (5)-(7); poles "
+                            "found on both sides set the relative tilt "
+                            "(args [\"--use_poles\", \"0\"]: the paper's "
+                            "equations alone)",
                     "args": []},
     "semantic_ba": {"_doc": "semantic bundle adjustment, Eq. (9)",
                     "args": []},

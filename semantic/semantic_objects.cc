@@ -151,6 +151,16 @@ std::string SideSemanticsToJson(const SideSemantics& s) {
                             {"status", g.status},
                             {"observations", ObservationsToJson(g.observations)}});
   }
+  j["poles"] = json::array();
+  for (const auto& p : s.poles) {
+    j["poles"].push_back({{"id", p.id},
+                          {"cylinder", CylinderToJson(p.cylinder)},
+                          {"height_min", p.height_min},
+                          {"height_max", p.height_max},
+                          {"num_inliers", p.num_inliers},
+                          {"rms_m", p.rms_m},
+                          {"coverage", p.coverage}});
+  }
   return j.dump(1) + "\n";
 }
 
@@ -215,6 +225,28 @@ SideSemantics ParseSideSemantics(const std::string& text,
       g.observations = ObservationsFromJson(jg.at("observations"), path, what);
     }
     s.grounds.push_back(std::move(g));
+  }
+  if (j.contains("poles")) {  // absent in files written before the poles
+    const json& poles = j.at("poles");
+    if (!poles.is_array()) throw InputError(path, "poles must be an array");
+    for (const auto& jp : poles) {
+      PoleObject p;
+      p.id = String(jp, "id", path, "pole");
+      const std::string what = "pole " + p.id;
+      for (const auto& other : s.poles) {
+        if (other.id == p.id) throw InputError(path, what + " appears twice");
+      }
+      p.cylinder = CylinderFromJson(Field(jp, "cylinder", path, what), path, what);
+      p.height_min = Number(jp, "height_min", path, what);
+      p.height_max = Number(jp, "height_max", path, what);
+      if (!(p.height_max > p.height_min)) {
+        throw InputError(path, what + " height_max must exceed height_min");
+      }
+      p.num_inliers = static_cast<size_t>(Number(jp, "num_inliers", path, what));
+      p.rms_m = Number(jp, "rms_m", path, what);
+      p.coverage = Number(jp, "coverage", path, what);
+      s.poles.push_back(std::move(p));
+    }
   }
   return s;
 }

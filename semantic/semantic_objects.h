@@ -54,10 +54,23 @@ struct GroundObject {
   std::string status = "ok";
 };
 
+// A trellis pole (post) found in the side's depth (beyond the paper; see
+// semantic/trellis_pole.h). Poles carry no tree id: the two sides' poles are
+// matched by position once the trunks have aligned them (align_sides).
+struct PoleObject {
+  std::string id;     // "P-01", ... in order along the row (this side only)
+  Cylinder cylinder;  // axis up; point = axis foot of the inliers' centroid
+  double height_min = 0, height_max = 0;  // inlier extent along the axis
+  size_t num_inliers = 0;
+  double rms_m = 0;    // RMS distance of the inliers from the surface
+  double coverage = 0;  // share of the extent's height slabs with inliers
+};
+
 struct SideSemantics {
   std::string side;  // "front" / "back"
   std::vector<TrunkObject> trunks;
   std::vector<GroundObject> grounds;
+  std::vector<PoleObject> poles;  // optional in the file ("poles")
 
   const TrunkObject* FindTrunk(const std::string& tree_id) const;
   const GroundObject* FindGround(const std::string& tree_id) const;

@@ -35,6 +35,17 @@ SideSemantics Example() {
   g.t_s = 0.025;
   g.observations.push_back({"000013.png", {Eigen::Vector3d(0, 0.5, 1.5)}});
   s.grounds.push_back(g);
+  PoleObject p;
+  p.id = "P-01";
+  p.cylinder.point = Eigen::Vector3d(1.7, 0.02, 1.4);
+  p.cylinder.axis = Eigen::Vector3d(-0.03, 0.01, 1).normalized();
+  p.cylinder.radius = 0.0512345678901;
+  p.height_min = -1.2;
+  p.height_max = 1.75;
+  p.num_inliers = 9000;
+  p.rms_m = 0.004;
+  p.coverage = 0.9;
+  s.poles.push_back(p);
   return s;
 }
 
@@ -58,6 +69,18 @@ TEST(SemanticObjects, RoundTripIsExact) {
   EXPECT_EQ(r.grounds[0].t_s, 0.025);
   EXPECT_NE(r.FindGround("T-03"), nullptr);
   EXPECT_EQ(r.FindTrunk("T-99"), nullptr);
+  ASSERT_EQ(r.poles.size(), 1u);
+  EXPECT_EQ(r.poles[0].id, "P-01");
+  EXPECT_EQ(r.poles[0].cylinder.radius, s.poles[0].cylinder.radius);
+  EXPECT_TRUE(r.poles[0].cylinder.axis.isApprox(s.poles[0].cylinder.axis, 1e-15));
+  EXPECT_EQ(r.poles[0].height_max, 1.75);
+  EXPECT_EQ(r.poles[0].num_inliers, 9000u);
+}
+
+TEST(SemanticObjects, FilesWithoutPolesStillRead) {
+  const SideSemantics r = ParseSideSemantics(
+      R"({"side":"front","trunks":[],"grounds":[]})", "/x/semantics.json");
+  EXPECT_TRUE(r.poles.empty());
 }
 
 TEST(SemanticObjects, RejectsMalformedFiles) {
@@ -83,6 +106,12 @@ TEST(SemanticObjects, RejectsMalformedFiles) {
   expect_rejected(
       R"({"side":"front","trunks":[],"grounds":[{"tree_id":"T-1","status":"ok","point":[0,0],"normal":[0,0,1],"t_s":0.1}]})",
       "3 numbers");
+  const std::string pole =
+      R"({"id":"P-01","cylinder":{"point":[0,0,0],"axis":[0,0,1],"radius":0.05},"height_min":1,"height_max":0.5,"num_inliers":10,"rms_m":0.01,"coverage":1})";
+  expect_rejected(R"({"side":"front","trunks":[],"grounds":[],"poles":[)" + pole + "]}",
+                  "height_max");
+  expect_rejected(R"({"side":"front","trunks":[],"grounds":[],"poles":{}})",
+                  "poles must be an array");
   EXPECT_NO_THROW(ParseSideSemantics(good, "x"));
 }
 

@@ -231,6 +231,9 @@ void SideExtractionOptions::Check() const {
   Require(max_observation_points >= 1, "max_observation_points",
           "must be >= 1");
   Require(num_threads >= 1, "num_threads", "must be >= 1");
+  poles.Check();
+  Require(pole_frame_stride >= 1, "pole_frame_stride", "must be >= 1");
+  Require(pole_pixel_stride >= 1, "pole_pixel_stride", "must be >= 1");
 }
 
 double TrunkDepthSigma(const TrunkFitOptions& options, double z_m) {
@@ -800,6 +803,38 @@ SideExtractionResult ExtractSideSemantics(
     }
     result.trees.push_back(tree);
   }
+
+  // Step 7: trellis poles.
+  if (options.detect_poles) {
+    std::vector<Eigen::Vector3d> trunk_points;
+    for (const TreeExtraction& t : result.trees) {
+      if (t.has_cylinder) trunk_points.push_back(t.cylinder.point);
+    }
+    std::vector<Eigen::Vector3d> pts;
+    if (trunk_points.size() >= 2 && side_axis.norm() > 0) {
+      int k = 0;
+      for (size_t fi = 0; fi < frames.size(); ++fi) {
+        if (!frames[fi].world_from_camera) continue;
+        if (k++ % options.pole_frame_stride != 0) continue;
+        const Rigid3d& pose = *frames[fi].world_from_camera;
+        const cv::Mat depth = input.load_depth(fi);
+        for (int v = 0; v < depth.rows; v += options.pole_pixel_stride) {
+          for (int u = 0; u < depth.cols; u += options.pole_pixel_stride) {
+            const double z = depth.at<float>(v, u);
+            if (!(z >= options.trunk.min_depth_m &&
+                  z <= options.trunk.max_depth_m)) {
+              continue;
+            }
+            pts.push_back(pose * BackProjectDepthPixel(
+                                     input.camera, Eigen::Vector2d(u, v), z));
+          }
+        }
+      }
+    }
+    result.semantics.poles =
+        DetectTrellisPoles(pts, side_axis.normalized(), trunk_points,
+                           options.poles, &result.poles);
+  }
   return result;
 }
 
@@ -828,6 +863,23 @@ std::string SideExtractionReportJson(const SideExtractionResult& r,
   j["missing_neighbor_masks"] = r.missing_neighbor_masks;
   j["skipped"] = Json::object();
   for (const auto& [k, v] : r.skipped) j["skipped"][k] = v;
+  j["poles"] = {{"detected", r.semantics.poles.size()},
+                {"corridor_points", r.poles.num_points},
+                {"candidates", r.poles.num_candidates},
+                {"rejected", r.poles.rejected}};
+  if (!r.poles.message.empty()) j["poles"]["message"] = r.poles.message;
+  j["poles"]["poles"] = Json::array();
+  for (const PoleObject& p : r.semantics.poles) {
+    j["poles"]["poles"].push_back(
+        {{"id", p.id},
+         {"point", vec(p.cylinder.point)},
+         {"axis", vec(p.cylinder.axis)},
+         {"diameter_m", 2 * p.cylinder.radius},
+         {"length_m", p.height_max - p.height_min},
+         {"num_inliers", p.num_inliers},
+         {"rms_m", p.rms_m},
+         {"coverage", p.coverage}});
+  }
   j["trees"] = Json::array();
   for (const TreeExtraction& t : r.trees) {
     Json jt;

@@ -74,6 +74,10 @@
 //      the ground plane (the definition of ground_truth.json);
 //      without it, it stays at the trunk points' centroid and
 //      measurement_height_m is unset.
+//   7. Trellis poles (beyond the paper; detect_poles): the depth of every
+//      pole_frame_stride-th registered frame, every pole_pixel_stride-th
+//      pixel, in world coordinates; DetectTrellisPoles (trellis_pole.h)
+//      along the line of the side's trunks, "up" = their mean axis.
 //   6. Observations for semantic BA (Eq. (9)): per trunk frame used in
 //      step 3 the trunk points within its fit's inlier threshold, per ground
 //      frame the ground points within the plane's inlier threshold, in that
@@ -93,6 +97,7 @@
 #include "colmap_ext/labelme.h"
 #include "semantic/ground_plane.h"
 #include "semantic/semantic_objects.h"
+#include "semantic/trellis_pole.h"
 #include "semantic/trunk_fit.h"
 
 namespace treemorph {
@@ -141,6 +146,10 @@ struct SideExtractionOptions {
   double ground_noise_sigmas = 3.0;
   int max_ground_points_per_frame = 20000;  // even pixel subsampling
   int max_observation_points = 200;
+  bool detect_poles = true;  // step 7
+  PoleDetectionOptions poles;
+  int pole_frame_stride = 3;
+  int pole_pixel_stride = 4;
   int num_threads = 1;
   // Throws std::invalid_argument naming the bad field.
   void Check() const;
@@ -196,6 +205,7 @@ struct SideExtractionResult {
   // Annotated frames skipped, by reason ("unregistered", ...).
   std::map<std::string, int> skipped;
   int missing_neighbor_masks = 0;  // sides of trunk frames without a mask
+  PoleDetectionReport poles;  // step 7 (semantics.poles holds the poles)
 };
 
 // Runs steps 1-6. Throws std::invalid_argument for bad options or input

@@ -1,0 +1,433 @@
+#include "semantic/trellis_pole.h"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "semantic/cylinder.h"
+#include "semantic/trunk_cost_functions.h"
+
+namespace treemorph {
+
+namespace {
+
+void Require(bool ok, const char* field, const char* what) {
+  if (!ok) {
+    throw std::invalid_argument(std::string("PoleDetectionOptions.") + field +
+                                " " + what);
+  }
+}
+
+bool Finite(double v) { return std::isfinite(v); }
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * v.size()));
+  std::nth_element(v.begin(), v.begin() + k, v.end());
+  return v[k];
+}
+
+// Coordinates of the search: s along the row, c across it, h along up.
+struct RowFrame {
+  Eigen::Vector3d o, d, e, u;
+  Eigen::Vector3d World(double s, double c, double h) const {
+    return o + s * d + c * e + h * u;
+  }
+};
+
+struct CorridorPoint {
+  Eigen::Vector3d x;
+  double s, c, h;
+};
+
+// Algebraic (Kasa) circle fit; false when degenerate.
+bool CircleFit2D(const std::vector<Eigen::Vector2d>& p, Eigen::Vector2d* centre,
+                 double* radius) {
+  if (p.size() < 3) return false;
+  Eigen::Vector2d m = Eigen::Vector2d::Zero();
+  for (const auto& q : p) m += q;
+  m /= static_cast<double>(p.size());
+  Eigen::MatrixXd a(p.size(), 3);
+  Eigen::VectorXd b(p.size());
+  for (size_t i = 0; i < p.size(); ++i) {
+    const Eigen::Vector2d x = p[i] - m;
+    a.row(i) << x.x(), x.y(), 1.0;
+    b(i) = -x.squaredNorm();
+  }
+  const Eigen::Vector3d sol = a.colPivHouseholderQr().solve(b);
+  const Eigen::Vector2d c(-sol(0) / 2, -sol(1) / 2);
+  const double r2 = c.squaredNorm() - sol(2);
+  if (!(r2 > 0) || !Finite(r2)) return false;
+  *centre = m + c;
+  *radius = std::sqrt(r2);
+  return true;
+}
+
+struct PoleFit {
+  Cylinder cylinder;
+  double gate = 0;
+  bool ok = false;
+};
+
+// Step 3: three rounds of Ceres on the orthogonal distances.
+PoleFit FitPole(const std::vector<Eigen::Vector3d>& pts, const Cylinder& init,
+                const PoleDetectionOptions& o) {
+  PoleFit out;
+  Cylinder cur = init;
+  double gate = o.max_inlier_m;
+  const size_t max_fit_points = 20000;
+  for (int round = 0; round < 3; ++round) {
+    std::vector<const Eigen::Vector3d*> use;
+    for (const auto& x : pts) {
+      if (std::abs(cur.SignedDistance(x)) <= gate) use.push_back(&x);
+    }
+    if (static_cast<int>(use.size()) < o.min_inliers) return out;
+    const size_t step = std::max<size_t>(1, use.size() / max_fit_points);
+    Eigen::Vector3d e1, e2;
+    OrthonormalBasis(cur.axis, &e1, &e2);
+    double axis[3] = {cur.axis.x(), cur.axis.y(), cur.axis.z()};
+    double offset[2] = {0, 0};
+    double radius =
+        std::clamp(cur.radius, o.min_radius_m, o.max_radius_m);
+    ceres::Problem problem;
+    for (size_t i = 0; i < use.size(); i += step) {
+      problem.AddResidualBlock(
+          CylinderPointDistanceCost::Create(*use[i], cur.point, e1, e2, 1.0),
+          new ceres::HuberLoss(gate / 2), axis, offset, &radius);
+    }
+    problem.SetManifold(axis, new ceres::SphereManifold<3>());
+    problem.SetParameterLowerBound(&radius, 0, o.min_radius_m);
+    problem.SetParameterUpperBound(&radius, 0, o.max_radius_m);
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::DENSE_QR;
+    so.max_num_iterations = 50;
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(so, &problem, &summary);
+    if (!summary.IsSolutionUsable()) return out;
+    cur.axis = Eigen::Vector3d(axis[0], axis[1], axis[2]).normalized();
+    cur.point = cur.point + offset[0] * e1 + offset[1] * e2;
+    cur.radius = radius;
+    // The next gate: 3 robust sigmas of the residuals near the surface.
+    std::vector<double> r;
+    for (const auto& x : pts) {
+      const double d = cur.SignedDistance(x);
+      if (std::abs(d) <= o.max_inlier_m) r.push_back(d);
+    }
+    if (r.size() < 3) return out;
+    const double med = Quantile(r, 0.5);
+    for (double& v : r) v = std::abs(v - med);
+    gate = std::clamp(3.0 * 1.4826 * Quantile(r, 0.5), o.min_inlier_m,
+                      o.max_inlier_m);
+  }
+  out.cylinder = cur;
+  out.gate = gate;
+  out.ok = true;
+  return out;
+}
+
+}  // namespace
+
+void PoleDetectionOptions::Check() const {
+  Require(min_radius_m > 0 && Finite(min_radius_m), "min_radius_m",
+          "must be positive");
+  Require(max_radius_m > min_radius_m && Finite(max_radius_m), "max_radius_m",
+          "must exceed min_radius_m");
+  Require(corridor_half_width_m > 0 && Finite(corridor_half_width_m),
+          "corridor_half_width_m", "must be positive");
+  Require(beyond_ends_m >= 0 && Finite(beyond_ends_m), "beyond_ends_m",
+          "must be non-negative");
+  Require(max_height_m > min_height_m && Finite(min_height_m) &&
+              Finite(max_height_m),
+          "max_height_m", "must exceed min_height_m");
+  Require(trunk_clearance_m >= 0 && Finite(trunk_clearance_m),
+          "trunk_clearance_m", "must be non-negative");
+  Require(cell_m > 0 && Finite(cell_m), "cell_m", "must be positive");
+  Require(slab_m > 0 && Finite(slab_m), "slab_m", "must be positive");
+  Require(ring_m > 0 && Finite(ring_m), "ring_m", "must be positive");
+  Require(min_slab_points >= 1, "min_slab_points", "must be at least 1");
+  Require(min_length_m > slab_m && Finite(min_length_m), "min_length_m",
+          "must exceed slab_m");
+  Require(min_coverage >= 0 && min_coverage <= 1, "min_coverage",
+          "must be in [0, 1]");
+  Require(min_inlier_m > 0 && Finite(min_inlier_m), "min_inlier_m",
+          "must be positive");
+  Require(max_inlier_m >= min_inlier_m && Finite(max_inlier_m),
+          "max_inlier_m", "must be at least min_inlier_m");
+  Require(max_tilt_deg > 0 && max_tilt_deg < 90, "max_tilt_deg",
+          "must be in (0, 90)");
+  Require(min_separation_m >= 0 && Finite(min_separation_m),
+          "min_separation_m", "must be non-negative");
+  Require(max_candidates >= 1, "max_candidates", "must be at least 1");
+  Require(min_inliers >= 10, "min_inliers", "must be at least 10");
+  // The grid must stay small: cells per metre across the corridor.
+  Require((max_height_m - min_height_m) / slab_m <= 1000, "slab_m",
+          "gives more than 1000 height slabs");
+}
+
+std::vector<PoleObject> DetectTrellisPoles(
+    const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up,
+    const std::vector<Eigen::Vector3d>& trunk_points,
+    const PoleDetectionOptions& o, PoleDetectionReport* report) {
+  o.Check();
+  PoleDetectionReport local;
+  PoleDetectionReport& rep = report ? *report : local;
+  rep = PoleDetectionReport();
+  std::vector<PoleObject> poles;
+  if (!(up.norm() > 0) || !up.allFinite()) {
+    rep.message = "no up direction";
+    return poles;
+  }
+  if (trunk_points.size() < 2) {
+    rep.message = "fewer than two trunks: no row line to search along";
+    return poles;
+  }
+
+  // Step 1: the row frame.
+  RowFrame f;
+  f.u = up.normalized();
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : trunk_points) mean += p;
+  mean /= static_cast<double>(trunk_points.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& p : trunk_points) {
+    Eigen::Vector3d q = p - mean;
+    q -= q.dot(f.u) * f.u;
+    cov += q * q.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  f.d = eig.eigenvectors().col(2);
+  f.d = (f.d - f.d.dot(f.u) * f.u);
+  if (!(f.d.norm() > 1e-9)) {
+    rep.message = "the trunks do not span a row direction";
+    return poles;
+  }
+  f.d.normalize();
+  // Deterministic direction: from the first trunk given to the last.
+  if ((trunk_points.back() - trunk_points.front()).dot(f.d) < 0) f.d = -f.d;
+  f.e = f.u.cross(f.d);
+  f.o = mean;
+  double s_lo = 1e300, s_hi = -1e300;
+  std::vector<Eigen::Vector2d> trunk_sc;
+  for (const auto& p : trunk_points) {
+    const Eigen::Vector3d q = p - f.o;
+    trunk_sc.emplace_back(q.dot(f.d), q.dot(f.e));
+    s_lo = std::min(s_lo, trunk_sc.back().x());
+    s_hi = std::max(s_hi, trunk_sc.back().x());
+  }
+  s_lo -= o.beyond_ends_m;
+  s_hi += o.beyond_ends_m;
+  const double w = o.corridor_half_width_m;
+
+  std::vector<CorridorPoint> cp;
+  for (const auto& x : points) {
+    if (!x.allFinite()) continue;
+    const Eigen::Vector3d q = x - f.o;
+    const double s = q.dot(f.d), c = q.dot(f.e), h = q.dot(f.u);
+    if (s < s_lo || s >= s_hi || c < -w || c >= w || h < o.min_height_m ||
+        h >= o.max_height_m) {
+      continue;
+    }
+    cp.push_back({x, s, c, h});
+  }
+  rep.num_points = static_cast<int>(cp.size());
+
+  // Step 2: grid counts and post-like slabs.
+  const int ns = std::max(1, static_cast<int>(std::ceil((s_hi - s_lo) / o.cell_m)));
+  const int nc = std::max(1, static_cast<int>(std::ceil(2 * w / o.cell_m)));
+  const int nh = std::max(
+      1, static_cast<int>(std::ceil((o.max_height_m - o.min_height_m) / o.slab_m)));
+  if (static_cast<double>(ns) * nc * nh > 5e7) {
+    rep.message = "search grid too large (row longer than ~1 km?)";
+    return poles;
+  }
+  const auto cell_of = [&](double s, double c, int* i, int* j) {
+    *i = std::clamp(static_cast<int>((s - s_lo) / o.cell_m), 0, ns - 1);
+    *j = std::clamp(static_cast<int>((c + w) / o.cell_m), 0, nc - 1);
+  };
+  const auto slab_of = [&](double h) {
+    return std::clamp(static_cast<int>((h - o.min_height_m) / o.slab_m), 0,
+                      nh - 1);
+  };
+  // Prefix sums per slab over (i, j).
+  const int ps = (ns + 1) * (nc + 1);
+  std::vector<int> prefix(static_cast<size_t>(nh) * ps, 0);
+  for (const auto& p : cp) {
+    int i, j;
+    cell_of(p.s, p.c, &i, &j);
+    ++prefix[static_cast<size_t>(slab_of(p.h)) * ps + (i + 1) * (nc + 1) + (j + 1)];
+  }
+  for (int k = 0; k < nh; ++k) {
+    int* P = &prefix[static_cast<size_t>(k) * ps];
+    for (int i = 1; i <= ns; ++i) {
+      for (int j = 1; j <= nc; ++j) {
+        P[i * (nc + 1) + j] += P[(i - 1) * (nc + 1) + j] +
+                               P[i * (nc + 1) + j - 1] -
+                               P[(i - 1) * (nc + 1) + j - 1];
+      }
+    }
+  }
+  const auto box = [&](int k, int i, int j, int half) {
+    const int i0 = std::max(0, i - half), i1 = std::min(ns - 1, i + half);
+    const int j0 = std::max(0, j - half), j1 = std::min(nc - 1, j + half);
+    const int* P = &prefix[static_cast<size_t>(k) * ps];
+    return P[(i1 + 1) * (nc + 1) + (j1 + 1)] - P[i0 * (nc + 1) + (j1 + 1)] -
+           P[(i1 + 1) * (nc + 1) + j0] + P[i0 * (nc + 1) + j0];
+  };
+  const int a = static_cast<int>(std::ceil(o.max_radius_m / o.cell_m));
+  const int b = a + static_cast<int>(std::ceil(o.ring_m / o.cell_m));
+  const auto post_like = [&](int k, int i, int j) {
+    const int inner = box(k, i, j, a);
+    return inner >= o.min_slab_points && box(k, i, j, b) - inner <= inner;
+  };
+  struct Cand {
+    int score, i, j;
+  };
+  std::vector<Cand> cands;
+  const int min_score =
+      static_cast<int>(std::ceil(0.5 * o.min_length_m / o.slab_m));
+  for (int i = 0; i < ns; ++i) {
+    for (int j = 0; j < nc; ++j) {
+      int score = 0;
+      for (int k = 0; k < nh; ++k) score += post_like(k, i, j) ? 1 : 0;
+      if (score >= min_score) cands.push_back({score, i, j});
+    }
+  }
+  std::sort(cands.begin(), cands.end(), [](const Cand& x, const Cand& y) {
+    return x.score != y.score ? x.score > y.score
+                              : (x.i != y.i ? x.i < y.i : x.j < y.j);
+  });
+
+  // Steps 3-4.
+  std::vector<Eigen::Vector2d> tried, accepted;
+  const double gather = o.max_radius_m + o.ring_m;
+  const double cos_tilt = std::cos(o.max_tilt_deg * M_PI / 180.0);
+  for (const Cand& cand : cands) {
+    if (rep.num_candidates >= o.max_candidates) break;
+    const Eigen::Vector2d at(s_lo + (cand.i + 0.5) * o.cell_m,
+                             -w + (cand.j + 0.5) * o.cell_m);
+    const auto near = [&](const std::vector<Eigen::Vector2d>& v, double r) {
+      return std::any_of(v.begin(), v.end(), [&](const Eigen::Vector2d& q) {
+        return (q - at).norm() < r;
+      });
+    };
+    if (near(accepted, o.min_separation_m) || near(tried, 2 * o.max_radius_m)) {
+      continue;
+    }
+    if (near(trunk_sc, o.trunk_clearance_m)) continue;
+    tried.push_back(at);
+    ++rep.num_candidates;
+    std::vector<Eigen::Vector3d> pts;
+    std::vector<Eigen::Vector2d> seed;
+    double h_sum = 0;
+    for (const auto& p : cp) {
+      if ((Eigen::Vector2d(p.s, p.c) - at).norm() > gather) continue;
+      pts.push_back(p.x);
+      int i, j;
+      cell_of(p.s, p.c, &i, &j);
+      if (std::abs(i - cand.i) <= a && std::abs(j - cand.j) <= a &&
+          post_like(slab_of(p.h), cand.i, cand.j)) {
+        seed.emplace_back(p.s, p.c);
+        h_sum += p.h;
+      }
+    }
+    if (static_cast<int>(pts.size()) < o.min_inliers || seed.size() < 3) {
+      ++rep.rejected["too_few_points"];
+      continue;
+    }
+    Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+    for (const auto& q : seed) centre += q;
+    centre /= static_cast<double>(seed.size());
+    double radius = 0.5 * (o.min_radius_m + o.max_radius_m);
+    Eigen::Vector2d cc;
+    double rr = 0;
+    if (CircleFit2D(seed, &cc, &rr) && rr >= 0.5 * o.min_radius_m &&
+        rr <= 1.5 * o.max_radius_m && (cc - at).norm() <= gather) {
+      centre = cc;
+      radius = rr;
+    }
+    Cylinder init;
+    init.axis = f.u;
+    init.point = f.World(centre.x(), centre.y(),
+                         h_sum / static_cast<double>(seed.size()));
+    init.radius = radius;
+    const PoleFit fit = FitPole(pts, init, o);
+    if (!fit.ok) {
+      ++rep.rejected["no_fit"];
+      continue;
+    }
+    Cylinder c = fit.cylinder;
+    if (c.axis.dot(f.u) < 0) c.axis = -c.axis;
+    std::vector<Eigen::Vector3d> inl;
+    for (const auto& x : pts) {
+      if (std::abs(c.SignedDistance(x)) <= fit.gate) inl.push_back(x);
+    }
+    const double rtol = 1e-3 * (o.max_radius_m - o.min_radius_m);
+    if (c.radius <= o.min_radius_m + rtol || c.radius >= o.max_radius_m - rtol) {
+      ++rep.rejected["radius_at_bound"];
+      continue;
+    }
+    if (c.axis.dot(f.u) < cos_tilt) {
+      ++rep.rejected["tilted"];
+      continue;
+    }
+    if (static_cast<int>(inl.size()) < o.min_inliers) {
+      ++rep.rejected["too_few_inliers"];
+      continue;
+    }
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const auto& x : inl) centroid += x;
+    c = CanonicalCylinder(c, centroid / static_cast<double>(inl.size()));
+    std::vector<double> hs;
+    double ss = 0;
+    for (const auto& x : inl) {
+      hs.push_back((x - c.point).dot(c.axis));
+      const double d = c.SignedDistance(x);
+      ss += d * d;
+    }
+    const double h0 = Quantile(hs, 0.01), h1 = Quantile(hs, 0.99);
+    if (h1 - h0 < o.min_length_m) {
+      ++rep.rejected["too_short"];
+      continue;
+    }
+    const int nslab = std::max(1, static_cast<int>(std::ceil((h1 - h0) / o.slab_m)));
+    std::vector<int> per(nslab, 0);
+    for (double h : hs) {
+      if (h < h0 || h > h1) continue;
+      ++per[std::min(nslab - 1, static_cast<int>((h - h0) / o.slab_m))];
+    }
+    const double coverage =
+        static_cast<double>(std::count_if(per.begin(), per.end(),
+                                          [](int n) { return n >= 3; })) /
+        nslab;
+    if (coverage < o.min_coverage) {
+      ++rep.rejected["low_coverage"];
+      continue;
+    }
+    PoleObject p;
+    p.cylinder = c;
+    p.height_min = h0;
+    p.height_max = h1;
+    p.num_inliers = inl.size();
+    p.rms_m = std::sqrt(ss / static_cast<double>(inl.size()));
+    p.coverage = coverage;
+    poles.push_back(p);
+    const Eigen::Vector3d q = c.point - f.o;
+    accepted.emplace_back(q.dot(f.d), q.dot(f.e));
+  }
+  std::sort(poles.begin(), poles.end(),
+            [&](const PoleObject& x, const PoleObject& y) {
+              return (x.cylinder.point - f.o).dot(f.d) <
+                     (y.cylinder.point - f.o).dot(f.d);
+            });
+  for (size_t k = 0; k < poles.size(); ++k) {
+    const std::string n = std::to_string(k + 1);
+    poles[k].id = "P-" + std::string(n.size() < 2 ? 2 - n.size() : 0, '0') + n;
+  }
+  return poles;
+}
+
+}  // namespace treemorph
