@@ -1022,6 +1022,32 @@ def section(title, body, anchor):
     return '<h2 id="%s">%s</h2>\n%s\n' % (anchor, esc(title), body)
 
 
+def tilt_source_note(workspace):
+    """Where the two sides' relative tilt came from (WS/initial_transform.json
+    of align_sides): trellis poles seen by both sides, or the trunks and
+    grounds alone. Empty when the file is absent or has no report."""
+    path = os.path.join(workspace, "initial_transform.json")
+    if not os.path.exists(path):
+        return ""
+    try:
+        rep = read_json(path).get("report", {})
+    except InputError:
+        return ""
+    used = rep.get("num_pole_pairs_used") if isinstance(rep, dict) else None
+    if not is_number(used):
+        return ""
+    if used > 0:
+        return ("<p class=note>The two sides' relative tilt was set by %d "
+                "trellis pole%s seen from both sides (<code>align_sides</code>)."
+                "</p>" % (used, "" if used == 1 else "s"))
+    return ("<p class=note>No trellis pole was found on both sides: the two "
+            "sides' relative tilt comes from the trunk axes and local grounds "
+            "alone (Eqs. (5)-(7)). On the short annotated trunk bands it can "
+            "be off by about 10 mrad, which separates the two halves of a "
+            "crown by 1-2 cm at crown height and makes hull volumes a few "
+            "per cent too large.</p>")
+
+
 def not_available(why):
     return '<p class="na-section">Not available: %s</p>' % esc(why)
 
@@ -1190,7 +1216,8 @@ def build_report(args, tmp_dir, files_name):
         figure_alignment(alignment, os.path.join(fig_dir, "alignment.png"))
         body = (img(files_name, "alignment.png",
                     "front-back trunk misalignment per tree") +
-                alignment_table(alignment))
+                alignment_table(alignment) +
+                tilt_source_note(args.workspace))
     else:
         why = ("no workspace given (--workspace)" if not args.workspace else
                "%s is missing" % align_path if alignment is None else

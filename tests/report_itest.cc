@@ -127,6 +127,11 @@ void WriteRow(const std::string& dir) {
                "semantic_ba": {"num_trees": 3, "mean_m": 0.008,
                                "max_m": 0.0188, "rms_m": 0.011}},
    "iteration_costs": [812.5, 40.1, 3.2, 2.91, 2.9]})");
+  // initial_transform.json as treemorph align_sides writes it (the part the
+  // report reads: where the relative tilt came from).
+  WriteFile(dir + "/ws/initial_transform.json",
+            R"({"status": "ok", "report": {"num_pole_pairs": 2,
+                "num_pole_pairs_used": 2}})");
 }
 
 // One measure_trees run shared by the tests of this file.
@@ -213,6 +218,8 @@ TEST_F(ReportTest, PageLoadsWithEveryFigureAndTheNumbersOfTheCsv) {
   }
   const std::string html = ReadAll(page);
   EXPECT_EQ(html.find("Not available"), std::string::npos);
+  EXPECT_NE(html.find("relative tilt was set by 2 trellis poles"),
+            std::string::npos);
 
   // Headless chromium: the DOM after the load event.
   const std::string dom_path = *dir_ / "dom.html";
