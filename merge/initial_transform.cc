@@ -336,15 +336,16 @@ std::vector<CorrespondenceResidual> ComputeResiduals(const Correspondences& c,
                                                      const Eigen::Matrix3d& r,
                                                      const Eigen::Vector3d& t) {
   std::vector<CorrespondenceResidual> out;
-  for (const auto& l : c.trunks) {
+  const auto line = [&](const LineCorrespondence& l, const char* kind) {
     CorrespondenceResidual res;
     res.tree_id = l.tree_id;
-    res.kind = "trunk";
+    res.kind = kind;
     res.angle_deg = AngleDeg(r * l.back_axis, l.front_axis);
     res.distance_m =
         l.front_axis.cross(r * l.back_origin + t - l.front_origin).norm();
     out.push_back(res);
-  }
+  };
+  for (const auto& l : c.trunks) line(l, "trunk");
   for (const auto& p : c.grounds) {
     CorrespondenceResidual res;
     res.tree_id = p.tree_id;
@@ -354,15 +355,7 @@ std::vector<CorrespondenceResidual> ComputeResiduals(const Correspondences& c,
         std::abs(p.front_normal.dot(r * p.back_origin + t - p.front_origin));
     out.push_back(res);
   }
-  for (const auto& l : c.poles) {  // after every trunk and ground
-    CorrespondenceResidual res;
-    res.tree_id = l.tree_id;
-    res.kind = "pole";
-    res.angle_deg = AngleDeg(r * l.back_axis, l.front_axis);
-    res.distance_m =
-        l.front_axis.cross(r * l.back_origin + t - l.front_origin).norm();
-    out.push_back(res);
-  }
+  for (const auto& l : c.poles) line(l, "pole");  // after trunks and grounds
   return out;
 }
 

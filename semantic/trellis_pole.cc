@@ -1,14 +1,12 @@
 #include "semantic/trellis_pole.h"
 
-#include <ceres/ceres.h>
-
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 #include "semantic/cylinder.h"
-#include "semantic/trunk_cost_functions.h"
+#include "semantic/cylinder_ransac.h"
 
 namespace treemorph {
 
@@ -72,45 +70,24 @@ struct PoleFit {
   bool ok = false;
 };
 
-// Step 3: three rounds of Ceres on the orthogonal distances.
+// Step 3: three rounds of RefineCylinder (the orthogonal distances, Huber
+// at half the gate) on the points within the gate of the current surface.
 PoleFit FitPole(const std::vector<Eigen::Vector3d>& pts, const Cylinder& init,
                 const PoleDetectionOptions& o) {
   PoleFit out;
   Cylinder cur = init;
   double gate = o.max_inlier_m;
-  const size_t max_fit_points = 20000;
   for (int round = 0; round < 3; ++round) {
-    std::vector<const Eigen::Vector3d*> use;
-    for (const auto& x : pts) {
-      if (std::abs(cur.SignedDistance(x)) <= gate) use.push_back(&x);
-    }
-    if (static_cast<int>(use.size()) < o.min_inliers) return out;
-    const size_t step = std::max<size_t>(1, use.size() / max_fit_points);
-    Eigen::Vector3d e1, e2;
-    OrthonormalBasis(cur.axis, &e1, &e2);
-    double axis[3] = {cur.axis.x(), cur.axis.y(), cur.axis.z()};
-    double offset[2] = {0, 0};
-    double radius =
-        std::clamp(cur.radius, o.min_radius_m, o.max_radius_m);
-    ceres::Problem problem;
-    for (size_t i = 0; i < use.size(); i += step) {
-      problem.AddResidualBlock(
-          CylinderPointDistanceCost::Create(*use[i], cur.point, e1, e2, 1.0),
-          new ceres::HuberLoss(gate / 2), axis, offset, &radius);
-    }
-    problem.SetManifold(axis, new ceres::SphereManifold<3>());
-    problem.SetParameterLowerBound(&radius, 0, o.min_radius_m);
-    problem.SetParameterUpperBound(&radius, 0, o.max_radius_m);
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::DENSE_QR;
-    so.max_num_iterations = 50;
-    so.logging_type = ceres::SILENT;
-    ceres::Solver::Summary summary;
-    ceres::Solve(so, &problem, &summary);
-    if (!summary.IsSolutionUsable()) return out;
-    cur.axis = Eigen::Vector3d(axis[0], axis[1], axis[2]).normalized();
-    cur.point = cur.point + offset[0] * e1 + offset[1] * e2;
-    cur.radius = radius;
+    CylinderRefineOptions ro;
+    ro.loss_scale_m = gate / 2;
+    ro.max_distance_m = gate;
+    ro.min_radius_m = o.min_radius_m;
+    ro.max_radius_m = o.max_radius_m;
+    ro.max_num_iterations = 50;
+    CylinderRefineReport rep;
+    const Cylinder next = RefineCylinder(pts, cur, ro, &rep);
+    if (rep.num_points < o.min_inliers || !rep.converged) return out;
+    cur = next;
     // The next gate: 3 robust sigmas of the residuals near the surface.
     std::vector<double> r;
     for (const auto& x : pts) {

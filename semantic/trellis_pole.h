@@ -32,8 +32,9 @@
 //     trunk_clearance_m from every trunk, are tried best first.
 //  3. Fit: the points within max_radius_m + ring_m of the candidate; start
 //     from an algebraic circle fit of its post-like slabs' points across up;
-//     Ceres (axis, position, radius in [min_radius_m, max_radius_m]) on the
-//     orthogonal distances with a Huber loss, three rounds, each keeping
+//     RefineCylinder (cylinder_ransac.h: axis, position, radius in
+//     [min_radius_m, max_radius_m], the orthogonal distances with a Huber
+//     loss at half the gate), three rounds, each keeping
 //     the points within a gate of 3 robust sigmas of the surface (at least
 //     min_inlier_m, at most max_inlier_m).
 //  4. Accepted when the radius is inside its bounds (not at one), the axis
