@@ -234,6 +234,7 @@ void SideExtractionOptions::Check() const {
   poles.Check();
   Require(pole_frame_stride >= 1, "pole_frame_stride", "must be >= 1");
   Require(pole_pixel_stride >= 1, "pole_pixel_stride", "must be >= 1");
+  Require(pole_max_points >= 1000, "pole_max_points", "must be >= 1000");
 }
 
 double TrunkDepthSigma(const TrunkFitOptions& options, double z_m) {
@@ -812,10 +813,18 @@ SideExtractionResult ExtractSideSemantics(
     }
     std::vector<Eigen::Vector3d> pts;
     if (trunk_points.size() >= 2 && side_axis.norm() > 0) {
+      // A long row: fewer frames, so that at most pole_max_points are read.
+      const double per_frame =
+          std::ceil(input.camera.width / double(options.pole_pixel_stride)) *
+          std::ceil(input.camera.height / double(options.pole_pixel_stride));
+      const int stride = std::max(
+          options.pole_frame_stride,
+          static_cast<int>(std::ceil(result.num_registered * per_frame /
+                                     options.pole_max_points)));
       int k = 0;
       for (size_t fi = 0; fi < frames.size(); ++fi) {
         if (!frames[fi].world_from_camera) continue;
-        if (k++ % options.pole_frame_stride != 0) continue;
+        if (k++ % stride != 0) continue;
         const Rigid3d& pose = *frames[fi].world_from_camera;
         const cv::Mat depth = input.load_depth(fi);
         for (int v = 0; v < depth.rows; v += options.pole_pixel_stride) {

@@ -76,7 +76,8 @@
 //      measurement_height_m is unset.
 //   7. Trellis poles (beyond the paper; detect_poles): the depth of every
 //      pole_frame_stride-th registered frame, every pole_pixel_stride-th
-//      pixel, in world coordinates; DetectTrellisPoles (trellis_pole.h)
+//      pixel (the frame stride grows so that at most pole_max_points are
+//      read), in world coordinates; DetectTrellisPoles (trellis_pole.h)
 //      along the line of the side's trunks, "up" = their mean axis.
 //   6. Observations for semantic BA (Eq. (9)): per trunk frame used in
 //      step 3 the trunk points within its fit's inlier threshold, per ground
@@ -150,6 +151,7 @@ struct SideExtractionOptions {
   PoleDetectionOptions poles;
   int pole_frame_stride = 3;
   int pole_pixel_stride = 4;
+  double pole_max_points = 4e6;  // the frame stride grows on long rows
   int num_threads = 1;
   // Throws std::invalid_argument naming the bad field.
   void Check() const;
