@@ -160,6 +160,25 @@ TEST(ExtractSemanticsCommand, TinyRowWithGroundTruthPoses) {
       EXPECT_GT(gr["t_s"].get<double>(), 0.0);
       EXPECT_FALSE(gr["observations"].empty());
     }
+    // Trellis poles: the tiny capture (one pass at 0.9 m) sees about 1.3 m
+    // of each pole, under the 1.5 m a pole must show, so none is expected;
+    // whatever is reported must be one of the row's poles.
+    const json extra = json::parse(gt.extra_json);
+    ASSERT_TRUE(s.contains("poles"));
+    for (const json& p : s["poles"]) {
+      double best = 1e9, angle = 0;
+      for (const json& q : extra["synth"]["poles"]) {
+        const Eigen::Vector3d a = Vec(q["axis"]), b = Vec(q["bottom"]);
+        const Eigen::Vector3d d = Vec(p["cylinder"]["point"]) - b;
+        const double off = (d - d.dot(a) * a).norm();
+        if (off < best) {
+          best = off;
+          angle = LineAngleDeg(Vec(p["cylinder"]["axis"]), a);
+        }
+      }
+      EXPECT_LT(best, 0.03) << p.dump();
+      EXPECT_LT(angle, 1.0) << p.dump();
+    }
   }
 }
 
