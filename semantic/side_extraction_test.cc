@@ -34,7 +34,10 @@ struct AnalyticSide {
   Plane ground;
   SideExtractionInput input;
 
-  AnalyticSide() {
+  // with_pole: a second trunk T-02 at x = -0.5 m (polygons in frames 0-2)
+  // and a trellis pole (plumb, r = 5 cm) at x = 0.35, z = 1.5 m.
+  Cylinder trunk2, pole;
+  explicit AnalyticSide(bool with_pole = false) {
     trunk.point = Eigen::Vector3d(0, 0, 1.3);
     trunk.axis = Eigen::Vector3d(0, -1, 0);
     trunk.radius = 0.04;
@@ -44,7 +47,16 @@ struct AnalyticSide {
     scene.planes.push_back(
         {Eigen::Vector3d(0, 0, 2.0), Eigen::Vector3d(0, 0, -1)});
     scene.cylinders.push_back({trunk.point, trunk.axis, trunk.radius});
-    const int trunk_id = 2;
+    trunk2 = trunk;
+    trunk2.point.x() = -0.5;
+    pole.point = Eigen::Vector3d(0.35, 0, 1.5);
+    pole.axis = trunk.axis;
+    pole.radius = 0.05;
+    if (with_pole) {
+      scene.cylinders.push_back({trunk2.point, trunk2.axis, trunk2.radius});
+      scene.cylinders.push_back({pole.point, pole.axis, pole.radius});
+    }
+    const int trunk_id = 2;  // the first cylinder; all cylinders are dark
     std::mt19937 rng(5);
     for (int k = 0; k < 5; ++k) {
       const Rigid3d pose =
@@ -71,7 +83,7 @@ struct AnalyticSide {
                   pose.translation, R * Eigen::Vector3d(xy.x(), xy.y(), 1), &s,
                   &id);
               sum += !hit             ? 200.0
-                     : id == trunk_id ? 60.0
+                     : id >= trunk_id ? 60.0
                      : id == 0        ? 170.0
                                       : 200.0;
             }
@@ -96,6 +108,9 @@ struct AnalyticSide {
     for (int k = 1; k <= 3; ++k) {
       AddShape(k, TrunkPolygon(k, "T-01"));
     }
+    if (with_pole) {
+      for (int k = 0; k <= 2; ++k) AddShape(k, TrunkPolygon(k, "T-02", trunk2));
+    }
     LabelMeShape g;
     g.label = "ground:T-01";
     g.kind = AnnotationKind::kGround;
@@ -108,6 +123,10 @@ struct AnalyticSide {
   }
 
   LabelMeShape TrunkPolygon(int k, const std::string& id) const {
+    return TrunkPolygon(k, id, trunk);
+  }
+  LabelMeShape TrunkPolygon(int k, const std::string& id,
+                            const Cylinder& trunk) const {
     const double cam_x = poses[k].translation.x();
     const double f = camera.FocalX();
     const double d = trunk.point.z();
@@ -271,6 +290,35 @@ TEST(SideExtraction, UnregisteredAndFailingFramesDoNotStopTheSide) {
   // T-02 has no cylinder: it is left out of the semantics file.
   ASSERT_EQ(r.semantics.trunks.size(), 1u);
   EXPECT_EQ(r.semantics.trunks[0].tree_id, "T-01");
+}
+
+// Step 7: the pole is found in the frames' depth along the line of the two
+// trunks. The 240-row frames see it over about 1 m (the ground 0.4 m below
+// the cameras to the image top), so the minimum length is lowered. Known
+// answer: the pole of the scene; 1 mm depth noise over ~1 m of a 5 cm pole
+// fixes the axis to well under half a degree.
+TEST(SideExtraction, TrellisPoleAlongTheTrunkLine) {
+  const AnalyticSide side(true);
+  SideExtractionOptions o = TestOptions();
+  o.poles.min_length_m = 0.6;
+  const SideExtractionResult r = ExtractSideSemantics(side.input, o);
+  ASSERT_EQ(r.semantics.trunks.size(), 2u) << r.semantics.trunks.size();
+  ASSERT_EQ(r.semantics.poles.size(), 1u) << r.poles.num_candidates;
+  const PoleObject& p = r.semantics.poles[0];
+  EXPECT_EQ(p.id, "P-01");
+  EXPECT_LT(std::acos(std::min(1.0, p.cylinder.axis.dot(side.pole.axis))) / kDeg,
+            0.5);
+  EXPECT_NEAR(p.cylinder.radius, 0.05, 0.003);
+  EXPECT_LT(std::abs(side.pole.SignedDistance(p.cylinder.point) + 0.05), 0.003);
+  EXPECT_GT(p.height_max - p.height_min, 0.6);
+  EXPECT_NE(SideExtractionReportJson(r, o).find("\"P-01\""), std::string::npos);
+  // Off: no poles, the rest unchanged.
+  o.detect_poles = false;
+  const SideExtractionResult off = ExtractSideSemantics(side.input, o);
+  EXPECT_TRUE(off.semantics.poles.empty());
+  ASSERT_EQ(off.semantics.trunks.size(), 2u);
+  EXPECT_EQ(off.semantics.trunks[0].cylinder.radius,
+            r.semantics.trunks[0].cylinder.radius);
 }
 
 TEST(SideExtraction, GroundWithoutOwnTrunkUsesTheSideAxis) {
