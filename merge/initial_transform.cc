@@ -100,13 +100,11 @@ void Centre(Correspondences* c, Eigen::Vector3d* c_back,
   Eigen::Vector3d sb = Eigen::Vector3d::Zero(), sf = Eigen::Vector3d::Zero();
   const double n = static_cast<double>(c->trunks.size() + c->grounds.size() +
                                        c->poles.size());
-  for (const auto& t : c->trunks) {
-    sb += t.back_origin;
-    sf += t.front_origin;
-  }
-  for (const auto& t : c->poles) {
-    sb += t.back_origin;
-    sf += t.front_origin;
+  for (const auto* lines : {&c->trunks, &c->poles}) {
+    for (const auto& t : *lines) {
+      sb += t.back_origin;
+      sf += t.front_origin;
+    }
   }
   for (const auto& g : c->grounds) {
     sb += g.back_origin;
@@ -751,19 +749,17 @@ InitialTransformResult EstimateInitialTransform(
     for (int round = 0; round < 3 && !consensus.poles.empty(); ++round) {
       InitialTransformReport pole_report = result.report;
       const Fit with_poles = FitSubset(consensus, options, true, &pole_report);
+      Correspondences poles_only;
+      poles_only.poles = consensus.poles;
+      const std::vector<CorrespondenceResidual> pole_res =
+          ComputeResiduals(poles_only, with_poles.r, with_poles.t);
       std::vector<LineCorrespondence> kept;
-      for (const auto& l : consensus.poles) {
-        const double angle = AngleDeg(with_poles.r * l.back_axis, l.front_axis);
-        const double d =
-            l.front_axis
-                .cross(with_poles.r * l.back_origin + with_poles.t -
-                       l.front_origin)
-                .norm();
-        if (angle <= result.report.threshold_angle_deg &&
-            d <= result.report.threshold_distance_m) {
-          kept.push_back(l);
+      for (size_t k = 0; k < pole_res.size(); ++k) {
+        if (pole_res[k].angle_deg <= result.report.threshold_angle_deg &&
+            pole_res[k].distance_m <= result.report.threshold_distance_m) {
+          kept.push_back(consensus.poles[k]);
         } else {
-          result.rejected.push_back("pole:" + l.tree_id);
+          result.rejected.push_back("pole:" + pole_res[k].tree_id);
         }
       }
       if (kept.size() == consensus.poles.size()) {

@@ -249,7 +249,7 @@ std::optional<double> DetectCanopyBase(
       static_cast<long>(std::ceil(options.max_gap_m / options.bin_m - 1e-9));
   // Runs of slices separated by gaps of at least max_gap_bins, top down.
   struct Run {
-    long top, bottom;
+    long bottom;
     int count;
   };
   std::vector<Run> runs;
@@ -258,7 +258,7 @@ std::optional<double> DetectCanopyBase(
     const int n = by_colour ? it->second.second : it->second.first;
     total += n;
     if (runs.empty() || runs.back().bottom - it->first - 1 >= max_gap_bins) {
-      runs.push_back({it->first, it->first, n});
+      runs.push_back({it->first, n});
     } else {
       runs.back().bottom = it->first;
       runs.back().count += n;

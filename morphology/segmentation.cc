@@ -10,6 +10,8 @@
 #include <stdexcept>
 #include <unordered_map>
 
+#include "semantic/cylinder.h"
+
 namespace treemorph {
 namespace {
 
@@ -60,23 +62,9 @@ bool CircleThrough(const Eigen::Vector2d& a, const Eigen::Vector2d& b,
   return true;
 }
 
-// Algebraic (Kasa) least-squares circle.
+// Algebraic (Kasa) least-squares circle (semantic/cylinder.h).
 bool FitCircle(const std::vector<Eigen::Vector2d>& pts, Circle2* out) {
-  if (pts.size() < 3) return false;
-  Eigen::Matrix3d ata = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d atb = Eigen::Vector3d::Zero();
-  for (const Eigen::Vector2d& p : pts) {
-    const Eigen::Vector3d row(p.x(), p.y(), 1.0);
-    ata += row * row.transpose();
-    atb += row * p.squaredNorm();
-  }
-  const Eigen::Vector3d s = ata.ldlt().solve(atb);
-  if (!s.allFinite()) return false;
-  out->center = 0.5 * s.head<2>();
-  const double r2 = s[2] + out->center.squaredNorm();
-  if (r2 <= 0) return false;
-  out->radius = std::sqrt(r2);
-  return true;
+  return FitCircleAlgebraic(pts, &out->center, &out->radius);
 }
 
 struct VoxelKey {

@@ -1,6 +1,7 @@
 #include "semantic/cylinder.h"
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/QR>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
@@ -132,6 +133,31 @@ void AxialExtent(const Cylinder& cylinder,
   if (points.empty()) lo = hi = 0.0;
   *min_s = lo;
   *max_s = hi;
+}
+
+bool FitCircleAlgebraic(const std::vector<Eigen::Vector2d>& points,
+                        Eigen::Vector2d* centre, double* radius) {
+  if (points.size() < 3) return false;
+  Eigen::Vector2d m = Eigen::Vector2d::Zero();
+  for (const auto& q : points) m += q;
+  m /= static_cast<double>(points.size());
+  Eigen::MatrixXd a(points.size(), 3);
+  Eigen::VectorXd b(points.size());
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector2d x = points[i] - m;
+    a.row(i) << x.x(), x.y(), 1.0;
+    b(i) = -x.squaredNorm();
+  }
+  const Eigen::ColPivHouseholderQR<Eigen::MatrixXd> qr(a);
+  if (qr.rank() < 3) return false;  // collinear (or repeated) points
+  const Eigen::Vector3d sol = qr.solve(b);
+  if (!sol.allFinite()) return false;
+  const Eigen::Vector2d c(-sol(0) / 2, -sol(1) / 2);
+  const double r2 = c.squaredNorm() - sol(2);
+  if (!(r2 > 0) || !std::isfinite(r2)) return false;
+  *centre = m + c;
+  *radius = std::sqrt(r2);
+  return true;
 }
 
 }  // namespace treemorph

@@ -59,4 +59,12 @@ void AxialExtent(const Cylinder& cylinder,
                  const std::vector<Eigen::Vector3d>& points, double* min_s,
                  double* max_s);
 
+// Algebraic (Kasa) least-squares circle through 2D points (a cylinder's
+// cross-section): x^2 + y^2 + D x + E y + F = 0 solved on coordinates
+// centred at the points' mean, so that points far from the origin are as
+// well conditioned as near ones. False for fewer than 3 points or a
+// degenerate (collinear) set.
+bool FitCircleAlgebraic(const std::vector<Eigen::Vector2d>& points,
+                        Eigen::Vector2d* centre, double* radius);
+
 }  // namespace treemorph

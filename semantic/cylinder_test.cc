@@ -174,5 +174,25 @@ TEST(CylinderTest, CanonicalAndExtent) {
   EXPECT_NEAR(hi, 1.5, 1e-12);
 }
 
+// A 120-degree arc of a 5 cm circle 14 m from the origin (a pole's
+// cross-section in world coordinates): exact points give the circle to
+// rounding; collinear or too few points are refused.
+TEST(CylinderTest, AlgebraicCircleFarFromTheOrigin) {
+  const Eigen::Vector2d centre(7.3, -12.1);
+  std::vector<Eigen::Vector2d> arc;
+  for (int k = 0; k <= 40; ++k) {
+    const double a = -M_PI / 3 + k * (2 * M_PI / 3) / 40;
+    arc.push_back(centre + 0.05 * Eigen::Vector2d(std::cos(a), std::sin(a)));
+  }
+  Eigen::Vector2d c;
+  double r = 0;
+  ASSERT_TRUE(FitCircleAlgebraic(arc, &c, &r));
+  EXPECT_LT((c - centre).norm(), 1e-9);
+  EXPECT_NEAR(r, 0.05, 1e-9);
+  const std::vector<Eigen::Vector2d> line = {{0, 0}, {1, 1}, {2, 2}, {3, 3}};
+  EXPECT_FALSE(FitCircleAlgebraic(line, &c, &r));
+  EXPECT_FALSE(FitCircleAlgebraic({arc[0], arc[1]}, &c, &r));
+}
+
 }  // namespace
 }  // namespace treemorph

@@ -41,29 +41,6 @@ struct CorridorPoint {
   double s, c, h;
 };
 
-// Algebraic (Kasa) circle fit; false when degenerate.
-bool CircleFit2D(const std::vector<Eigen::Vector2d>& p, Eigen::Vector2d* centre,
-                 double* radius) {
-  if (p.size() < 3) return false;
-  Eigen::Vector2d m = Eigen::Vector2d::Zero();
-  for (const auto& q : p) m += q;
-  m /= static_cast<double>(p.size());
-  Eigen::MatrixXd a(p.size(), 3);
-  Eigen::VectorXd b(p.size());
-  for (size_t i = 0; i < p.size(); ++i) {
-    const Eigen::Vector2d x = p[i] - m;
-    a.row(i) << x.x(), x.y(), 1.0;
-    b(i) = -x.squaredNorm();
-  }
-  const Eigen::Vector3d sol = a.colPivHouseholderQr().solve(b);
-  const Eigen::Vector2d c(-sol(0) / 2, -sol(1) / 2);
-  const double r2 = c.squaredNorm() - sol(2);
-  if (!(r2 > 0) || !Finite(r2)) return false;
-  *centre = m + c;
-  *radius = std::sqrt(r2);
-  return true;
-}
-
 struct PoleFit {
   Cylinder cylinder;
   double gate = 0;
@@ -321,7 +298,7 @@ std::vector<PoleObject> DetectTrellisPoles(
     double radius = 0.5 * (o.min_radius_m + o.max_radius_m);
     Eigen::Vector2d cc;
     double rr = 0;
-    if (CircleFit2D(seed, &cc, &rr) && rr >= 0.5 * o.min_radius_m &&
+    if (FitCircleAlgebraic(seed, &cc, &rr) && rr >= 0.5 * o.min_radius_m &&
         rr <= 1.5 * o.max_radius_m && (cc - at).norm() <= gather) {
       centre = cc;
       radius = rr;
