@@ -5,6 +5,7 @@
 #include <iomanip>
 #include <iostream>
 #include <map>
+#include <set>
 #include <nlohmann/json.hpp>
 
 #include "cli/command_registry.h"
@@ -20,12 +21,51 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// Which frames took which path: the odometry (fast path), COLMAP's
+// image_registrator (frames the odometry could not place) or the mapper
+// (stock path), and those in no model.
+nlohmann::json SfmPathReport(const std::string& sfm,
+                             const std::string& sfm_report_path,
+                             const Reconstruction& rec, size_t num_frames) {
+  nlohmann::json j;
+  j["path"] = sfm;
+  const size_t in_model = rec.images.size();
+  j["num_frames"] = num_frames;
+  j["num_not_registered"] = num_frames > in_model ? num_frames - in_model : 0;
+  if (sfm == "stock") {
+    j["num_registered_by_mapper"] = in_model;
+    return j;
+  }
+  if (sfm_report_path.empty()) {
+    throw std::invalid_argument("--sfm fast needs --sfm_report_path");
+  }
+  nlohmann::json r;
+  try {
+    r = nlohmann::json::parse(ReadFileToString(sfm_report_path));
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(sfm_report_path, std::string("not JSON: ") + e.what());
+  }
+  std::set<std::string> unplaced;
+  for (const auto& name : r.value("unplaced_frames", nlohmann::json::array())) {
+    unplaced.insert(name.get<std::string>());
+  }
+  size_t by_registrator = 0;
+  for (const ModelImage& image : rec.images) by_registrator += unplaced.count(image.name);
+  j["num_placed_by_odometry"] = in_model - by_registrator;
+  j["num_registered_by_image_registrator"] = by_registrator;
+  j["frame_paths"] = r.value("frame_paths", nlohmann::json::object());
+  j["num_pairs_verified"] = r.value("num_pairs_verified", 0);
+  j["rgbd_sfm_time_s"] = r.value("time_s", nlohmann::json::object());
+  return j;
+}
+
 int RunDepthBa(int argc, char** argv) {
   std::string row_path, side_name, input_path, output_path, report_path;
   std::string output_type = "BIN";
   bool allow_missing_depth = false;
   bool skip_ba = false;
   std::string scale_method = "robust";
+  std::string sfm = "stock", sfm_report_path;
   DepthObservationOptions obs_options;
   DepthBundleAdjustmentOptions ba_options;
   Options options("depth_ba",
@@ -45,6 +85,13 @@ int RunDepthBa(int argc, char** argv) {
   options.Add("scale_method", &scale_method,
               "median (median depth ratio only) or robust (median, then a "
               "Huber fit of the back-projected keypoints)");
+  options.Add("sfm", &sfm,
+              "the path that made the input model, for the report: fast "
+              "(treemorph rgbd_sfm + colmap point_triangulator / "
+              "image_registrator) or stock (COLMAP's mapper)");
+  options.Add("sfm_report_path", &sfm_report_path,
+              "fast path: rgbd_sfm's report, to count which frames took "
+              "which path");
   options.Add("skip_ba", &skip_ba,
               "1: only apply the metric scale (benchmark baseline)");
   options.Add("min_depth_m", &obs_options.min_depth_m, "nearest valid depth");
@@ -79,6 +126,9 @@ int RunDepthBa(int argc, char** argv) {
     ba_options.Check();
     if (scale_method != "median" && scale_method != "robust") {
       throw std::invalid_argument("--scale_method must be median or robust");
+    }
+    if (sfm != "fast" && sfm != "stock") {
+      throw std::invalid_argument("--sfm must be fast or stock");
     }
     if (output_type != "BIN" && output_type != "TXT") {
       throw std::invalid_argument("--output_type must be BIN or TXT");
@@ -163,6 +213,8 @@ int RunDepthBa(int argc, char** argv) {
       j["iterations"] = report.num_iterations;
       j["converged"] = report.converged;
       j["time_s"] = report.time_s;
+      j["sfm"] = SfmPathReport(sfm, sfm_report_path, rec,
+                               row.frames(side).size());
       WriteStringAtomically(report_path, j.dump(2) + "\n");
     }
     std::cout << "depth_ba: wrote " << output_path << std::endl;

@@ -95,6 +95,37 @@ void DepthObservationOptions::Check() const {
   }
 }
 
+KeypointDepth SampleKeypointDepth(const cv::Mat& depth_m,
+                                  const Eigen::Vector2d& uv_opencv,
+                                  const DepthObservationOptions& options) {
+  KeypointDepth out;
+  const int u = static_cast<int>(std::lround(uv_opencv.x()));
+  const int v = static_cast<int>(std::lround(uv_opencv.y()));
+  if (depth_m.empty() || u < 1 || v < 1 || u >= depth_m.cols - 1 ||
+      v >= depth_m.rows - 1) {
+    return out;
+  }
+  const float z = depth_m.at<float>(v, u);
+  if (!(z >= options.min_depth_m && z <= options.max_depth_m)) return out;
+  float lo = z, hi = z;
+  bool hole = false;
+  for (int dv = -1; dv <= 1; ++dv) {
+    for (int du = -1; du <= 1; ++du) {
+      const float zn = depth_m.at<float>(v + dv, u + du);
+      if (!(zn > 0)) hole = true;
+      lo = std::min(lo, zn);
+      hi = std::max(hi, zn);
+    }
+  }
+  if (hole || hi - lo > options.flying_pixel_rel_threshold * z) {
+    out.status = KeypointDepth::kFlying;
+    return out;
+  }
+  out.status = KeypointDepth::kValid;
+  out.depth_m = z;
+  return out;
+}
+
 bool DepthAssociated(const Rig& rig, double z_model, double z_measured,
                      double gate_sigmas, double gate_min_m,
                      double sigma_disparity_px) {
@@ -159,31 +190,16 @@ std::vector<DepthObservation> CollectDepthObservations(
       const ModelPoint2D& p = image.points2D[k];
       if (p.point3D_id == kInvalidPoint3DId) continue;
       const Eigen::Vector2d uv = OpenCvFromColmapPixel(p.xy);
-      const int u = static_cast<int>(std::lround(uv.x()));
-      const int v = static_cast<int>(std::lround(uv.y()));
-      if (u < 1 || v < 1 || u >= d.cols - 1 || v >= d.rows - 1) {
+      const KeypointDepth kd = SampleKeypointDepth(d, uv, options);
+      if (kd.status == KeypointDepth::kInvalid) {
         ++local.num_invalid;
         continue;
       }
-      const float z = d.at<float>(v, u);
-      if (!(z >= options.min_depth_m && z <= options.max_depth_m)) {
-        ++local.num_invalid;
-        continue;
-      }
-      float lo = z, hi = z;
-      bool hole = false;
-      for (int dv = -1; dv <= 1; ++dv) {
-        for (int du = -1; du <= 1; ++du) {
-          const float zn = d.at<float>(v + dv, u + du);
-          if (!(zn > 0)) hole = true;
-          lo = std::min(lo, zn);
-          hi = std::max(hi, zn);
-        }
-      }
-      if (hole || hi - lo > options.flying_pixel_rel_threshold * z) {
+      if (kd.status == KeypointDepth::kFlying) {
         ++local.num_flying;
         continue;
       }
+      const float z = kd.depth_m;
       DepthObservation o;
       o.image_index = i;
       o.point2D_idx = static_cast<point2D_t>(k);

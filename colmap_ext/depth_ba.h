@@ -39,6 +39,17 @@ struct DepthObservationOptions {
   void Check() const;
 };
 
+// The measured depth at a keypoint (nearest pixel, OpenCV convention): valid
+// when inside [min_depth_m, max_depth_m] and not flying (its 3x3
+// neighbourhood has no hole and spans at most flying_pixel_rel_threshold x z).
+struct KeypointDepth {
+  enum Status { kInvalid, kFlying, kValid } status = kInvalid;
+  float depth_m = 0;  // set when valid
+};
+KeypointDepth SampleKeypointDepth(const cv::Mat& depth_m,
+                                  const Eigen::Vector2d& uv_opencv,
+                                  const DepthObservationOptions& options);
+
 // One keypoint with a valid measured depth.
 struct DepthObservation {
   size_t image_index = 0;  // into Reconstruction::images

@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "semantic/parallel.h"
+#include "colmap_ext/parallel.h"
 
 namespace treemorph {
 

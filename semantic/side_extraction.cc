@@ -12,7 +12,7 @@
 #include "colmap_ext/row_dataset.h"
 #include "semantic/annotation_propagation.h"
 #include "semantic/cylinder.h"
-#include "semantic/parallel.h"
+#include "colmap_ext/parallel.h"
 #include "semantic/trunk_cost_functions.h"
 #include "semantic/world_boundary_cost_functions.h"
 

@@ -8,7 +8,7 @@
 #include <thread>
 #include <unordered_set>
 
-#include "semantic/parallel.h"
+#include "colmap_ext/parallel.h"
 
 namespace treemorph {
 namespace {

@@ -1,7 +1,7 @@
 #pragma once
 
-// A minimal parallel loop over [0, n) for the per-pixel and per-voxel work of
-// the depth refinement (std::thread; no OpenMP dependency).
+// A minimal parallel loop over [0, n) for per-pixel, per-voxel and per-pair
+// work (depth refinement, the fast SfM path; std::thread, no OpenMP).
 
 #include <algorithm>
 #include <thread>

@@ -1,0 +1,410 @@
+#include "colmap_ext/guided_matching.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <opencv2/calib3d.hpp>
+#include <stdexcept>
+
+#include "colmap_ext/row_dataset.h"
+
+namespace treemorph {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+Eigen::Matrix3d Skew(const Eigen::Vector3d& t) {
+  Eigen::Matrix3d s;
+  s << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+  return s;
+}
+
+struct Candidate {
+  int index = -1;
+  int best = std::numeric_limits<int>::max();  // squared distances
+  int second = std::numeric_limits<int>::max();
+};
+
+// Best and second-best descriptor among `candidates` of `to` for row `from_k`
+// of `from`.
+Candidate BestOf(const FrameFeatures& from, int from_k, const FrameFeatures& to,
+                 const std::vector<int>& candidates) {
+  Candidate c;
+  const uint8_t* a = from.descriptors.row(from_k).data();
+  for (const int k : candidates) {
+    const int d = DescriptorDistanceSquared(a, to.descriptors.row(k).data());
+    if (d < c.best) {
+      c.second = c.best;
+      c.best = d;
+      c.index = k;
+    } else if (d < c.second) {
+      c.second = d;
+    }
+  }
+  return c;
+}
+
+bool PassesRatio(const Candidate& c, const GuidedMatchingOptions& o) {
+  if (c.index < 0) return false;
+  const double best = std::sqrt(static_cast<double>(c.best));
+  if (best > o.max_descriptor_distance) return false;
+  if (c.second == std::numeric_limits<int>::max()) return true;
+  return best < o.max_ratio * std::sqrt(static_cast<double>(c.second));
+}
+
+// One direction of the guided search: keypoints of `from` with depth, moved
+// by to_from_from, searched in `to`. Appends (k_from, k_to, distance).
+struct RawMatch {
+  int k1, k2, distance;
+};
+void GuidedOneWay(const FrameFeatures& from, const FrameFeatures& to,
+                  const CameraIntrinsics& camera, const Rigid3d& to_from_from,
+                  const KeypointGrid& to_grid, const GuidedMatchingOptions& o,
+                  bool swap, std::vector<RawMatch>* out) {
+  std::vector<int> candidates;
+  const Eigen::Matrix3d r = to_from_from.RotationMatrix();
+  for (int k = 0; k < from.size(); ++k) {
+    const double z = from.depth[k];
+    if (!(z > 0)) continue;
+    const Eigen::Vector3d x =
+        r * BackProjectDepthPixel(camera, from.xy[k], z) +
+        to_from_from.translation;
+    Eigen::Vector2d uv;
+    if (!camera.ImageFromCamera(x, &uv)) continue;
+    if (uv.x() < -o.radius_px || uv.y() < -o.radius_px ||
+        uv.x() > camera.width + o.radius_px ||
+        uv.y() > camera.height + o.radius_px) {
+      continue;
+    }
+    to_grid.Query(uv, o.radius_px, &candidates);
+    if (o.max_relative_depth_error > 0) {
+      candidates.erase(
+          std::remove_if(candidates.begin(), candidates.end(),
+                         [&](int c) {
+                           const double zc = to.depth[c];
+                           return zc > 0 && std::abs(zc - x.z()) >
+                                                o.max_relative_depth_error *
+                                                    x.z();
+                         }),
+          candidates.end());
+    }
+    const Candidate c = BestOf(from, k, to, candidates);
+    if (!PassesRatio(c, o)) continue;
+    out->push_back(swap ? RawMatch{c.index, k, c.best}
+                        : RawMatch{k, c.index, c.best});
+  }
+}
+
+// Keeps, for every keypoint of either image, its closest match only.
+MatchMatrix Unique(std::vector<RawMatch> raw, int n1, int n2) {
+  std::sort(raw.begin(), raw.end(), [](const RawMatch& a, const RawMatch& b) {
+    if (a.distance != b.distance) return a.distance < b.distance;
+    if (a.k1 != b.k1) return a.k1 < b.k1;
+    return a.k2 < b.k2;
+  });
+  std::vector<char> used1(n1, 0), used2(n2, 0);
+  std::vector<std::pair<int, int>> kept;
+  for (const RawMatch& m : raw) {
+    if (used1[m.k1] || used2[m.k2]) continue;
+    used1[m.k1] = used2[m.k2] = 1;
+    kept.emplace_back(m.k1, m.k2);
+  }
+  std::sort(kept.begin(), kept.end());
+  MatchMatrix out(kept.size(), 2);
+  for (size_t i = 0; i < kept.size(); ++i) {
+    out(i, 0) = static_cast<uint32_t>(kept[i].first);
+    out(i, 1) = static_cast<uint32_t>(kept[i].second);
+  }
+  return out;
+}
+
+double SampsonPixels(const Eigen::Matrix3d& e, const Eigen::Vector2d& n1,
+                     const Eigen::Vector2d& n2, double focal) {
+  const Eigen::Vector3d x1(n1.x(), n1.y(), 1), x2(n2.x(), n2.y(), 1);
+  const Eigen::Vector3d ex1 = e * x1, etx2 = e.transpose() * x2;
+  const double num = x2.dot(ex1);
+  const double den = ex1.x() * ex1.x() + ex1.y() * ex1.y() +
+                     etx2.x() * etx2.x() + etx2.y() * etx2.y();
+  if (!(den > 0)) return kInf;
+  return std::abs(num) / std::sqrt(den) * focal;
+}
+
+}  // namespace
+
+int FrameFeatures::NumWithDepth() const {
+  return static_cast<int>(std::count_if(depth.begin(), depth.end(),
+                                        [](float z) { return z > 0; }));
+}
+
+void FrameFeatures::Check() const {
+  if (depth.size() != xy.size() ||
+      descriptors.rows() != static_cast<Eigen::Index>(xy.size()) ||
+      descriptors.cols() != 128) {
+    throw std::invalid_argument(
+        "FrameFeatures: " + std::to_string(xy.size()) + " keypoints, " +
+        std::to_string(depth.size()) + " depths and " +
+        std::to_string(descriptors.rows()) + " x " +
+        std::to_string(descriptors.cols()) + " descriptors");
+  }
+}
+
+KeypointGrid::KeypointGrid(const std::vector<Eigen::Vector2d>& xy, int width,
+                           int height, double cell_px)
+    : xy_(&xy), cell_(cell_px) {
+  cols_ = std::max(1, static_cast<int>(std::ceil(width / cell_)));
+  rows_ = std::max(1, static_cast<int>(std::ceil(height / cell_)));
+  cells_.resize(static_cast<size_t>(cols_) * rows_);
+  for (size_t k = 0; k < xy.size(); ++k) {
+    const int cx = std::clamp(static_cast<int>(xy[k].x() / cell_), 0, cols_ - 1);
+    const int cy = std::clamp(static_cast<int>(xy[k].y() / cell_), 0, rows_ - 1);
+    cells_[static_cast<size_t>(cy) * cols_ + cx].push_back(static_cast<int>(k));
+  }
+}
+
+void KeypointGrid::Query(const Eigen::Vector2d& centre, double radius,
+                         std::vector<int>* out) const {
+  out->clear();
+  const int x0 = std::max(0, static_cast<int>(std::floor((centre.x() - radius) / cell_)));
+  const int x1 = std::min(cols_ - 1, static_cast<int>(std::floor((centre.x() + radius) / cell_)));
+  const int y0 = std::max(0, static_cast<int>(std::floor((centre.y() - radius) / cell_)));
+  const int y1 = std::min(rows_ - 1, static_cast<int>(std::floor((centre.y() + radius) / cell_)));
+  const double r2 = radius * radius;
+  for (int y = y0; y <= y1; ++y) {
+    for (int x = x0; x <= x1; ++x) {
+      for (const int k : cells_[static_cast<size_t>(y) * cols_ + x]) {
+        if (((*xy_)[k] - centre).squaredNorm() <= r2) out->push_back(k);
+      }
+    }
+  }
+}
+
+int DescriptorDistanceSquared(const uint8_t* a, const uint8_t* b) {
+  int sum = 0;
+  for (int i = 0; i < 128; ++i) {
+    const int d = static_cast<int>(a[i]) - static_cast<int>(b[i]);
+    sum += d * d;
+  }
+  return sum;
+}
+
+void GuidedMatchingOptions::Check() const {
+  if (!(radius_px > 0)) {
+    throw std::invalid_argument("GuidedMatchingOptions.radius_px must be > 0");
+  }
+  if (!(max_ratio > 0 && max_ratio <= 1)) {
+    throw std::invalid_argument(
+        "GuidedMatchingOptions.max_ratio must be in (0, 1]");
+  }
+  if (!(max_descriptor_distance > 0)) {
+    throw std::invalid_argument(
+        "GuidedMatchingOptions.max_descriptor_distance must be > 0");
+  }
+  if (!(max_relative_depth_error >= 0)) {
+    throw std::invalid_argument(
+        "GuidedMatchingOptions.max_relative_depth_error must be >= 0");
+  }
+}
+
+void PairVerificationOptions::Check() const {
+  if (!(max_error_px > 0)) {
+    throw std::invalid_argument(
+        "PairVerificationOptions.max_error_px must be > 0");
+  }
+  if (ransac_iterations < 1) {
+    throw std::invalid_argument(
+        "PairVerificationOptions.ransac_iterations must be >= 1");
+  }
+  if (!(ransac_confidence > 0 && ransac_confidence < 1)) {
+    throw std::invalid_argument(
+        "PairVerificationOptions.ransac_confidence must be in (0, 1)");
+  }
+  if (min_num_inliers < 6) {
+    throw std::invalid_argument(
+        "PairVerificationOptions.min_num_inliers must be >= 6");
+  }
+  if (!(rematch_radius_px >= 0)) {
+    throw std::invalid_argument(
+        "PairVerificationOptions.rematch_radius_px must be >= 0");
+  }
+  if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) {
+    throw std::invalid_argument(
+        "PairVerificationOptions.min_inlier_ratio must be in [0, 1]");
+  }
+}
+
+MatchMatrix GuidedMatch(const FrameFeatures& f1, const FrameFeatures& f2,
+                        const CameraIntrinsics& camera,
+                        const Rigid3d& cam2_from_cam1,
+                        const KeypointGrid& grid1, const KeypointGrid& grid2,
+                        const GuidedMatchingOptions& options) {
+  std::vector<RawMatch> raw;
+  GuidedOneWay(f1, f2, camera, cam2_from_cam1, grid2, options, false, &raw);
+  GuidedOneWay(f2, f1, camera, cam2_from_cam1.Inverse(), grid1, options, true,
+               &raw);
+  return Unique(std::move(raw), f1.size(), f2.size());
+}
+
+MatchMatrix ExhaustiveMatch(const FrameFeatures& f1, const FrameFeatures& f2,
+                            const GuidedMatchingOptions& options) {
+  std::vector<int> all2(f2.size()), all1(f1.size());
+  for (int k = 0; k < f2.size(); ++k) all2[k] = k;
+  for (int k = 0; k < f1.size(); ++k) all1[k] = k;
+  std::vector<int> best12(f1.size(), -1);
+  std::vector<RawMatch> raw;
+  for (int k = 0; k < f1.size(); ++k) {
+    const Candidate c = BestOf(f1, k, f2, all2);
+    if (PassesRatio(c, options)) best12[k] = c.index;
+  }
+  for (int k = 0; k < f2.size(); ++k) {
+    const Candidate c = BestOf(f2, k, f1, all1);
+    if (PassesRatio(c, options) && best12[c.index] == k) {
+      raw.push_back({c.index, k, c.best});
+    }
+  }
+  return Unique(std::move(raw), f1.size(), f2.size());
+}
+
+double MatchError(const FrameFeatures& f1, const FrameFeatures& f2,
+                  const CameraIntrinsics& camera, const Rigid3d& cam2_from_cam1,
+                  int k1, int k2) {
+  Eigen::Vector2d uv;
+  if (f1.depth[k1] > 0) {
+    const Eigen::Vector3d x =
+        cam2_from_cam1 * BackProjectDepthPixel(camera, f1.xy[k1], f1.depth[k1]);
+    if (!camera.ImageFromCamera(x, &uv)) return kInf;
+    return (uv - f2.xy[k2]).norm();
+  }
+  if (f2.depth[k2] > 0) {
+    const Eigen::Vector3d x = cam2_from_cam1.Inverse() *
+                              BackProjectDepthPixel(camera, f2.xy[k2],
+                                                    f2.depth[k2]);
+    if (!camera.ImageFromCamera(x, &uv)) return kInf;
+    return (uv - f1.xy[k1]).norm();
+  }
+  const double focal = 0.5 * (camera.FocalX() + camera.FocalY());
+  return SampsonPixels(EssentialFromPose(cam2_from_cam1),
+                       camera.CameraFromImage(f1.xy[k1]),
+                       camera.CameraFromImage(f2.xy[k2]), focal);
+}
+
+PairVerification VerifyPairWithDepth(const FrameFeatures& f1,
+                                     const FrameFeatures& f2,
+                                     const CameraIntrinsics& camera,
+                                     const MatchMatrix& matches,
+                                     const KeypointGrid* grid1,
+                                     const KeypointGrid* grid2,
+                                     const GuidedMatchingOptions& rematch,
+                                     const PairVerificationOptions& options) {
+  PairVerification out;
+  out.matches = matches;
+  // 3D (camera 1) -> normalised 2D (camera 2), in both directions: a match
+  // whose image-2 keypoint has depth (and image-1 none) enters inverted.
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> image;
+  for (Eigen::Index i = 0; i < matches.rows(); ++i) {
+    const int k1 = matches(i, 0), k2 = matches(i, 1);
+    if (!(f1.depth[k1] > 0)) continue;
+    const Eigen::Vector3d x = BackProjectDepthPixel(camera, f1.xy[k1], f1.depth[k1]);
+    const Eigen::Vector2d n = camera.CameraFromImage(f2.xy[k2]);
+    object.emplace_back(x.x(), x.y(), x.z());
+    image.emplace_back(n.x(), n.y());
+  }
+  if (static_cast<int>(object.size()) < options.min_num_inliers) return out;
+  const double focal = 0.5 * (camera.FocalX() + camera.FocalY());
+  const cv::Mat k_identity = cv::Mat::eye(3, 3, CV_64F);
+  cv::Mat rvec, tvec;
+  std::vector<int> inliers;
+  const bool ok = cv::solvePnPRansac(
+      object, image, k_identity, cv::noArray(), rvec, tvec, false,
+      options.ransac_iterations, options.max_error_px / focal,
+      options.ransac_confidence, inliers, cv::SOLVEPNP_AP3P);
+  if (!ok || static_cast<int>(inliers.size()) < options.min_num_inliers) {
+    return out;
+  }
+  {
+    std::vector<cv::Point3d> obj_in;
+    std::vector<cv::Point2d> img_in;
+    for (const int i : inliers) {
+      obj_in.push_back(object[i]);
+      img_in.push_back(image[i]);
+    }
+    cv::solvePnPRefineLM(obj_in, img_in, k_identity, cv::noArray(), rvec, tvec);
+  }
+  out.num_pnp_inliers = static_cast<int>(inliers.size());
+  auto to_pose = [&]() {
+    cv::Mat r;
+    cv::Rodrigues(rvec, r);
+    Eigen::Matrix3d rot;
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) rot(a, b) = r.at<double>(a, b);
+    }
+    return Rigid3d(rot, Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1),
+                                        tvec.at<double>(2)));
+  };
+  Rigid3d pose = to_pose();
+
+  if (grid1 && grid2 && options.rematch_radius_px > 0) {
+    GuidedMatchingOptions tight = rematch;
+    tight.radius_px = options.rematch_radius_px;
+    out.matches = GuidedMatch(f1, f2, camera, pose, *grid1, *grid2, tight);
+    // Refine once more on every re-matched point with depth in image 1 that
+    // reprojects within the bound.
+    std::vector<cv::Point3d> obj_in;
+    std::vector<cv::Point2d> img_in;
+    for (Eigen::Index i = 0; i < out.matches.rows(); ++i) {
+      const int k1 = out.matches(i, 0), k2 = out.matches(i, 1);
+      if (!(f1.depth[k1] > 0)) continue;
+      if (MatchError(f1, f2, camera, pose, k1, k2) > options.max_error_px) {
+        continue;
+      }
+      const Eigen::Vector3d x =
+          BackProjectDepthPixel(camera, f1.xy[k1], f1.depth[k1]);
+      const Eigen::Vector2d n = camera.CameraFromImage(f2.xy[k2]);
+      obj_in.emplace_back(x.x(), x.y(), x.z());
+      img_in.emplace_back(n.x(), n.y());
+    }
+    if (static_cast<int>(obj_in.size()) >= options.min_num_inliers) {
+      cv::solvePnPRefineLM(obj_in, img_in, k_identity, cv::noArray(), rvec,
+                           tvec);
+      pose = to_pose();
+    }
+  }
+  out.cam2_from_cam1 = pose;
+
+  std::vector<std::pair<uint32_t, uint32_t>> kept;
+  double sum_sq = 0;
+  for (Eigen::Index i = 0; i < out.matches.rows(); ++i) {
+    const int k1 = out.matches(i, 0), k2 = out.matches(i, 1);
+    const double e = MatchError(f1, f2, camera, pose, k1, k2);
+    if (e <= options.max_error_px) {
+      kept.emplace_back(k1, k2);
+      sum_sq += e * e;
+    }
+  }
+  out.inlier_matches = MatchMatrix(kept.size(), 2);
+  for (size_t i = 0; i < kept.size(); ++i) {
+    out.inlier_matches(i, 0) = kept[i].first;
+    out.inlier_matches(i, 1) = kept[i].second;
+  }
+  const int n = static_cast<int>(kept.size());
+  out.rms_error_px = n > 0 ? std::sqrt(sum_sq / n) : 0;
+  out.success =
+      n >= options.min_num_inliers &&
+      n >= options.min_inlier_ratio * static_cast<double>(out.matches.rows());
+  return out;
+}
+
+Eigen::Matrix3d EssentialFromPose(const Rigid3d& cam2_from_cam1) {
+  return Skew(cam2_from_cam1.translation) * cam2_from_cam1.RotationMatrix();
+}
+
+Eigen::Matrix3d FundamentalFromPose(const Rigid3d& cam2_from_cam1,
+                                    const CameraIntrinsics& camera) {
+  Eigen::Matrix3d k = camera.K();
+  k(0, 2) += 0.5;  // COLMAP's pixel convention
+  k(1, 2) += 0.5;
+  const Eigen::Matrix3d k_inv = k.inverse();
+  return k_inv.transpose() * EssentialFromPose(cam2_from_cam1) * k_inv;
+}
+
+}  // namespace treemorph
