@@ -41,18 +41,32 @@ process). The configuration is WORKSPACE/config.json,
 written with the defaults on the first run (every key documented in it);
 edit it and run again: the stages whose part changed re-run.
 
+One run at a time per workspace: a run holds a lock on WORKSPACE/.lock
+(see WorkspaceLock); a second run_row.sh on the same workspace stops at once,
+naming the pid of the one that holds it, and changes nothing. `--only STAGE`
+runs (scripts/Snakefile) may share a workspace as long as their stages
+differ. `--list` takes no lock. The lock goes with the process, however it
+ends, so it is never stale. A run killed in the middle of a stage (even
+SIGKILL) leaves that stage without a stamp: started again, it skips the
+finished stages and runs the killed one again.
+
 Exit status: 0 on success, 1 when a stage fails (its name, the input it
 complained about and its log are printed; what earlier stages wrote stays),
-2 on a usage error.
+2 on a usage error, 3 when another run holds the workspace, 128 + N when
+stopped by signal N (SIGINT, SIGTERM, SIGHUP; the stage command is stopped
+too, finished stages are kept).
 """
 
 import argparse
 import copy
+import fcntl
+import glob
 import hashlib
 import json
 import os
 import re
 import shlex
+import signal
 import subprocess
 import sys
 import time
@@ -72,8 +86,15 @@ DEFAULT_CONFIG = {
     "num_threads": 0,
     "_doc_num_threads": "threads for COLMAP and Ceres; 0 = all cores",
     "reconstruct": {
-        "_doc": "stock COLMAP SfM per side (scripts/reconstruct_side.sh), "
-                "then treemorph depth_ba (Eq. (2))",
+        "_doc": "SfM per side (scripts/reconstruct_side.sh), then treemorph "
+                "depth_ba (Eq. (2)). sfm 'fast': stock SIFT, poses from the "
+                "row's depth (treemorph rgbd_sfm), pairs and guided matches "
+                "from those poses, stock point_triangulator; 'stock': "
+                "sequential matching + vocabulary-tree loop detection + "
+                "mapper (the reference; sequential_overlap and vocab_tree_* "
+                "apply to it only)",
+        "sfm": "fast",
+        "rgbd_sfm_args": [],
         "sift_max_features": 4096,
         "sequential_overlap": 10,
         "vocab_tree_words": 512,
@@ -138,6 +159,188 @@ DEFAULT_CONFIG = {
 
 class StageError(Exception):
     pass
+
+
+# Exit status when another run holds the workspace.
+EXIT_BUSY = 3
+
+
+class WorkspaceBusy(Exception):
+    pass
+
+
+class Terminated(BaseException):
+    """SIGTERM or SIGHUP, raised like KeyboardInterrupt (see run_stage)."""
+
+    def __init__(self, signum):
+        BaseException.__init__(self, signum)
+        self.signum = signum
+
+
+def _on_signal(signum, frame):
+    raise Terminated(signum)
+
+
+def _pid_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's process
+    except OSError:
+        return False
+    return True
+
+
+def _read_holder(path):
+    """The record ({"pid", "started", ["only"]}) a lock's holder wrote."""
+    try:
+        with open(path) as f:
+            rec = json.loads(f.read())
+    except (OSError, ValueError):
+        return None
+    if isinstance(rec, dict) and isinstance(rec.get("pid"), int):
+        return rec
+    return None
+
+
+class WorkspaceLock:
+    """One run at a time per workspace, with flock(2).
+
+    Two runs on one workspace would write the same files at once (a side's
+    COLMAP database, models, stamps, timings.json). A run takes a
+    non-blocking flock on WORKSPACE/.lock before any stage and keeps the
+    descriptor open until it ends; the kernel drops the lock when the process
+    dies, however it dies, so there is never a stale lock to remove. The
+    holder writes its pid and start time into the file (after it holds the
+    lock: a run that does not get it changes nothing, not even the file) for
+    the message of the run that is refused.
+
+    Who may share a workspace: scripts/Snakefile runs one `run_row.sh --only
+    STAGE` per rule, and Snakemake runs the rules of one row at the same
+    time whenever neither needs the other's output: reconstruct_front beside
+    reconstruct_back, refine_depth_front beside annotations_front or
+    semantics_back, fuse_cloud beside build_trees (both need only merged/).
+    Those stages write disjoint files (their own outputs, logs/STAGE.log,
+    stamps/STAGE.json; timings.json is merged under its own short lock, see
+    update_timings), and an exclusive workspace lock for --only would make
+    such a Snakemake run fail. So:
+      - a run of several stages (no --only: the default, --from, --to,
+        --force) takes WORKSPACE/.lock exclusively: nothing else runs in
+        the workspace while it does;
+      - `--only STAGE` takes WORKSPACE/.lock shared (other --only runs may
+        hold it too, a run of several stages may not) and
+        WORKSPACE/.treemorph/locks/STAGE.lock exclusively (the same stage
+        twice at once is refused);
+      - --list takes nothing (it reads; at most it writes the default
+        config.json of a new workspace, atomically).
+    The stage commands inherit the lock descriptors (run_stage's pass_fds):
+    when run_row itself is killed while its stage command runs on, orphaned,
+    the workspace stays locked until that command exits too, so that a
+    restart never runs the same stage twice at once.
+    """
+
+    def __init__(self, ws):
+        self.ws = ws
+        self.path = os.path.join(ws, ".lock")
+        self.stage_dir = os.path.join(ws, ".treemorph", "locks")
+        self.started = time.strftime("%Y-%m-%d %H:%M:%S %z")
+        self.held = []  # (fd, whether this run wrote its record into it)
+
+    @property
+    def fds(self):
+        return [fd for fd, _ in self.held]
+
+    def _flock(self, path, how):
+        """The descriptor of `path` locked with `how`, None when another
+        process holds it; raises OSError when the file system cannot lock."""
+        # O_CREAT without O_TRUNC: the holder's record stays until we hold it.
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(fd, how | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return None
+        except OSError:
+            os.close(fd)
+            raise
+        return fd
+
+    def _hold(self, path, how, record):
+        try:
+            fd = self._flock(path, how)
+        except OSError as e:
+            # ENOLCK and the like (a file system without locks): run as
+            # before there was a lock rather than not at all.
+            print("run_row: warning: %s: cannot lock (%s); running without "
+                  "the workspace lock" % (path, e.strerror), file=sys.stderr)
+            return True
+        if fd is None:
+            return False
+        if record:
+            data = (json.dumps(dict(record, pid=os.getpid(),
+                                    started=self.started)) + "\n").encode()
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, data, 0)
+        self.held.append((fd, bool(record)))
+        return True
+
+    def acquire(self, only=None):
+        """The workspace: exclusive, or shared for an --only run."""
+        if only:
+            ok = self._hold(self.path, fcntl.LOCK_SH, None)
+        else:
+            ok = self._hold(self.path, fcntl.LOCK_EX, {"mode": "run"})
+        if not ok:
+            raise WorkspaceBusy(self._busy_message(None))
+
+    def acquire_stage(self, stage):
+        """The stage of an --only run, after acquire(only=stage)."""
+        os.makedirs(self.stage_dir, exist_ok=True)
+        if not self._hold(os.path.join(self.stage_dir, stage + ".lock"),
+                          fcntl.LOCK_EX, {"mode": "only", "only": stage}):
+            raise WorkspaceBusy(self._busy_message(stage))
+
+    def release(self):
+        for fd, wrote in reversed(self.held):
+            try:
+                if wrote:
+                    os.ftruncate(fd, 0)  # no record of a run that ended
+                os.close(fd)
+            except OSError:
+                pass
+        self.held = []
+
+    def _busy_message(self, stage):
+        if stage is not None:
+            paths = [os.path.join(self.stage_dir, stage + ".lock")]
+            what = "is running stage %s in this workspace" % stage
+        else:
+            # The holder is a run of several stages (its record is in
+            # .lock) or one or more --only runs (theirs are in locks/).
+            paths = [self.path] + sorted(
+                glob.glob(os.path.join(glob.escape(self.stage_dir), "*.lock")))
+            what = "is using this workspace"
+        holders = []
+        for _ in range(20):
+            holders = [h for h in map(_read_holder, paths) if h]
+            if holders:
+                break
+            time.sleep(0.02)  # the holder writes its record just after
+        live = [h for h in holders if _pid_alive(h["pid"])]
+        h = (live or holders or [None])[0]
+        if h is None:
+            who = "pid unknown"
+        else:
+            who = "pid %d" % h["pid"]
+            if h.get("only") and stage is None:
+                who += ", --only %s" % h["only"]
+            who += ", started %s" % h.get("started", "?")
+            if not live:
+                who += "; it is gone but a stage command it started still runs"
+        return ("error: %s: another run_row.sh (%s) %s; wait for it or use "
+                "another workspace" % (self.ws, who, what))
 
 
 def merge_defaults(user, defaults):
@@ -217,6 +420,46 @@ def write_json_atomically(path, obj):
         json.dump(obj, f, indent=2)
         f.write("\n")
     os.replace(tmp, path)
+
+
+def read_timings(path):
+    try:
+        with open(path) as f:
+            stages = json.load(f).get("stages", {})
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return stages if isinstance(stages, dict) else {}
+
+
+def update_timings(ws, changes, row, t_start, final=False):
+    """Writes WORKSPACE/timings.json with this run's entries (`changes`,
+    stage -> entry) over what the file holds now. --only runs of one
+    workspace may run at the same time (scripts/Snakefile): the read and the
+    write hold WORKSPACE/.treemorph/timings.lock, so no run drops the
+    entry another just wrote. Returns every stage's entry."""
+    path = os.path.join(ws, "timings.json")
+    fd = None
+    try:
+        fd = os.open(os.path.join(ws, ".treemorph", "timings.lock"),
+                     os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        fcntl.flock(fd, fcntl.LOCK_EX)  # held for a read and a write
+    except OSError:
+        pass  # no locks on this file system: write as before
+    try:
+        stages = read_timings(path)
+        stages.update(copy.deepcopy(changes))
+        doc = {"stages": stages, "row": row,
+               "total_seconds_this_run": round(time.time() - t_start, 3)}
+        if final:
+            doc["total_seconds_all_stages"] = round(sum(
+                v["seconds"] for v in stages.values()
+                if isinstance(v, dict) and
+                isinstance(v.get("seconds"), (int, float))), 3)
+        write_json_atomically(path, doc)
+        return stages
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 def tree_signature(h, path):
@@ -321,6 +564,9 @@ def build_stages(row, ws, cfg):
             "VOCAB_MAX_IMAGES": str(rc["vocab_tree_max_images"]),
             "DEPTH_BA_ARGS": " ".join(shlex.quote(a)
                                       for a in rc["depth_ba_args"]),
+            "SFM": str(rc.get("sfm", "fast")),
+            "RGBD_SFM_ARGS": " ".join(shlex.quote(a)
+                                      for a in rc.get("rgbd_sfm_args", [])),
             "TREEMORPH_PROGRESS": "1",
         }
         st.append(Stage(
@@ -330,7 +576,8 @@ def build_stages(row, ws, cfg):
              os.path.join(row, side, "depth")],
             [os.path.join(s, "sparse", "0"), os.path.join(s, "metric")],
             ["reconstruct", "num_threads"], env=env,
-            summary="stock COLMAP SfM + depth-aware BA (Eq. (2))"))
+            summary="SfM (%s path) + depth-aware BA (Eq. (2))"
+                    % rc.get("sfm", "fast")))
     depth_dirs = {}
     for side in SIDES:
         s = os.path.join(ws, side)
@@ -481,7 +728,23 @@ def fmt_time(s):
     return "%d:%02d" % (s // 60, s % 60) if s >= 60 else "%d s" % s
 
 
-def run_stage(stage, index, total, ws, tty):
+def stop_stage_command(proc):
+    """Ends the stage command when run_row is interrupted (Ctrl-C, SIGTERM,
+    SIGHUP), so that nothing keeps writing into the workspace after the
+    run's lock is gone; SIGKILL after 5 s."""
+    if proc.poll() is not None:
+        return
+    try:
+        proc.terminate()
+        proc.wait(5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    except OSError:
+        pass
+
+
+def run_stage(stage, index, total, ws, tty, pass_fds=()):
     log_path = os.path.join(ws, "logs", stage.name + ".log")
     env = dict(os.environ)
     env.update(stage.env)
@@ -498,39 +761,50 @@ def run_stage(stage, index, total, ws, tty):
             log.write("# env %s=%s\n" % (k, v))
         log.flush()
         try:
+            # pass_fds: the workspace lock (WorkspaceLock) stays held while
+            # the command runs, even when run_row itself is killed.
             proc = subprocess.Popen(stage.argv, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, env=env,
-                                    text=True, errors="replace", bufsize=1)
+                                    text=True, errors="replace", bufsize=1,
+                                    pass_fds=tuple(pass_fds))
         except OSError as e:
             raise StageError("error: stage %s could not start %s: %s" %
                              (stage.name, stage.argv[0], e))
-        for line in proc.stdout:
-            log.write(line)
-            if line.startswith("error:"):
-                last_error = [line.strip()]
-            elif last_error is not None and len(last_error) < 6 and \
-                    not line.startswith("["):
-                last_error.append(line.rstrip())
-            m = PROGRESS_RE.search(line)
-            if m and int(m.group(2)) > 0:
-                k, n = int(m.group(1)), int(m.group(2))
-                frac = min(1.0, k / n)
-                label = line.strip()[:48]
-                if tty:
-                    bar = "#" * int(30 * frac)
-                    sys.stdout.write("\r  [%-30s] %3d%% %s %s\x1b[K" % (
-                        bar, 100 * frac, fmt_time(time.time() - t0), label))
-                    sys.stdout.flush()
-                else:
-                    step = int(10 * frac)
-                    if step > last_step:
-                        last_step = step
-                        print("  %3d%% (%s) %s" % (100 * frac,
-                                                   fmt_time(time.time() - t0),
-                                                   label), flush=True)
-        # wait4: the exit status and the resources of this stage's process
-        # tree (ru_maxrss: peak resident memory of its largest process, KiB).
-        _, status, usage = os.wait4(proc.pid, 0)
+        try:
+            for line in proc.stdout:
+                log.write(line)
+                if line.startswith("error:"):
+                    last_error = [line.strip()]
+                elif last_error is not None and len(last_error) < 6 and \
+                        not line.startswith("["):
+                    last_error.append(line.rstrip())
+                m = PROGRESS_RE.search(line)
+                if m and int(m.group(2)) > 0:
+                    k, n = int(m.group(1)), int(m.group(2))
+                    frac = min(1.0, k / n)
+                    label = line.strip()[:48]
+                    if tty:
+                        bar = "#" * int(30 * frac)
+                        sys.stdout.write("\r  [%-30s] %3d%% %s %s\x1b[K" % (
+                            bar, 100 * frac, fmt_time(time.time() - t0),
+                            label))
+                        sys.stdout.flush()
+                    else:
+                        step = int(10 * frac)
+                        if step > last_step:
+                            last_step = step
+                            print("  %3d%% (%s) %s" % (
+                                100 * frac, fmt_time(time.time() - t0),
+                                label), flush=True)
+            # wait4: the exit status and the resources of this stage's
+            # process tree (ru_maxrss: peak resident memory of its largest
+            # process, KiB).
+            _, status, usage = os.wait4(proc.pid, 0)
+        except BaseException:
+            # Ctrl-C, SIGTERM, SIGHUP: the command goes too, and no stamp
+            # is written, so the next run does this stage again.
+            stop_stage_command(proc)
+            raise
         proc.returncode = rc = os.waitstatus_to_exitcode(status)
     if tty:
         sys.stdout.write("\r\x1b[K")
@@ -565,13 +839,25 @@ def main():
     ap.add_argument("--force", action="store_true", help="re-run every stage")
     ap.add_argument("--list", action="store_true", help="list the stages")
     a = ap.parse_args()
+    lock = None
     try:
+        # SIGTERM (kill, a batch system's cancel) and SIGHUP (a closed
+        # terminal) end the run like Ctrl-C: the stage command is stopped,
+        # finished stages are kept. An ignored signal stays ignored (nohup).
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            if signal.getsignal(sig) is not signal.SIG_IGN:
+                signal.signal(sig, _on_signal)
         row = os.path.abspath(a.row)
         ws = os.path.abspath(a.workspace)
         if not os.path.isdir(row):
             raise StageError("error: %s: no such row folder" % a.row)
         if not os.path.isfile(os.path.join(row, "rig.json")):
             raise StageError("error: %s: not a row (no rig.json)" % a.row)
+        os.makedirs(ws, exist_ok=True)
+        if not a.list:
+            # Before anything in the workspace is written (WorkspaceLock).
+            lock = WorkspaceLock(ws)
+            lock.acquire(only=a.only)
         os.makedirs(os.path.join(ws, "logs"), exist_ok=True)
         os.makedirs(os.path.join(ws, ".treemorph", "stamps"), exist_ok=True)
         cfg, cfg_path = load_config(ws, a.config)
@@ -588,16 +874,15 @@ def main():
                 print("error: unknown stage '%s' (stages: %s)" %
                       (opt, ", ".join(names)), file=sys.stderr)
                 return 2
+        if a.only:
+            lock.acquire_stage(a.only)
         first = names.index(a.from_stage) if a.from_stage else 0
         last = names.index(a.to_stage) if a.to_stage else len(names) - 1
         timings_path = os.path.join(ws, "timings.json")
-        timings = {}
-        if os.path.exists(timings_path):
-            try:
-                with open(timings_path) as f:
-                    timings = json.load(f).get("stages", {})
-            except (OSError, ValueError):
-                timings = {}
+        timings = read_timings(timings_path)
+        # The entries this run changed: timings.json gets them merged over
+        # what it holds when written (update_timings).
+        changed = {}
         tty = sys.stdout.isatty()
         t_start = time.time()
         print("run_row: row %s -> workspace %s (config %s)" %
@@ -648,36 +933,34 @@ def main():
                 if old.get("signature") == sig:
                     print("[%d/%d] %s: up to date, skipped" %
                           (i + 1, len(stages), stage.name))
-                    if stage.name in timings:
-                        timings[stage.name]["status"] = "skipped"
+                    if isinstance(timings.get(stage.name), dict):
+                        changed[stage.name] = dict(timings[stage.name],
+                                                   status="skipped")
                     continue
+            # The stamp goes before the stage starts and comes back only
+            # when it has finished: a run killed in the middle of the stage
+            # (even SIGKILL, which nothing can catch) leaves it without a
+            # stamp, so the next run does it again; the finished stages
+            # keep theirs and are skipped.
             if os.path.exists(stamp):
                 os.remove(stamp)
             try:
-                dt, peak_mb = run_stage(stage, i + 1, len(stages), ws, tty)
+                dt, peak_mb = run_stage(stage, i + 1, len(stages), ws, tty,
+                                        pass_fds=lock.fds)
             except StageError:
-                timings[stage.name] = {"seconds": None, "status": "failed"}
-                write_json_atomically(timings_path, {
-                    "stages": timings, "row": row,
-                    "total_seconds_this_run": time.time() - t_start})
+                changed[stage.name] = {"seconds": None, "status": "failed"}
+                update_timings(ws, changed, row, t_start)
                 raise
             # The signature of the inputs as they were when the stage ran.
             write_json_atomically(stamp, {"signature": sig, "seconds": dt,
                                           "finished": time.time()})
-            timings[stage.name] = {"seconds": round(dt, 3), "status": "ran",
+            changed[stage.name] = {"seconds": round(dt, 3), "status": "ran",
                                    "peak_rss_mb": round(peak_mb, 1)}
-            write_json_atomically(timings_path, {
-                "stages": timings, "row": row,
-                "total_seconds_this_run": round(time.time() - t_start, 3)})
+            update_timings(ws, changed, row, t_start)
             print("[%d/%d] %s: done in %s (elapsed %s)" % (
                 i + 1, len(stages), stage.name, fmt_time(dt),
                 fmt_time(time.time() - t_start)), flush=True)
-        total = sum(v["seconds"] for v in timings.values()
-                    if isinstance(v.get("seconds"), (int, float)))
-        write_json_atomically(timings_path, {
-            "stages": timings, "row": row,
-            "total_seconds_this_run": round(time.time() - t_start, 3),
-            "total_seconds_all_stages": round(total, 3)})
+        update_timings(ws, changed, row, t_start, final=True)
         res = ws
         if os.path.exists(os.path.join(res, "measurements.csv")):
             print("run_row: results in %s (measurements.csv%s)" % (
@@ -685,13 +968,24 @@ def main():
                     os.path.join(res, "report.html")) else ""))
         print("run_row: finished in %s" % fmt_time(time.time() - t_start))
         return 0
+    except WorkspaceBusy as e:
+        print(str(e), file=sys.stderr)
+        return EXIT_BUSY
     except StageError as e:
         print(str(e), file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("run_row: interrupted; finished stages are kept",
-              file=sys.stderr)
+        print("run_row: interrupted; finished stages are kept, the "
+              "interrupted stage runs again next time", file=sys.stderr)
         return 130
+    except Terminated as e:
+        print("run_row: stopped by signal %d; finished stages are kept, the "
+              "interrupted stage runs again next time" % e.signum,
+              file=sys.stderr)
+        return 128 + e.signum
+    finally:
+        if lock is not None:
+            lock.release()
 
 
 if __name__ == "__main__":

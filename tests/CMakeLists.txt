@@ -18,3 +18,9 @@ foreach(t ${_itests})
   add_dependencies(${_tn} treemorph)
   gtest_discover_tests(${_tn} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration)
 endforeach()
+
+# scripts/run_row.sh: the workspace lock, and a killed run resumed (Python,
+# with a fake treemorph: no build and no COLMAP needed; seconds).
+add_test(NAME run_row_lock_test
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/run_row_lock_test.py)
+set_tests_properties(run_row_lock_test PROPERTIES LABELS integration TIMEOUT 300)
