@@ -9,6 +9,8 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "colmap_ext/rig.h"
+#include "colmap_ext/row_dataset.h"
 #include "tests/test_support.h"
 
 namespace treemorph {
@@ -79,6 +81,75 @@ TEST_F(SingleSide, TooFewFramesIsAClearError) {
       ShellQuote(small) + " front " + ShellQuote(dir_->path() + "/ws_small"));
   EXPECT_NE(rec.exit_code, 0);
   EXPECT_NE(rec.output.find("error: stage"), std::string::npos) << rec.output;
+}
+
+TEST_F(SingleSide, DepthAllZeroFallsBackToStockAndNeverGivesAMetricModel) {
+  // A side whose depth frames are all zero: the fast path cannot place a
+  // frame, says so naming the frames, and falls back to stock SfM; depth_ba
+  // then has no depth to make the model metric and stops with a clear
+  // error instead of writing a model of unknown scale.
+  const std::string flat = dir_->path() + "/flat";
+  fs::copy(row_, flat, fs::copy_options::recursive);
+  const Rig rig = ReadRig(flat + "/rig.json");
+  for (const auto& e : fs::directory_iterator(flat + "/front/depth")) {
+    const cv::Mat d = ReadDepthPng(e.path().string(), rig.depth_scale);
+    WriteDepthPng(e.path().string(), cv::Mat::zeros(d.size(), CV_32F),
+                  rig.depth_scale);
+  }
+  const std::string ws = dir_->path() + "/ws_flat";
+  const auto rec = RunCommand(
+      "TREEMORPH=" + ShellQuote(test::TreemorphExecutable()) + " " +
+      ShellQuote(test::SourceDir() + "/scripts/reconstruct_side.sh") + " " +
+      ShellQuote(flat) + " front " + ShellQuote(ws) + " --sfm fast");
+  EXPECT_NE(rec.exit_code, 0) << rec.output;
+  EXPECT_NE(rec.output.find("warning: the fast path cannot reconstruct"),
+            std::string::npos) << rec.output;
+  EXPECT_NE(rec.output.find("000000.png"), std::string::npos) << rec.output;
+  EXPECT_NE(rec.output.find("falling back to the stock path"),
+            std::string::npos) << rec.output;
+  EXPECT_NE(rec.output.find("error: stage"), std::string::npos) << rec.output;
+  EXPECT_FALSE(fs::exists(ws + "/front/metric/images.bin")) << rec.output;
+}
+
+TEST_F(SingleSide, FastPathReportsEveryFramesPath) {
+  // The fixture's 8 frames span the whole row (1.2 m apart: no SfM path
+  // registers them); the tiny preset's own 36 frames overlap.
+  const std::string row = dir_->path() + "/row36";
+  const auto synth = RunCommand(ShellQuote(test::TreemorphExecutable()) +
+                                " synth --preset tiny --seed 3 --output " +
+                                ShellQuote(row));
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  const std::string ws = dir_->path() + "/ws_fast";
+  const auto rec = RunCommand(
+      "TREEMORPH=" + ShellQuote(test::TreemorphExecutable()) + " " +
+      ShellQuote(test::SourceDir() + "/scripts/reconstruct_side.sh") + " " +
+      ShellQuote(row) + " front " + ShellQuote(ws) + " --sfm fast");
+  ASSERT_EQ(rec.exit_code, 0) << rec.output;
+  EXPECT_NE(rec.output.find("fast path: odometry poses"), std::string::npos)
+      << rec.output;
+  std::ifstream in(ws + "/front/depth_ba_report.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  const nlohmann::json& sfm = j.at("sfm");
+  EXPECT_EQ(sfm.at("path"), "fast");
+  EXPECT_EQ(sfm.at("num_frames").get<int>(), 36);
+  EXPECT_EQ(sfm.at("num_placed_by_odometry").get<int>() +
+                sfm.at("num_registered_by_image_registrator").get<int>() +
+                sfm.at("num_not_registered").get<int>(),
+            36);
+  EXPECT_GE(sfm.at("num_placed_by_odometry").get<int>(), 30) << sfm.dump(2);
+  // Metric: the camera centres against the truth (ATE 4.7-7.5 mm measured on
+  // seed 1's two sides at 320x240).
+  const auto ate = RunCommand(
+      ShellQuote(test::TreemorphExecutable()) +
+      " evaluate_trajectory --ground_truth " +
+      ShellQuote(row + "/ground_truth.json") + " --side front --input_path " +
+      ShellQuote(ws + "/front/metric") + " --output " +
+      ShellQuote(ws + "/ate.json"));
+  ASSERT_EQ(ate.exit_code, 0) << ate.output;
+  std::ifstream ate_in(ws + "/ate.json");
+  const nlohmann::json a = nlohmann::json::parse(ate_in);
+  EXPECT_LT(a["ate_rms_m"].get<double>(), 0.015) << a.dump(2);
+  EXPECT_LT(std::abs(a["scale_error_percent"].get<double>()), 0.5) << a.dump(2);
 }
 
 }  // namespace
