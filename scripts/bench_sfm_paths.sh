@@ -41,6 +41,7 @@ for spec in "${ROWS[@]}"; do
   fi
   for sfm in $SFMS; do
     ws=$WORK/$sfm/$name
+    mkdir -p "$ws"
     for side in $SIDES; do
       if [ ! -f "$ws/$side/metric/images.bin" ]; then
         t0=$(date +%s.%N)

@@ -5,7 +5,7 @@
 #   scripts/reconstruct_side.sh ROW SIDE WORKSPACE [--sfm fast|stock]
 #
 # Both paths start with stock COLMAP's CPU SIFT into the side's database.
-#  fast (default): `treemorph rgbd_sfm` places every frame by RGB-D odometry
+#  fast: `treemorph rgbd_sfm` places every frame by RGB-D odometry
 #    on those keypoints and the row's depth, chooses the image pairs from the
 #    poses and the frames' overlap, matches them guided by the poses and
 #    stores the verified matches in the database; stock `colmap
@@ -14,7 +14,8 @@
 #    When the odometry places too few frames (depth missing, all zero, or of
 #    a scale outside the valid range), the side falls back to the stock path
 #    with a warning naming the frames.
-#  stock: the all-stock reference: a vocabulary tree from the side's own
+#  stock (default until the fast path meets stock accuracy on held-out
+#    sides; bench/RESULTS.md, session 12): the all-stock reference: a vocabulary tree from the side's own
 #    descriptors, sequential matching with loop detection, the incremental
 #    mapper (largest model kept, unregistered frames retried with
 #    image_registrator).
@@ -31,7 +32,7 @@
 # scripts/run_row.sh).
 set -euo pipefail
 
-SFM=${SFM:-fast}
+SFM=${SFM:-stock}
 if [ $# -eq 5 ] && [ "$4" = "--sfm" ]; then
   SFM=$5
 elif [ $# -ne 3 ]; then
