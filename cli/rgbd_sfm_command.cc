@@ -64,6 +64,13 @@ int RunRgbdSfmCommand(int argc, char** argv) {
               "(default 1,2,3,4,6,8)");
   options.Add("num_loop_pairs", &o.pairs.num_loop_pairs,
               "pairs: non-sequential partners per frame (other pass)");
+  options.Add("num_far_pairs", &o.pairs.num_far_pairs,
+              "pairs: partners per frame among frames far in time (the "
+              "other pass)");
+  options.Add("far_min_offset", &o.pairs.far_min_offset,
+              "pairs: frames at least this far apart in time are far");
+  options.Add("far_min_overlap", &o.pairs.far_min_overlap,
+              "pairs: overlap a far pair needs");
   options.Add("max_centre_distance_m", &o.pairs.max_centre_distance_m,
               "pairs: farthest camera centres of a non-sequential pair");
   options.Add("pair_radius_base_px", &o.pair_radius_base_px,
@@ -73,6 +80,9 @@ int RunRgbdSfmCommand(int argc, char** argv) {
   options.Add("pair_radius_max_px", &o.pair_radius_max_px,
               "matching: largest radius (also non-sequential pairs)");
   options.Add("max_ratio", &o.matching.max_ratio, "Lowe's ratio test");
+  options.Add("ratio_radius_factor", &o.matching.ratio_radius_factor,
+              "the ratio test's second best is sought within this x the "
+              "search radius");
   options.Add("max_error_px", &o.verification.max_error_px,
               "verification: inlier reprojection / Sampson bound");
   options.Add("min_num_inliers", &o.verification.min_num_inliers,
@@ -81,6 +91,10 @@ int RunRgbdSfmCommand(int argc, char** argv) {
               "unplaced frames: neighbours in time matched exhaustively");
   options.Add("min_placed_fraction", &o.min_placed_fraction,
               "below this share of placed frames: exit code 3");
+  options.Add("depth_bracket_radius_px", &o.depth_bracket_radius_px,
+              "keypoints without depth are searched along the epipolar "
+              "segment between the valid depths this close to them (0 = "
+              "only keypoints with depth are matched)");
   options.Add("min_depth_m", &o.depth.min_depth_m, "nearest valid depth");
   options.Add("max_depth_m", &o.depth.max_depth_m, "farthest valid depth");
   return RunGuarded("rgbd_sfm", [&]() -> int {
@@ -100,6 +114,7 @@ int RunRgbdSfmCommand(int argc, char** argv) {
     }
     o.odometry.verification.max_error_px = o.verification.max_error_px;
     o.odometry.matching.max_ratio = o.matching.max_ratio;
+    o.odometry.matching.ratio_radius_factor = o.matching.ratio_radius_factor;
     o.Check();
     const Side side = ParseSide(side_name);
     RowLoadOptions load;
@@ -139,6 +154,8 @@ int RunRgbdSfmCommand(int argc, char** argv) {
 
     std::map<std::string, int> paths;
     for (const OdometryFrame& f : result.odometry) ++paths[OdometryPathName(f.path)];
+    int selected_sequential = 0;
+    for (const SelectedPair& p : result.selected) selected_sequential += p.sequential;
     int sequential = 0, loop = 0, fallback = 0;
     size_t inliers = 0;
     for (const VerifiedImagePair& p : result.verified) {
@@ -151,7 +168,10 @@ int RunRgbdSfmCommand(int argc, char** argv) {
               << " frames placed by the odometry (tracked "
               << paths["tracked"] << ", relocalised " << paths["relocalised"]
               << "), " << result.unplaced.size() << " unplaced" << std::endl;
-    std::cout << "rgbd_sfm: " << result.selected.size() << " pairs selected, "
+    std::cout << "rgbd_sfm: " << result.selected.size() << " pairs selected ("
+              << selected_sequential << " sequential, "
+              << result.selected.size() - selected_sequential
+              << " non-sequential), "
               << result.verified.size() << " verified (" << sequential
               << " sequential, " << loop << " non-sequential, " << fallback
               << " for unplaced frames), " << result.num_pairs_failed
@@ -179,6 +199,7 @@ int RunRgbdSfmCommand(int argc, char** argv) {
     j["frame_paths"] = paths;
     j["unplaced_frames"] = unplaced_names;
     j["num_pairs_selected"] = result.selected.size();
+    j["num_pairs_selected_sequential"] = selected_sequential;
     j["num_pairs_verified"] = result.verified.size();
     j["num_pairs_sequential"] = sequential;
     j["num_pairs_non_sequential"] = loop;
@@ -203,6 +224,15 @@ int RunRgbdSfmCommand(int argc, char** argv) {
                            {"window_rms_px", f.window_rms_px}});
     }
     j["frames"] = per_frame;
+    // Every tried pair: [i, j, sequential, inliers] (frame indices in name
+    // order; inliers 0 = failed), for diagnosing the view graph.
+    nlohmann::json pair_list = nlohmann::json::array();
+    for (const VerifiedImagePair& p : result.verified) {
+      pair_list.push_back({p.i, p.j, p.sequential && !p.fallback,
+                           p.geometry.inlier_matches.rows()});
+    }
+    for (const auto& [a, b] : result.failed) pair_list.push_back({a, b, nullptr, 0});
+    j["pairs"] = pair_list;
     if (!report_path.empty()) WriteStringAtomically(report_path, j.dump(2) + "\n");
 
     if (!result.usable) {

@@ -16,6 +16,7 @@
 //                             transformation and after semantic BA, and the
 //                             cost of every iteration.
 
+#include <chrono>
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
@@ -123,7 +124,26 @@ int RunSemanticBa(int argc, char** argv) {
                 "include the semantic terms (0: Eq. (2) only)");
     options.Add("max_points_per_observation", &o.max_points_per_observation,
                 "annotated depth points used per frame and object");
-    options.Add("max_num_iterations", &o.max_num_iterations, "LM iterations");
+    options.Add("max_num_iterations", &o.max_num_iterations,
+                "safety cap on the LM iterations of the Eq. (9) solve, which "
+                "stops on its tolerances (0: the initial transformation "
+                "only)");
+    options.Add("prealignment_max_num_iterations",
+                &o.prealignment_max_num_iterations,
+                "safety cap on the LM iterations of the pre-alignment");
+    options.Add("function_tolerance", &o.function_tolerance,
+                "Eq. (9) solve: stop when an iteration changes the cost by "
+                "less than this fraction");
+    options.Add("parameter_tolerance", &o.parameter_tolerance,
+                "Eq. (9) solve: stop when a step is shorter than this "
+                "fraction of the parameter vector");
+    options.Add("pose_motion_tolerance_m", &o.pose_motion_tolerance_m,
+                "Eq. (9) solve: also stop when no camera or object moves by "
+                "more than this (m; its centre + 1 m x its rotation angle) in "
+                "3 successful iterations in a row (0: off)");
+    options.Add("linear_solver", &o.linear_solver,
+                "Ceres linear solver: sparse_schur, iterative_schur or "
+                "dense_schur");
     options.Add("use_trunks", &o.use_trunks,
                 "include the trunk (cylinder, phi_1) objects");
     options.Add("use_grounds", &o.use_grounds,
@@ -146,6 +166,11 @@ int RunSemanticBa(int argc, char** argv) {
     if (initial_path.empty())
       initial_path = workspace + "/initial_transform.json";
 
+    using Clock = std::chrono::steady_clock;
+    const auto seconds_since = [](Clock::time_point t) {
+      return std::chrono::duration<double>(Clock::now() - t).count();
+    };
+    const auto t_read = Clock::now();
     RowLoadOptions load;
     load.allow_missing_depth = allow_missing_depth;
     const RowDataset row = RowDataset::Load(row_path, load);
@@ -159,14 +184,18 @@ int RunSemanticBa(int argc, char** argv) {
     const InitialTransformFile initial = ReadInitialTransform(initial_path);
     in.front_from_back = initial.front_from_back;
     in.excluded = initial.rejected;
+    const double read_s = seconds_since(t_read);
+    const auto t_depth = Clock::now();
     if (o.use_depth) {
       in.front_depth = SideDepth(row, Side::kFront, in.front, front_model);
       in.back_depth = SideDepth(row, Side::kBack, in.back, back_model);
     }
 
+    const double depth_s = seconds_since(t_depth);
     const SemanticBundleAdjustmentResult r =
         SemanticBundleAdjust(row.rig(), in, o);
     std::cout << "semantic_ba: " << r.report.ToString() << std::endl;
+    std::cout << "semantic_ba: " << r.report.SolveLine() << std::endl;
     const AlignmentSummary before = Summarize(r.alignment_initial);
     const AlignmentSummary after = Summarize(r.alignment_final);
     std::cout << std::fixed << std::setprecision(2)
@@ -177,6 +206,7 @@ int RunSemanticBa(int argc, char** argv) {
               << after.max_m * 1000 << " mm over " << after.num_trees
               << " trees" << std::endl;
 
+    const auto t_write = Clock::now();
     const Reconstruction merged = MergeReconstructions(r.front, r.back);
     const std::string merged_path = workspace + "/merged";
     WriteFolderAtomically(merged_path, [&](const std::string& tmp) {
@@ -189,6 +219,12 @@ int RunSemanticBa(int argc, char** argv) {
     WriteStringAtomically(workspace + "/alignment.json", AlignmentToJson(r));
     std::cout << "semantic_ba: wrote " << merged_path << " and " << workspace
               << "/alignment.json" << std::endl;
+    std::cout << std::setprecision(1) << "semantic_ba: time: reading "
+              << read_s << " s, depth observations " << depth_s
+              << " s, adjustment " << r.report.time_s << " s (pre-alignment "
+              << r.report.prealignment_solve.time_s << " s, Eq. (9) "
+              << r.report.solve.time_s << " s), writing "
+              << seconds_since(t_write) << " s" << std::endl;
     return 0;
   });
 }

@@ -63,12 +63,49 @@ void GuidedOneWay(const FrameFeatures& from, const FrameFeatures& to,
                   bool swap, std::vector<RawMatch>* out) {
   std::vector<int> candidates;
   const Eigen::Matrix3d r = to_from_from.RotationMatrix();
+  const bool brackets = from.depth_near.size() == from.xy.size() &&
+                        from.depth_far.size() == from.xy.size();
+  auto moved = [&](int k, double z) {
+    return Eigen::Vector3d(r * BackProjectDepthPixel(camera, from.xy[k], z) +
+                           to_from_from.translation);
+  };
   for (int k = 0; k < from.size(); ++k) {
     const double z = from.depth[k];
-    if (!(z > 0)) continue;
-    const Eigen::Vector3d x =
-        r * BackProjectDepthPixel(camera, from.xy[k], z) +
-        to_from_from.translation;
+    if (!(z > 0)) {
+      if (!brackets || !(from.depth_near[k] > 0)) continue;
+      // The epipolar segment between the bracket's depths.
+      Eigen::Vector2d a, b;
+      if (!camera.ImageFromCamera(moved(k, from.depth_near[k]), &a) ||
+          !camera.ImageFromCamera(moved(k, from.depth_far[k]), &b)) {
+        continue;
+      }
+      const double len = (b - a).norm();
+      if (len > o.max_segment_px) continue;
+      const Eigen::Vector2d mid = 0.5 * (a + b);
+      if (mid.x() < -o.radius_px - len || mid.y() < -o.radius_px - len ||
+          mid.x() > camera.width + o.radius_px + len ||
+          mid.y() > camera.height + o.radius_px + len) {
+        continue;
+      }
+      const double wide = o.radius_px * o.ratio_radius_factor;
+      to_grid.Query(mid, 0.5 * len + wide, &candidates);
+      const Eigen::Vector2d dir = len > 1e-9 ? Eigen::Vector2d((b - a) / len)
+                                             : Eigen::Vector2d(1, 0);
+      auto segment_distance = [&](int c) {
+        const Eigen::Vector2d d = to.xy[c] - a;
+        const double t = std::clamp(d.dot(dir), 0.0, len);
+        return (d - t * dir).norm();
+      };
+      candidates.erase(std::remove_if(candidates.begin(), candidates.end(),
+                                      [&](int c) { return segment_distance(c) > wide; }),
+                       candidates.end());
+      const Candidate c = BestOf(from, k, to, candidates);
+      if (!PassesRatio(c, o) || segment_distance(c.index) > o.radius_px) continue;
+      out->push_back(swap ? RawMatch{c.index, k, c.best}
+                          : RawMatch{k, c.index, c.best});
+      continue;
+    }
+    const Eigen::Vector3d x = moved(k, z);
     Eigen::Vector2d uv;
     if (!camera.ImageFromCamera(x, &uv)) continue;
     if (uv.x() < -o.radius_px || uv.y() < -o.radius_px ||
@@ -76,7 +113,11 @@ void GuidedOneWay(const FrameFeatures& from, const FrameFeatures& to,
         uv.y() > camera.height + o.radius_px) {
       continue;
     }
-    to_grid.Query(uv, o.radius_px, &candidates);
+    // The ratio test looks wider than the search: the best candidate must
+    // lie within radius_px of the prediction, and must beat every other
+    // keypoint within ratio_radius_factor x radius_px by the ratio. (Within
+    // the search radius alone a lone wrong keypoint passes unopposed.)
+    to_grid.Query(uv, o.radius_px * o.ratio_radius_factor, &candidates);
     if (o.max_relative_depth_error > 0) {
       candidates.erase(
           std::remove_if(candidates.begin(), candidates.end(),
@@ -90,6 +131,7 @@ void GuidedOneWay(const FrameFeatures& from, const FrameFeatures& to,
     }
     const Candidate c = BestOf(from, k, to, candidates);
     if (!PassesRatio(c, o)) continue;
+    if ((to.xy[c.index] - uv).norm() > o.radius_px) continue;
     out->push_back(swap ? RawMatch{c.index, k, c.best}
                         : RawMatch{k, c.index, c.best});
   }
@@ -137,6 +179,10 @@ int FrameFeatures::NumWithDepth() const {
 }
 
 void FrameFeatures::Check() const {
+  if ((!depth_near.empty() && depth_near.size() != xy.size()) ||
+      depth_far.size() != depth_near.size()) {
+    throw std::invalid_argument("FrameFeatures: depth brackets of another size");
+  }
   if (depth.size() != xy.size() ||
       descriptors.rows() != static_cast<Eigen::Index>(xy.size()) ||
       descriptors.cols() != 128) {
@@ -198,6 +244,14 @@ void GuidedMatchingOptions::Check() const {
   if (!(max_descriptor_distance > 0)) {
     throw std::invalid_argument(
         "GuidedMatchingOptions.max_descriptor_distance must be > 0");
+  }
+  if (!(ratio_radius_factor >= 1)) {
+    throw std::invalid_argument(
+        "GuidedMatchingOptions.ratio_radius_factor must be >= 1");
+  }
+  if (!(max_segment_px > 0)) {
+    throw std::invalid_argument(
+        "GuidedMatchingOptions.max_segment_px must be > 0");
   }
   if (!(max_relative_depth_error >= 0)) {
     throw std::invalid_argument(
@@ -281,6 +335,31 @@ double MatchError(const FrameFeatures& f1, const FrameFeatures& f2,
     if (!camera.ImageFromCamera(x, &uv)) return kInf;
     return (uv - f1.xy[k1]).norm();
   }
+  // Bracketed keypoints: the distance to the epipolar segment between the
+  // bracket's depths (the depth bounds constrain the match along the line,
+  // which the Sampson distance does not).
+  auto segment_error = [&](const FrameFeatures& fa, int ka, const Rigid3d& b_from_a,
+                           const Eigen::Vector2d& xb) {
+    Eigen::Vector2d p, q;
+    if (!camera.ImageFromCamera(
+            b_from_a * BackProjectDepthPixel(camera, fa.xy[ka], fa.depth_near[ka]), &p) ||
+        !camera.ImageFromCamera(
+            b_from_a * BackProjectDepthPixel(camera, fa.xy[ka], fa.depth_far[ka]), &q)) {
+      return kInf;
+    }
+    const Eigen::Vector2d d = q - p;
+    const double len2 = d.squaredNorm();
+    const double t = len2 > 0 ? std::clamp((xb - p).dot(d) / len2, 0.0, 1.0) : 0.0;
+    return (xb - (p + t * d)).norm();
+  };
+  const bool b1 = f1.depth_near.size() == f1.xy.size() && f1.depth_near[k1] > 0;
+  const bool b2 = f2.depth_near.size() == f2.xy.size() && f2.depth_near[k2] > 0;
+  if (b1 && b2) {
+    return std::max(segment_error(f1, k1, cam2_from_cam1, f2.xy[k2]),
+                    segment_error(f2, k2, cam2_from_cam1.Inverse(), f1.xy[k1]));
+  }
+  if (b1) return segment_error(f1, k1, cam2_from_cam1, f2.xy[k2]);
+  if (b2) return segment_error(f2, k2, cam2_from_cam1.Inverse(), f1.xy[k1]);
   const double focal = 0.5 * (camera.FocalX() + camera.FocalY());
   return SampsonPixels(EssentialFromPose(cam2_from_cam1),
                        camera.CameraFromImage(f1.xy[k1]),

@@ -11,6 +11,12 @@
 // per pair and searches both directions). Both directions are searched (the
 // keypoints of image 2 with depth land in image 1), each with Lowe's ratio
 // test among the candidates, and every keypoint keeps at most one match.
+// A keypoint without a valid depth of its own (most SIFT keypoints sit on
+// depth edges, where the pixel is flying or a hole) is still bracketed by
+// the depths around it: its surface lies between the nearest and the
+// farthest valid depth of its neighbourhood. Those two depths map it to a
+// segment of the epipolar line in the other image, and its match is
+// searched within the radius of that segment.
 //
 // The pair is then verified by the minimal solver -> RANSAC -> refinement
 // chain: P3P in RANSAC on the 3D points of image 1 against the keypoints of
@@ -40,6 +46,9 @@ struct FrameFeatures {
   std::vector<Eigen::Vector2d> xy;
   DescriptorMatrix descriptors = DescriptorMatrix(0, 128);
   std::vector<float> depth;
+  // Optional depth bracket of each keypoint without depth (metres; 0 = none):
+  // the nearest and farthest valid depth around it. Empty = no brackets.
+  std::vector<float> depth_near, depth_far;
 
   int size() const { return static_cast<int>(xy.size()); }
   int NumWithDepth() const;
@@ -69,8 +78,11 @@ int DescriptorDistanceSquared(const uint8_t* a, const uint8_t* b);
 struct GuidedMatchingOptions {
   // Search radius around the predicted pixel (colour pixels).
   double radius_px = 8.0;
-  // Lowe's ratio test on the descriptor distance (best < ratio * second).
+  // Lowe's ratio test on the descriptor distance (best < ratio * second),
+  // the second best taken among the keypoints within ratio_radius_factor x
+  // radius_px: the best must be within radius_px and beat all of those.
   double max_ratio = 0.8;
+  double ratio_radius_factor = 3.0;
   // Absolute bound on the L2 descriptor distance. COLMAP's SIFT descriptors
   // are L2-normalised and scaled to 512 before rounding to uint8, and COLMAP
   // 3.8 accepts matches up to an angle of acos(0.7) (max_distance 0.7 on the
@@ -79,6 +91,9 @@ struct GuidedMatchingOptions {
   // A candidate whose own measured depth differs from the predicted depth by
   // more than this fraction of it is not a candidate (0 = no depth check).
   double max_relative_depth_error = 0.0;
+  // A bracketed keypoint whose epipolar segment is longer than this (pixels)
+  // is not searched (too many candidates for the ratio test to mean much).
+  double max_segment_px = 60.0;
   void Check() const;
 };
 
@@ -132,8 +147,10 @@ PairVerification VerifyPairWithDepth(const FrameFeatures& f1,
                                      const PairVerificationOptions& options);
 
 // Reprojection error (pixels) of match (k1, k2) under cam2_from_cam1, from
-// whichever keypoint has depth (image 1 first); the symmetric Sampson distance
-// in pixels when neither has. Infinity when a point falls behind a camera.
+// whichever keypoint has depth (image 1 first); without depth, the distance
+// to the epipolar segment of the keypoints' depth brackets (the larger of the
+// two when both have one); the Sampson distance in pixels when neither has
+// depth or a bracket. Infinity when a point falls behind a camera.
 double MatchError(const FrameFeatures& f1, const FrameFeatures& f2,
                   const CameraIntrinsics& camera, const Rigid3d& cam2_from_cam1,
                   int k1, int k2);

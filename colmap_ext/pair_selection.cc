@@ -35,9 +35,15 @@ void PairSelectionOptions::Check() const {
           "PairSelectionOptions.sequential_offsets must be >= 1");
     }
   }
-  if (num_loop_pairs < 0 || loop_spacing < 1) {
+  if (num_loop_pairs < 0 || num_far_pairs < 0 || loop_spacing < 1 ||
+      far_min_offset < 1) {
     throw std::invalid_argument(
-        "PairSelectionOptions: num_loop_pairs >= 0 and loop_spacing >= 1");
+        "PairSelectionOptions: num_loop_pairs, num_far_pairs >= 0, "
+        "loop_spacing, far_min_offset >= 1");
+  }
+  if (!(far_min_overlap > 0 && far_min_overlap <= 1)) {
+    throw std::invalid_argument(
+        "PairSelectionOptions.far_min_overlap must be in (0, 1]");
   }
   if (!(min_overlap > 0 && min_overlap <= 1)) {
     throw std::invalid_argument(
@@ -99,10 +105,10 @@ std::vector<SelectedPair> SelectPairs(
     throw std::invalid_argument("SelectPairs: poses and depth maps differ in number");
   }
   const int n = static_cast<int>(world_from_cam.size());
-  auto overlap = [&](int i, int j) {
+  auto overlap = [&](int i, int j, bool far = false) {
     const double a = DirectedOverlap(depth[i], *world_from_cam[i], depth[j],
                                      *world_from_cam[j], camera, options);
-    if (a < options.min_overlap) return a;
+    if (a < (far ? options.far_min_overlap : options.min_overlap)) return a;
     return std::min(a, DirectedOverlap(depth[j], *world_from_cam[j], depth[i],
                                        *world_from_cam[i], camera, options));
   };
@@ -121,7 +127,7 @@ std::vector<SelectedPair> SelectPairs(
       if (ov >= options.min_overlap) pairs.push_back({i, j, ov, true});
     }
   }
-  if (options.num_loop_pairs == 0) return pairs;
+  if (options.num_loop_pairs == 0 && options.num_far_pairs == 0) return pairs;
 
   // Hash grid of the camera centres.
   const double cell = options.max_centre_distance_m;
@@ -136,48 +142,64 @@ std::vector<SelectedPair> SelectPairs(
   }
   // Non-sequential partners are chosen per frame among the frames on either
   // side of it in time, so that a frame of the second pass gets its own
-  // partners too (not only those that frames of the first pass chose).
+  // partners too (not only those that frames of the first pass chose). Two
+  // classes, each with its own quota: frames near in time (beyond the
+  // sequential offsets, within far_min_offset) and frames far in time (the
+  // other pass, a return along the row), which see the same surface from
+  // another height and so share less of it (far_min_overlap).
   std::set<std::pair<int, int>> have;
   for (const SelectedPair& p : pairs) have.insert({p.i, p.j});
+  const int far_offset = std::max(options.far_min_offset, max_offset + 1);
   for (int i = 0; i < n; ++i) {
     if (!world_from_cam[i]) continue;
     const Eigen::Vector3d c = world_from_cam[i]->translation;
     const auto [kx, ky, kz] = key(c);
-    std::vector<std::pair<double, int>> candidates;
+    std::vector<std::pair<double, int>> near_time, far_time;
     for (long dx = -1; dx <= 1; ++dx) {
       for (long dy = -1; dy <= 1; ++dy) {
         for (long dz = -1; dz <= 1; ++dz) {
           const auto it = grid.find(std::make_tuple(kx + dx, ky + dy, kz + dz));
           if (it == grid.end()) continue;
           for (const int j : it->second) {
-            if (std::abs(j - i) <= max_offset) continue;
+            const int dt = std::abs(j - i);
+            if (dt <= max_offset) continue;
             if ((world_from_cam[j]->translation - c).norm() >
                 options.max_centre_distance_m) {
               continue;
             }
-            const double ov = overlap(std::min(i, j), std::max(i, j));
-            if (ov >= options.min_overlap) candidates.emplace_back(ov, j);
+            const bool far = dt >= far_offset;
+            if (far ? options.num_far_pairs == 0 : options.num_loop_pairs == 0) {
+              continue;
+            }
+            const double ov = overlap(std::min(i, j), std::max(i, j), far);
+            if (ov >= (far ? options.far_min_overlap : options.min_overlap)) {
+              (far ? far_time : near_time).emplace_back(ov, j);
+            }
           }
         }
       }
     }
-    std::sort(candidates.begin(), candidates.end(),
-              [](const auto& a, const auto& b) {
-                return a.first != b.first ? a.first > b.first
-                                          : a.second < b.second;
-              });
-    std::vector<int> chosen;
-    for (const auto& [ov, j] : candidates) {
-      if (static_cast<int>(chosen.size()) >= options.num_loop_pairs) break;
-      bool near = false;
-      for (const int k : chosen) near |= std::abs(k - j) < options.loop_spacing;
-      if (near) continue;
-      chosen.push_back(j);
-      const std::pair<int, int> key_ij(std::min(i, j), std::max(i, j));
-      if (have.insert(key_ij).second) {
-        pairs.push_back({key_ij.first, key_ij.second, ov, false});
+    auto choose = [&](std::vector<std::pair<double, int>>& candidates, int quota) {
+      std::sort(candidates.begin(), candidates.end(),
+                [](const auto& a, const auto& b) {
+                  return a.first != b.first ? a.first > b.first
+                                            : a.second < b.second;
+                });
+      std::vector<int> chosen;
+      for (const auto& [ov, j] : candidates) {
+        if (static_cast<int>(chosen.size()) >= quota) break;
+        bool near = false;
+        for (const int k : chosen) near |= std::abs(k - j) < options.loop_spacing;
+        if (near) continue;
+        chosen.push_back(j);
+        const std::pair<int, int> key_ij(std::min(i, j), std::max(i, j));
+        if (have.insert(key_ij).second) {
+          pairs.push_back({key_ij.first, key_ij.second, ov, false});
+        }
       }
-    }
+    };
+    choose(near_time, options.num_loop_pairs);
+    choose(far_time, options.num_far_pairs);
   }
   return pairs;
 }

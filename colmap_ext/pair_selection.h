@@ -19,7 +19,10 @@
 //    least loop_spacing frames apart (a frame has at most 2 x num_loop_pairs
 //    such pairs: its own choices and those of the frames that chose it).
 // Candidates come from a hash grid of the camera centres (max_centre_distance_m),
-// so the work is linear in the frames for a row of bounded width.
+// so the work is linear in the frames for a row of bounded width. Frames far
+// apart in time (far_min_offset) form a class of their own, with their own
+// quota and a lower overlap bound: the other pass sees the same surface from
+// another height, and it is what ties the passes' drift together.
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
@@ -44,6 +47,11 @@ struct PairSelectionOptions {
   std::vector<int> sequential_offsets = {1, 2, 3, 4, 6, 8};
   int num_loop_pairs = 4;
   int loop_spacing = 3;
+  // Frames at least far_min_offset apart in time are "far" (the other pass):
+  // num_far_pairs partners per frame with an overlap of far_min_overlap.
+  int far_min_offset = 30;
+  int num_far_pairs = 4;
+  double far_min_overlap = 0.08;
   double min_overlap = 0.2;
   double max_relative_depth_error = 0.1;
   double max_centre_distance_m = 4.0;

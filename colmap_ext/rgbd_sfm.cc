@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
 #include <memory>
 #include <opencv2/calib3d.hpp>
 #include <stdexcept>
@@ -62,6 +65,11 @@ bool VerifyPosed(const RgbdSfmFrame& a, const RgbdSfmFrame& b,
   } else {
     v = VerifyPairWithDepth(b.features, a.features, camera, Swap(matches), &gb,
                             &ga, o.matching, o.verification);
+  }
+  if (std::getenv("TREEMORPH_DEBUG_PAIRS")) {
+    std::fprintf(stderr, "pair %s %s r=%.0f guided=%ld pnp=%d matches=%ld inliers=%ld ok=%d\n",
+                 a.name.c_str(), b.name.c_str(), radius, (long)matches.rows(),
+                 v.num_pnp_inliers, (long)v.matches.rows(), (long)v.inlier_matches.rows(), v.success);
   }
   if (!v.success) return false;
   const Rigid3d pose = forward ? v.cam2_from_cam1 : v.cam2_from_cam1.Inverse();
@@ -133,6 +141,10 @@ void RgbdSfmOptions::Check() const {
     throw std::invalid_argument(
         "RgbdSfmOptions.min_placed_fraction must be in [0, 1]");
   }
+  if (depth_bracket_radius_px < 0) {
+    throw std::invalid_argument(
+        "RgbdSfmOptions.depth_bracket_radius_px must be >= 0");
+  }
   if (coarse_depth_stride < 1 || num_threads < 1) {
     throw std::invalid_argument(
         "RgbdSfmOptions: coarse_depth_stride and num_threads must be >= 1");
@@ -167,10 +179,39 @@ std::vector<RgbdSfmFrame> LoadRgbdSfmFrames(
     const cv::Mat d = depth_of(image.name);
     if (!d.empty()) {
       f.has_depth = true;
+      const int br = options.depth_bracket_radius_px;
+      if (br > 0) {
+        f.features.depth_near.assign(f.features.xy.size(), 0.f);
+        f.features.depth_far.assign(f.features.xy.size(), 0.f);
+      }
       for (size_t k = 0; k < f.features.xy.size(); ++k) {
         const KeypointDepth kd =
             SampleKeypointDepth(d, f.features.xy[k], options.depth);
-        if (kd.status == KeypointDepth::kValid) f.features.depth[k] = kd.depth_m;
+        if (kd.status == KeypointDepth::kValid) {
+          f.features.depth[k] = kd.depth_m;
+          continue;
+        }
+        if (br <= 0) continue;
+        // The bracket: nearest and farthest valid depth around the keypoint,
+        // widened by the flying-pixel tolerance.
+        const int u0 = static_cast<int>(std::lround(f.features.xy[k].x()));
+        const int v0 = static_cast<int>(std::lround(f.features.xy[k].y()));
+        float lo = std::numeric_limits<float>::max(), hi = 0;
+        for (int v = std::max(0, v0 - br); v <= std::min(d.rows - 1, v0 + br); ++v) {
+          for (int u = std::max(0, u0 - br); u <= std::min(d.cols - 1, u0 + br); ++u) {
+            const float z = d.at<float>(v, u);
+            if (!(z >= options.depth.min_depth_m && z <= options.depth.max_depth_m)) {
+              continue;
+            }
+            lo = std::min(lo, z);
+            hi = std::max(hi, z);
+          }
+        }
+        if (hi > 0) {
+          const double tol = options.depth.flying_pixel_rel_threshold;
+          f.features.depth_near[k] = static_cast<float>(lo * (1 - tol));
+          f.features.depth_far[k] = static_cast<float>(hi * (1 + tol));
+        }
       }
       f.coarse_depth = CoarseDepth::FromDepth(d, options.coarse_depth_stride,
                                               options.depth.min_depth_m,
@@ -259,13 +300,13 @@ RgbdSfmResult RunRgbdSfm(const std::vector<RgbdSfmFrame>& frames,
                   r.overlap = job.overlap;
                   r.fallback = !job.posed;
                   if (job.posed) {
+                    // The odometry's drift between two frames grows with
+                    // their distance in time, and so does the radius.
                     const double radius =
-                        job.sequential
-                            ? std::min(options.pair_radius_max_px,
-                                       options.pair_radius_base_px +
-                                           options.pair_radius_per_frame_px *
-                                               (job.j - job.i))
-                            : options.pair_radius_max_px;
+                        std::min(options.pair_radius_max_px,
+                                 options.pair_radius_base_px +
+                                     options.pair_radius_per_frame_px *
+                                         (job.j - job.i));
                     const Rigid3d j_from_i = poses[job.j]->Inverse() * *poses[job.i];
                     ok[k] = VerifyPosed(frames[job.i], frames[job.j],
                                         *grids[job.i], *grids[job.j], j_from_i,
@@ -280,6 +321,7 @@ RgbdSfmResult RunRgbdSfm(const std::vector<RgbdSfmFrame>& frames,
       out.verified.push_back(std::move(results[k]));
     } else {
       ++out.num_pairs_failed;
+      out.failed.emplace_back(jobs[k].i, jobs[k].j);
     }
   }
   out.seconds_matching = SecondsSince(t0);

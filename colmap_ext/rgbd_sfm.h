@@ -40,7 +40,7 @@ struct RgbdSfmOptions {
   GuidedMatchingOptions matching;
   PairVerificationOptions verification;
   // Guided search radius of a pair (i, j): base + per_frame * |i - j|, at most
-  // max; non-sequential pairs use max.
+  // max.
   double pair_radius_base_px = 8.0;
   double pair_radius_per_frame_px = 1.0;
   double pair_radius_max_px = 40.0;
@@ -50,6 +50,10 @@ struct RgbdSfmOptions {
   // fast path (RgbdSfmResult::usable is false).
   double min_placed_fraction = 0.5;
   DepthObservationOptions depth;
+  // A keypoint without a valid depth is bracketed by the valid depths within
+  // this many pixels of it (guided_matching.h); 0 = no brackets (only
+  // keypoints with depth are matched).
+  int depth_bracket_radius_px = 3;
   int coarse_depth_stride = 8;
   int num_threads = 2;
   void Check() const;
@@ -86,6 +90,7 @@ struct RgbdSfmResult {
   std::vector<SelectedPair> selected;
   std::vector<VerifiedImagePair> verified;
   int num_pairs_failed = 0;
+  std::vector<std::pair<int, int>> failed;  // frame indices of failed pairs
   int num_fallback_pairs_tried = 0;
   std::vector<int> unplaced;  // frame indices
   bool usable = false;

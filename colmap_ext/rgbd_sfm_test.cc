@@ -255,6 +255,61 @@ TEST(GuidedMatching, KeypointsWithoutDepthAreMatchedFromTheOtherImage) {
   EXPECT_GE(static_cast<double>(correct), 0.995 * m.rows());
 }
 
+TEST(GuidedMatching, KeypointsWithADepthBracketAreMatchedAlongTheirSegment) {
+  // Keypoints on depth edges have no valid depth of their own; their
+  // neighbourhood's nearest and farthest depth bracket them, here +-15 %.
+  std::mt19937_64 rng(10);
+  const Scene scene = MakeScene(rng);
+  const Rigid3d w1 = WorldFromCamera(Eigen::Vector3d(4, 0, 0.9), 0.2, 0.0);
+  const Rigid3d w2 = WorldFromCamera(Eigen::Vector3d(4.3, 0, 0.9), 0.2, 0.05);
+  std::vector<int> t1, t2;
+  FrameFeatures f1 = Observe(scene, w1, rng, true, &t1);
+  FrameFeatures f2 = Observe(scene, w2, rng, false, &t2);
+  f1.depth_near.assign(f1.size(), 0.f);
+  f1.depth_far.assign(f1.size(), 0.f);
+  for (int k = 0; k < f1.size(); ++k) {
+    f1.depth_near[k] = 0.85f * f1.depth[k];
+    f1.depth_far[k] = 1.15f * f1.depth[k];
+    f1.depth[k] = 0.f;
+  }
+  const KeypointGrid g1(f1.xy, 640, 480), g2(f2.xy, 640, 480);
+  const Rigid3d truth = w2.Inverse() * w1;
+  const MatchMatrix m = GuidedMatch(f1, f2, Camera(), truth, g1, g2,
+                                    GuidedMatchingOptions());
+  ASSERT_GT(m.rows(), 400);
+  size_t correct = 0;
+  for (Eigen::Index r = 0; r < m.rows(); ++r) {
+    correct += t1[m(r, 0)] == t2[m(r, 1)];
+    // The segment distance of a right match is the pixel noise.
+    if (t1[m(r, 0)] == t2[m(r, 1)]) {
+      EXPECT_LT(MatchError(f1, f2, Camera(), truth, m(r, 0), m(r, 1)), 2.0);
+    }
+  }
+  EXPECT_GE(static_cast<double>(correct), 0.99 * m.rows());
+}
+
+TEST(GuidedMatching, ALoneCandidateLosesToABetterOneJustOutsideTheRadius) {
+  // The ratio test looks ratio_radius_factor x wider than the search: a
+  // wrong keypoint alone within the radius is not accepted when a better
+  // descriptor sits just outside it (the prediction is off, the match is
+  // ambiguous).
+  FrameFeatures f1, f2;
+  f1.xy = {Eigen::Vector2d(320, 240)};
+  f1.depth = {1.5f};
+  f1.descriptors = DescriptorMatrix::Constant(1, 128, 20);
+  f2.xy = {Eigen::Vector2d(324, 240), Eigen::Vector2d(336, 240)};
+  f2.depth = {0.f, 0.f};
+  f2.descriptors = DescriptorMatrix::Constant(2, 128, 20);
+  f2.descriptors.row(0).setConstant(40);  // distance 226: wrong but close
+  const KeypointGrid g1(f1.xy, 640, 480), g2(f2.xy, 640, 480);
+  GuidedMatchingOptions o;  // radius 8, second best within 24
+  EXPECT_EQ(GuidedMatch(f1, f2, Camera(), Rigid3d(), g1, g2, o).rows(), 0);
+  o.ratio_radius_factor = 1.0;  // the search radius alone: accepted
+  const MatchMatrix m = GuidedMatch(f1, f2, Camera(), Rigid3d(), g1, g2, o);
+  ASSERT_EQ(m.rows(), 1);
+  EXPECT_EQ(m(0, 1), 0u);
+}
+
 TEST(GuidedMatching, UnrelatedFramesDoNotVerify) {
   std::mt19937_64 rng(9);
   const Scene scene = MakeScene(rng);
@@ -390,11 +445,14 @@ TEST(PairSelection, KnownTrajectoryNoOverlappingPairMissedNoFarPairKept) {
   for (const SelectedPair& p : pairs) {
     ASSERT_LT(p.i, p.j);
     EXPECT_TRUE(kept.insert({p.i, p.j}).second) << "duplicate pair";
-    // No far pair: every kept pair overlaps by min_overlap both ways.
+    // No far pair: every kept pair overlaps by min_overlap both ways (a pair
+    // far apart in time, the other pass, by far_min_overlap).
+    const double bound =
+        p.j - p.i >= o.far_min_offset ? o.far_min_overlap : o.min_overlap;
     EXPECT_GE(DirectedOverlap(depth[p.i], poses[p.i], depth[p.j], poses[p.j],
-                              Camera(), o), o.min_overlap);
+                              Camera(), o), bound);
     EXPECT_GE(DirectedOverlap(depth[p.j], poses[p.j], depth[p.i], poses[p.i],
-                              Camera(), o), o.min_overlap);
+                              Camera(), o), bound);
     if (!p.sequential) {
       ++loop_pairs_of[p.i];
       ++loop_pairs_of[p.j];
@@ -419,7 +477,8 @@ TEST(PairSelection, KnownTrajectoryNoOverlappingPairMissedNoFarPairKept) {
   EXPECT_GT(frames_with_cross, 20);
   // Bounded work: at most |offsets| + num_loop_pairs pairs per frame.
   EXPECT_LE(pairs.size(), static_cast<size_t>(n) *
-                              (o.sequential_offsets.size() + o.num_loop_pairs));
+                              (o.sequential_offsets.size() + o.num_loop_pairs +
+                               o.num_far_pairs));
   std::cout << "pairs: " << pairs.size() << " for " << n << " frames, "
             << frames_with_cross << " frames with a strong cross-pass partner"
             << std::endl;
@@ -479,8 +538,11 @@ TEST(RgbdSfm, VerifiedPairsCarryTheTrueRelativePose) {
     // 0.5 degrees is 2.7 px at the image edge, under the 3 px inlier bound,
     // so the inlier sets stay right). Only the inliers of these geometries
     // reach COLMAP: point_triangulator keeps the odometry's poses.
+    // Far pairs of the other pass share 8-20 % of the view: there the
+    // rotation is coupled with the translation more still (measured up to
+    // 0.82 degrees at 10 % overlap, 121 inliers); they are held to 1.5.
     EXPECT_LT(q.angularDistance(truth.rotation) * 180 / M_PI,
-              p.j - p.i <= 4 ? 0.1 : 0.5)
+              p.j - p.i <= 4 ? 0.1 : (p.overlap >= 0.2 ? 0.5 : 1.5))
         << p.i << "-" << p.j << " inliers " << p.geometry.inlier_matches.rows()
         << " matches " << p.matches.rows() << " overlap " << p.overlap;
     EXPECT_NEAR(p.geometry.tvec->norm(), 1.0, 1e-9);

@@ -10,7 +10,8 @@
 #    poses and the frames' overlap, matches them guided by the poses and
 #    stores the verified matches in the database; stock `colmap
 #    point_triangulator` triangulates on those poses and `colmap
-#    image_registrator` registers the frames the odometry could not place.
+#    image_registrator` registers the frames the odometry could not place;
+#    after one depth_ba the points are triangulated again on its poses.
 #    When the odometry places too few frames (depth missing, all zero, or of
 #    a scale outside the valid range), the side falls back to the stock path
 #    with a warning naming the frames.
@@ -25,7 +26,8 @@
 # depth-aware BA), WORKSPACE/SIDE/sfm_report.json (fast path: which frames
 # took which path) and a log per stage in WORKSPACE/SIDE/logs/.
 # Environment: TREEMORPH (binary, default build/treemorph), COLMAP (binary),
-# SFM (fast or stock, overridden by --sfm), NUM_THREADS, SIFT_MAX_FEATURES,
+# SFM (fast or stock, overridden by --sfm), FAST_ROUNDS (fast path: 1 or 2
+# rounds of triangulation + depth_ba, default 2), NUM_THREADS, SIFT_MAX_FEATURES,
 # SEQ_OVERLAP, VOCAB_WORDS, VOCAB_MAX_IMAGES (images whose descriptors train
 # the vocabulary tree; -1 = all), RGBD_SFM_ARGS, DEPTH_BA_ARGS,
 # TREEMORPH_PROGRESS=1 (also print COLMAP's "[k/N]" progress lines, for
@@ -33,6 +35,7 @@
 set -euo pipefail
 
 SFM=${SFM:-stock}
+FAST_ROUNDS=${FAST_ROUNDS:-2}
 if [ $# -eq 5 ] && [ "$4" = "--sfm" ]; then
   SFM=$5
 elif [ $# -ne 3 ]; then
@@ -236,6 +239,24 @@ fast_sfm() {
     else
       rm -rf "$OUT/sparse_reg"
     fi
+  fi
+  # Second round: the odometry's drift splits tracks that point_triangulator
+  # (poses fixed) cannot merge; after one depth-aware BA the poses agree
+  # better, and triangulating again from the database's matches on them
+  # joins those tracks (default-s1 back: ATE 5.05 -> 4.54 mm). The final
+  # depth_ba below refines that model.
+  if [ "$FAST_ROUNDS" -ge 2 ]; then
+    # shellcheck disable=SC2086
+    stage depth_ba_round1 "$TREEMORPH" depth_ba --row_path "$ROW" --side "$SIDE" \
+      --input_path "$OUT/sparse/0" --output_path "$OUT/metric_round1" \
+      --num_threads "$NUM_THREADS" ${DEPTH_BA_ARGS:-}
+    rm -rf "$OUT/sparse/0" && mkdir -p "$OUT/sparse/0"
+    stage point_triangulator_round2 "$COLMAP" point_triangulator --database_path "$DB" \
+      --image_path "$IMAGES" --input_path "$OUT/metric_round1" \
+      --output_path "$OUT/sparse/0" --clear_points 1 --Mapper.num_threads "$NUM_THREADS" \
+      --Mapper.ba_refine_focal_length 0 --Mapper.ba_refine_principal_point 0 \
+      --Mapper.ba_refine_extra_params 0
+    rm -rf "$OUT/metric_round1"
   fi
   return 0
 }
