@@ -80,8 +80,8 @@ int RunRgbdSfmCommand(int argc, char** argv) {
   options.Add("pair_radius_max_px", &o.pair_radius_max_px,
               "matching: largest radius (also non-sequential pairs)");
   options.Add("max_ratio", &o.matching.max_ratio, "Lowe's ratio test");
-  options.Add("ratio_radius_factor", &o.matching.ratio_radius_factor,
-              "the ratio test's second best is sought within this x the "
+  options.Add("ratio_margin_px", &o.matching.ratio_margin_px,
+              "the ratio test's second best is sought this much beyond the "
               "search radius");
   options.Add("max_error_px", &o.verification.max_error_px,
               "verification: inlier reprojection / Sampson bound");
@@ -114,7 +114,7 @@ int RunRgbdSfmCommand(int argc, char** argv) {
     }
     o.odometry.verification.max_error_px = o.verification.max_error_px;
     o.odometry.matching.max_ratio = o.matching.max_ratio;
-    o.odometry.matching.ratio_radius_factor = o.matching.ratio_radius_factor;
+    o.odometry.matching.ratio_margin_px = o.matching.ratio_margin_px;
     o.Check();
     const Side side = ParseSide(side_name);
     RowLoadOptions load;

@@ -87,7 +87,7 @@ void GuidedOneWay(const FrameFeatures& from, const FrameFeatures& to,
           mid.y() > camera.height + o.radius_px + len) {
         continue;
       }
-      const double wide = o.radius_px * o.ratio_radius_factor;
+      const double wide = o.radius_px + o.ratio_margin_px;
       to_grid.Query(mid, 0.5 * len + wide, &candidates);
       const Eigen::Vector2d dir = len > 1e-9 ? Eigen::Vector2d((b - a) / len)
                                              : Eigen::Vector2d(1, 0);
@@ -115,9 +115,9 @@ void GuidedOneWay(const FrameFeatures& from, const FrameFeatures& to,
     }
     // The ratio test looks wider than the search: the best candidate must
     // lie within radius_px of the prediction, and must beat every other
-    // keypoint within ratio_radius_factor x radius_px by the ratio. (Within
-    // the search radius alone a lone wrong keypoint passes unopposed.)
-    to_grid.Query(uv, o.radius_px * o.ratio_radius_factor, &candidates);
+    // keypoint within radius_px + ratio_margin_px by the ratio. (Within the
+    // search radius alone a lone wrong keypoint passes unopposed.)
+    to_grid.Query(uv, o.radius_px + o.ratio_margin_px, &candidates);
     if (o.max_relative_depth_error > 0) {
       candidates.erase(
           std::remove_if(candidates.begin(), candidates.end(),
@@ -245,9 +245,9 @@ void GuidedMatchingOptions::Check() const {
     throw std::invalid_argument(
         "GuidedMatchingOptions.max_descriptor_distance must be > 0");
   }
-  if (!(ratio_radius_factor >= 1)) {
+  if (!(ratio_margin_px >= 0)) {
     throw std::invalid_argument(
-        "GuidedMatchingOptions.ratio_radius_factor must be >= 1");
+        "GuidedMatchingOptions.ratio_margin_px must be >= 0");
   }
   if (!(max_segment_px > 0)) {
     throw std::invalid_argument(

@@ -79,10 +79,15 @@ struct GuidedMatchingOptions {
   // Search radius around the predicted pixel (colour pixels).
   double radius_px = 8.0;
   // Lowe's ratio test on the descriptor distance (best < ratio * second),
-  // the second best taken among the keypoints within ratio_radius_factor x
-  // radius_px: the best must be within radius_px and beat all of those.
+  // the second best taken among the keypoints within radius_px +
+  // ratio_margin_px: the best must be within radius_px and beat all of them.
+  // The SIFT keypoints of one textured surface are a few pixels apart, so a
+  // margin of a few keypoint spacings sees the look-alikes a repeated
+  // texture (leaves) offers. 24 px was chosen on default-s1 (both sides)
+  // among 8 / 16 / 24 px and 2x / 3x / 4x the radius (bench/RESULTS.md,
+  // session 12); default-s2 was held out.
   double max_ratio = 0.8;
-  double ratio_radius_factor = 3.0;
+  double ratio_margin_px = 24.0;
   // Absolute bound on the L2 descriptor distance. COLMAP's SIFT descriptors
   // are L2-normalised and scaled to 512 before rounding to uint8, and COLMAP
   // 3.8 accepts matches up to an angle of acos(0.7) (max_distance 0.7 on the

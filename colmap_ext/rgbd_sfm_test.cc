@@ -289,7 +289,7 @@ TEST(GuidedMatching, KeypointsWithADepthBracketAreMatchedAlongTheirSegment) {
 }
 
 TEST(GuidedMatching, ALoneCandidateLosesToABetterOneJustOutsideTheRadius) {
-  // The ratio test looks ratio_radius_factor x wider than the search: a
+  // The ratio test looks ratio_margin_px wider than the search: a
   // wrong keypoint alone within the radius is not accepted when a better
   // descriptor sits just outside it (the prediction is off, the match is
   // ambiguous).
@@ -302,9 +302,9 @@ TEST(GuidedMatching, ALoneCandidateLosesToABetterOneJustOutsideTheRadius) {
   f2.descriptors = DescriptorMatrix::Constant(2, 128, 20);
   f2.descriptors.row(0).setConstant(40);  // distance 226: wrong but close
   const KeypointGrid g1(f1.xy, 640, 480), g2(f2.xy, 640, 480);
-  GuidedMatchingOptions o;  // radius 8, second best within 24
+  GuidedMatchingOptions o;  // radius 8, second best within 8 + 24
   EXPECT_EQ(GuidedMatch(f1, f2, Camera(), Rigid3d(), g1, g2, o).rows(), 0);
-  o.ratio_radius_factor = 1.0;  // the search radius alone: accepted
+  o.ratio_margin_px = 0.0;  // the search radius alone: accepted
   const MatchMatrix m = GuidedMatch(f1, f2, Camera(), Rigid3d(), g1, g2, o);
   ASSERT_EQ(m.rows(), 1);
   EXPECT_EQ(m(0, 1), 0u);
