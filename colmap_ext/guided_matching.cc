@@ -32,7 +32,10 @@ Candidate BestOf(const FrameFeatures& from, int from_k, const FrameFeatures& to,
   Candidate c;
   const uint8_t* a = from.descriptors.row(from_k).data();
   for (const int k : candidates) {
-    const int d = DescriptorDistanceSquared(a, to.descriptors.row(k).data());
+    // Only distances below the current second best matter: the sum stops
+    // early past it (the result is the same).
+    const int d = DescriptorDistanceSquaredBounded(a, to.descriptors.row(k).data(),
+                                                   c.second);
     if (d < c.best) {
       c.second = c.best;
       c.best = d;
@@ -222,6 +225,19 @@ void KeypointGrid::Query(const Eigen::Vector2d& centre, double radius,
       }
     }
   }
+}
+
+int DescriptorDistanceSquaredBounded(const uint8_t* a, const uint8_t* b,
+                                     int bound) {
+  int sum = 0;
+  for (int block = 0; block < 128; block += 32) {
+    for (int i = block; i < block + 32; ++i) {
+      const int d = static_cast<int>(a[i]) - static_cast<int>(b[i]);
+      sum += d * d;
+    }
+    if (sum >= bound) return sum;
+  }
+  return sum;
 }
 
 int DescriptorDistanceSquared(const uint8_t* a, const uint8_t* b) {

@@ -74,6 +74,10 @@ class KeypointGrid {
 
 // Squared L2 distance of two SIFT descriptor rows (uint8 x 128).
 int DescriptorDistanceSquared(const uint8_t* a, const uint8_t* b);
+// The same, except that the sum may stop (returning a value >= bound) as soon
+// as it reaches `bound`: exact below it.
+int DescriptorDistanceSquaredBounded(const uint8_t* a, const uint8_t* b,
+                                     int bound);
 
 struct GuidedMatchingOptions {
   // Search radius around the predicted pixel (colour pixels).

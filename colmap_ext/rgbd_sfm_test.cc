@@ -327,6 +327,21 @@ TEST(GuidedMatching, UnrelatedFramesDoNotVerify) {
   EXPECT_FALSE(pv.success) << pv.inlier_matches.rows() << " inliers";
 }
 
+TEST(GuidedMatching, BoundedDistanceIsExactBelowItsBound) {
+  std::mt19937_64 rng(3);
+  std::uniform_int_distribution<int> u(0, 255);
+  for (int trial = 0; trial < 200; ++trial) {
+    uint8_t a[128], b[128];
+    for (int i = 0; i < 128; ++i) {
+      a[i] = static_cast<uint8_t>(u(rng));
+      b[i] = static_cast<uint8_t>(u(rng));
+    }
+    const int exact = DescriptorDistanceSquared(a, b);
+    EXPECT_EQ(DescriptorDistanceSquaredBounded(a, b, exact + 1), exact);
+    EXPECT_GE(DescriptorDistanceSquaredBounded(a, b, exact / 2), exact / 2);
+  }
+}
+
 TEST(GuidedMatching, OptionsAreChecked) {
   GuidedMatchingOptions o;
   o.max_ratio = 1.5;
