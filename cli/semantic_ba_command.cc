@@ -13,8 +13,16 @@
 //                             (each side's objects in the merged frame)
 //   WS/alignment.json         per tree the front/back trunk axis distance at
 //                             the measurement height after the initial
-//                             transformation and after semantic BA, and the
-//                             cost of every iteration.
+//                             transformation and after semantic BA, the
+//                             cost of every iteration, and for each solve
+//                             ("solves": eq9, prealignment,
+//                             tilt_reset_object_fit) its iterations, cap and
+//                             whether it was reached, Ceres' termination type
+//                             and message, initial and final cost.
+// Prints one line per iteration (cost per term), the report, one line
+// "semantic_ba: Eq. (9) solve: N iterations (cap C, reached / not reached),
+// TYPE: message cost A -> B, T s; pre-alignment: ..." and the time of each
+// part.
 
 #include <chrono>
 #include <filesystem>

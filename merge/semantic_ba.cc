@@ -225,7 +225,9 @@ double TermCost(const ceres::Problem& problem,
 // One line per iteration: total cost and the cost of each term (robustified,
 // Ceres' 0.5 * sum rho), so that a stall can be attributed to a term. The
 // Eq. (9) solve prints "semantic_ba: iteration N cost C (...)", the
-// pre-alignment "semantic_ba: pre-alignment iteration N ...".
+// pre-alignment "semantic_ba: pre-alignment iteration N ...". With
+// non-monotonic steps C is the cost of the current iterate and the terms
+// are those of the best point so far (the parameters Ceres hands back).
 class Progress : public ceres::IterationCallback {
  public:
   Progress(bool print, const std::string& stage, const ceres::Problem* problem,
@@ -260,6 +262,118 @@ class Progress : public ceres::IterationCallback {
   const Terms* terms_;
 };
 
+// The poses whose motion decides convergence (see "Stopping" in
+// semantic_ba.h): every camera and object of a problem.
+struct PoseSet {
+  std::vector<const ImageBlock*> images;
+  std::vector<const ObjectBlock*> objects;
+};
+
+// The Eq. (9) solve's own stopping rules (see "Stopping" in semantic_ba.h).
+// (1) The lowest cost so far stalls (below). (2) No pose moves any more:
+// after each successful iteration
+// the motion of every pose of `poses` since the previous one, |change of
+// its origin| + lever_m * |angle of its change of rotation| (the largest
+// displacement of a point within lever_m of the origin); when it stays
+// below tolerance_m in `window` successful iterations in a row, each taken
+// with the trust region at its largest, the solve ends (Ceres:
+// USER_SUCCESS). Rejected, invalid and non-monotonic steps (which have not
+// moved the best point) are not counted. Needs
+// update_state_every_iteration.
+class StopMonitor : public ceres::IterationCallback {
+ public:
+  StopMonitor(const PoseSet& poses, double tolerance_m, double lever_m,
+              int window, double max_radius, double function_tolerance,
+              int best_window)
+      : poses_(poses),
+        tolerance_m_(tolerance_m),
+        lever_m_(lever_m),
+        window_(window),
+        max_radius_(max_radius),
+        function_tolerance_(function_tolerance),
+        best_window_(best_window) {
+    Snapshot(&previous_);
+  }
+  ceres::CallbackReturnType operator()(
+      const ceres::IterationSummary& s) override {
+    // The lowest cost so far, after each iteration: with non-monotonic steps
+    // the iterate may wander above it and back without ever taking the
+    // small step that Ceres' function tolerance waits for, so the solve
+    // also ends when the lowest cost has not dropped by more than
+    // function_tolerance of it in the last best_window iterations.
+    best_.push_back(best_.empty() ? s.cost : std::min(best_.back(), s.cost));
+    if (best_window_ > 0 && static_cast<int>(best_.size()) > best_window_) {
+      const double before = best_[best_.size() - 1 - best_window_];
+      if (before - best_.back() <= function_tolerance_ * best_.back()) {
+        std::ostringstream m;
+        m << "Best-cost tolerance reached: the lowest cost dropped by "
+          << (before - best_.back()) / best_.back() << " of it in the last "
+          << best_window_ << " iterations <= " << function_tolerance_ << ".";
+        message_ = m.str();
+        return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+      }
+    }
+    // The parameters seen here are the best point so far (Ceres copies the
+    // point of lowest cost): a non-monotonic step that did not beat it moves
+    // nothing yet.
+    if (s.iteration == 0 || !s.step_is_successful || s.step_is_nonmonotonic) {
+      return ceres::SOLVER_CONTINUE;
+    }
+    // Only steps at (nearly) the largest trust region count: a small step
+    // after a few rejected ones (the damping still high) says nothing about
+    // convergence.
+    const bool undamped = s.trust_region_radius >= 0.5 * max_radius_;
+    std::vector<Rigid3d> now;
+    Snapshot(&now);
+    double motion = 0;
+    for (size_t i = 0; i < now.size(); ++i) {
+      const double d_origin =
+          (now[i].translation - previous_[i].translation).norm();
+      const double angle =
+          now[i].rotation.angularDistance(previous_[i].rotation);
+      motion = std::max(motion, d_origin + lever_m_ * angle);
+    }
+    previous_ = std::move(now);
+    last_motion_m_ = motion;
+    still_ = motion < tolerance_m_ && undamped ? still_ + 1 : 0;
+    if (tolerance_m_ > 0 && still_ >= window_) {
+      std::ostringstream m;
+      m << "Pose motion tolerance reached: no camera or object moved more "
+           "than "
+        << tolerance_m_ << " m (origin + " << lever_m_
+        << " m x rotation angle) in each of the last " << window_
+        << " successful iterations (last: " << motion << " m).";
+      message_ = m.str();
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+  const std::string& message() const { return message_; }
+  double last_motion_m() const { return last_motion_m_; }
+
+ private:
+  void Snapshot(std::vector<Rigid3d>* out) const {
+    out->clear();
+    for (const ImageBlock* ib : poses_.images) {
+      out->push_back(CamFromWorld(*ib).Inverse());
+    }
+    for (const ObjectBlock* o : poses_.objects) {
+      out->push_back(GetPose(*o).Inverse());
+    }
+  }
+  const PoseSet& poses_;
+  double tolerance_m_, lever_m_;
+  int window_;
+  double max_radius_;
+  double function_tolerance_;
+  int best_window_;
+  std::vector<double> best_;
+  std::vector<Rigid3d> previous_;
+  int still_ = 0;
+  double last_motion_m_ = 0;
+  std::string message_;
+};
+
 void CheckPositive(double v, const char* name) {
   if (!(v > 0) || !std::isfinite(v)) {
     throw std::invalid_argument(
@@ -285,56 +399,103 @@ struct AxisPoint {
   double weight;
 };
 
-struct SolveOutcome {
-  std::vector<double> costs;
-  int iterations = 0;
-  bool converged = false;
-  std::string message;
-};
+// The Ceres linear solver of a solve, by the name of
+// SemanticBundleAdjustmentOptions::linear_solver.
+void SetLinearSolver(const std::string& name, ceres::Solver::Options* so) {
+  if (name == "dense_schur") {
+    so->linear_solver_type = ceres::DENSE_SCHUR;
+  } else if (name == "iterative_schur") {
+    so->linear_solver_type = ceres::ITERATIVE_SCHUR;
+    so->preconditioner_type = ceres::SCHUR_JACOBI;
+  } else if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(
+                 ceres::SUITE_SPARSE)) {  // "sparse_schur"
+    so->linear_solver_type = ceres::SPARSE_SCHUR;
+    so->sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  } else if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(
+                 ceres::EIGEN_SPARSE)) {
+    so->linear_solver_type = ceres::SPARSE_SCHUR;
+    so->sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
+  } else {
+    so->linear_solver_type = ceres::DENSE_SCHUR;
+  }
+}
 
-SolveOutcome Solve(const SemanticBundleAdjustmentOptions& options,
-                   int max_iterations, double function_tolerance,
-                   const std::string& stage, const Terms& terms,
-                   ceres::Problem* problem, bool dense = false) {
-  SolveOutcome out;
+// `poses`: the poses whose motion ends the solve (StopMonitor, with the
+// best-cost rule when `nonmonotonic`), or null for Ceres' tolerances only.
+SemanticBaSolveReport Solve(const SemanticBundleAdjustmentOptions& options,
+                            int max_iterations, double function_tolerance,
+                            bool nonmonotonic, const PoseSet* poses,
+                            const std::string& stage, const Terms& terms,
+                            ceres::Problem* problem, bool dense = false) {
+  SemanticBaSolveReport out;
+  out.max_num_iterations = max_iterations;
   if (problem->NumResidualBlocks() == 0 || max_iterations <= 0) {
+    out.termination_type = "NOT_RUN";
     out.message = "no iterations run";
     return out;
   }
+  const auto t0 = std::chrono::steady_clock::now();
   ceres::Solver::Options so;
   so.minimizer_type = ceres::TRUST_REGION;
   so.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-  if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::SUITE_SPARSE)) {
-    so.linear_solver_type = ceres::SPARSE_SCHUR;
-    so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  } else if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(
-                 ceres::EIGEN_SPARSE)) {
-    so.linear_solver_type = ceres::SPARSE_SCHUR;
-    so.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
-  } else {
-    so.linear_solver_type = ceres::DENSE_SCHUR;
-  }
-  // A few objects with the cameras held: small and dense (a cylinder's
-  // slide along its axis is free, which CHOLMOD reports as indefinite).
+  SetLinearSolver(options.linear_solver, &so);
+  // A few objects with the cameras held: small and dense.
   if (dense) so.linear_solver_type = ceres::DENSE_QR;
   so.max_num_iterations = max_iterations;
   so.function_tolerance = function_tolerance;
   so.gradient_tolerance = options.gradient_tolerance;
   so.parameter_tolerance = options.parameter_tolerance;
   so.num_threads = options.num_threads;
+  so.use_nonmonotonic_steps = nonmonotonic;
+  so.max_trust_region_radius = options.max_trust_region_radius;
   so.logging_type = ceres::SILENT;
   so.minimizer_progress_to_stdout = false;
-  // The per-term costs of the progress line are evaluated at the current
-  // parameters.
-  so.update_state_every_iteration = options.print_progress;
+  // The per-term costs of the progress line and the pose motion are
+  // evaluated at the parameters Ceres hands back after each iteration (the
+  // best point so far).
+  const bool monitor = poses && (options.pose_motion_tolerance_m > 0 ||
+                                 (nonmonotonic && options.best_cost_window > 0));
+  so.update_state_every_iteration = options.print_progress || monitor;
   Progress progress(options.print_progress, stage, problem, &terms);
   so.callbacks.push_back(&progress);
+  std::unique_ptr<StopMonitor> stop;
+  if (monitor) {
+    stop = std::make_unique<StopMonitor>(
+        *poses, options.pose_motion_tolerance_m, 1.0,
+        options.pose_motion_window, options.max_trust_region_radius,
+        function_tolerance, nonmonotonic ? options.best_cost_window : 0);
+    so.callbacks.push_back(stop.get());
+  }
   ceres::Solver::Summary summary;
   ceres::Solve(so, problem, &summary);
-  for (const auto& it : summary.iterations) out.costs.push_back(it.cost);
-  out.iterations = static_cast<int>(summary.iterations.size()) - 1;
-  out.converged = summary.termination_type == ceres::CONVERGENCE;
-  out.message = summary.message;
+  for (const auto& it : summary.iterations) {
+    out.costs.push_back(it.cost);
+    if (it.iteration == 0) continue;
+    if (!it.step_is_valid) {
+      ++out.num_invalid_steps;
+    } else if (!it.step_is_successful) {
+      ++out.num_unsuccessful_steps;
+    }
+  }
+  out.num_iterations = static_cast<int>(summary.iterations.size()) - 1;
+  const bool stopped_by_monitor =
+      stop && summary.termination_type == ceres::USER_SUCCESS &&
+      !stop->message().empty();
+  out.converged =
+      summary.termination_type == ceres::CONVERGENCE || stopped_by_monitor;
+  out.cap_reached = summary.termination_type == ceres::NO_CONVERGENCE &&
+                    out.num_iterations >= max_iterations;
+  out.termination_type =
+      ceres::TerminationTypeToString(summary.termination_type);
+  out.message = stopped_by_monitor ? stop->message() : summary.message;
+  if (stop) out.last_pose_motion_m = stop->last_motion_m();
+  out.initial_cost = summary.initial_cost;
+  out.final_cost = summary.final_cost;
+  out.linear_solver =
+      ceres::LinearSolverTypeToString(summary.linear_solver_type_used);
+  out.time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
+          .count();
   return out;
 }
 
@@ -420,7 +581,17 @@ void SemanticBundleAdjustmentOptions::Check() const {
   CheckPositive(function_tolerance, "function_tolerance");
   CheckPositive(gradient_tolerance, "gradient_tolerance");
   CheckPositive(parameter_tolerance, "parameter_tolerance");
+  CheckPositive(max_trust_region_radius, "max_trust_region_radius");
   CheckPositive(default_measurement_height_m, "default_measurement_height_m");
+  if (best_cost_window < 0) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.best_cost_window must be >= 0");
+  }
+  if (!(pose_motion_tolerance_m >= 0) || pose_motion_window < 1) {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.pose_motion_tolerance_m must be >= 0 "
+        "and pose_motion_window at least 1");
+  }
   if (max_points_per_observation < 1) {
     throw std::invalid_argument(
         "SemanticBundleAdjustmentOptions.max_points_per_observation must be at "
@@ -438,6 +609,12 @@ void SemanticBundleAdjustmentOptions::Check() const {
   if (num_threads < 1) {
     throw std::invalid_argument(
         "SemanticBundleAdjustmentOptions.num_threads must be at least 1");
+  }
+  if (linear_solver != "sparse_schur" && linear_solver != "iterative_schur" &&
+      linear_solver != "dense_schur") {
+    throw std::invalid_argument(
+        "SemanticBundleAdjustmentOptions.linear_solver must be sparse_schur, "
+        "iterative_schur or dense_schur, not \"" + linear_solver + "\"");
   }
 }
 
@@ -762,9 +939,26 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     }
   };
 
+  // The object poses' own gauge (about and along a trunk's axis, about a
+  // slab's normal and in its plane) left out of the solve
+  // (NewObjectRotationManifold; "Object gauge" in semantic_ba.h).
+  auto set_object_manifolds = [&](ceres::Problem* problem) {
+    if (!options.fix_object_gauge) return;
+    for (const auto& obj : objects) {
+      const bool cylinder = obj->kind == "trunk";
+      if (problem->HasParameterBlock(obj->aa)) {
+        problem->SetManifold(obj->aa, NewObjectRotationManifold(cylinder));
+      }
+      if (problem->HasParameterBlock(obj->t)) {
+        problem->SetManifold(obj->t, NewObjectTranslationManifold(cylinder));
+      }
+    }
+  };
+
   // Manifolds and gauge: the pose of the first front image (name order) with
   // a residual is held constant.
   auto set_manifolds_and_gauge = [&](ceres::Problem* problem) {
+    set_object_manifolds(problem);
     for (int s = 0; s < 2; ++s) {
       for (auto& ib : params[s].images) {
         if (problem->HasParameterBlock(ib.q)) {
@@ -828,19 +1022,30 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     add_semantic_terms(&pre, true, false, &pre_terms);
     set_manifolds_and_gauge(&pre);
     report.num_axis_residuals = pre_terms.axis.size();
-    const SolveOutcome o =
+    report.prealignment_solve =
         Solve(options, options.prealignment_max_num_iterations,
-              options.prealignment_function_tolerance, "pre-alignment ",
-              pre_terms, &pre);
+              options.prealignment_function_tolerance,
+              /*nonmonotonic=*/false, nullptr, "pre-alignment ", pre_terms,
+              &pre);
+    const SemanticBaSolveReport& o = report.prealignment_solve;
     report.prealignment_iteration_costs = o.costs;
-    report.prealignment_num_iterations = o.iterations;
+    report.prealignment_num_iterations = o.num_iterations;
     report.prealignment_termination = o.message;
   }
 
-  const SolveOutcome o = Solve(options, options.max_num_iterations,
-                               options.function_tolerance, "", terms, &problem);
+  PoseSet poses;
+  for (int s = 0; s < 2; ++s) {
+    for (const auto& ib : params[s].images) {
+      if (problem.HasParameterBlock(ib.q)) poses.images.push_back(&ib);
+    }
+  }
+  for (const auto& obj : objects) poses.objects.push_back(obj.get());
+  report.solve = Solve(options, options.max_num_iterations,
+                       options.function_tolerance, options.nonmonotonic_steps,
+                       &poses, "", terms, &problem);
+  const SemanticBaSolveReport& o = report.solve;
   report.iteration_costs = o.costs;
-  report.num_iterations = o.iterations;
+  report.num_iterations = o.num_iterations;
   report.converged = o.converged;
   report.termination = o.message;
 
@@ -849,7 +1054,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   // terms). The rotation about the vertical, the horizontal shifts and the
   // per-frame corrections of the solve are kept; the objects are then
   // refitted to their points.
-  if (options.keep_initial_tilt && !objects.empty() && o.iterations > 0 &&
+  if (options.keep_initial_tilt && !objects.empty() && o.num_iterations > 0 &&
       report.slab_free_play_m >= options.tilt_free_play_m) {
     const TiltReset undone =
         UndoRelativeTilt(objects, front_initial, back_initial,
@@ -861,14 +1066,17 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     ceres::Problem fit(po);
     Terms fit_terms;
     add_semantic_terms(&fit, false, false, &fit_terms);
+    set_object_manifolds(&fit);
     for (int s = 0; s < 2; ++s) {
       for (auto& ib : params[s].images) {
         if (fit.HasParameterBlock(ib.q)) fit.SetParameterBlockConstant(ib.q);
         if (fit.HasParameterBlock(ib.t)) fit.SetParameterBlockConstant(ib.t);
       }
     }
-    Solve(options, options.max_num_iterations, options.function_tolerance,
-          "tilt reset: object fit ", fit_terms, &fit, /*dense=*/true);
+    report.tilt_reset_fit_solve =
+        Solve(options, options.max_num_iterations, options.function_tolerance,
+              /*nonmonotonic=*/false, nullptr, "tilt reset: object fit ",
+              fit_terms, &fit, /*dense=*/true);
   }
 
   report.rms_reprojection_px = Rms(&problem, terms.reprojection, 1.0);
@@ -918,6 +1126,27 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   return result;
 }
 
+std::string SemanticBaSolveReport::ToString() const {
+  std::ostringstream s;
+  if (termination_type == "NOT_RUN") return "not run";
+  s << num_iterations << " iterations (cap " << max_num_iterations
+    << (cap_reached ? ", reached" : ", not reached") << "), "
+    << termination_type << ": " << message << " cost "
+    << std::setprecision(10) << initial_cost << " -> " << final_cost
+    << std::setprecision(3);
+  if (num_invalid_steps > 0) s << ", " << num_invalid_steps << " invalid steps";
+  s << ", " << time_s << " s";
+  return s.str();
+}
+
+std::string SemanticBundleAdjustmentReport::SolveLine() const {
+  std::string s = "Eq. (9) solve: " + solve.ToString();
+  if (prealignment_solve.termination_type != "NOT_RUN") {
+    s += "; pre-alignment: " + prealignment_solve.ToString();
+  }
+  return s;
+}
+
 std::string SemanticBundleAdjustmentReport::ToString() const {
   std::ostringstream s;
   s << "images " << num_images << ", points " << num_points
@@ -931,12 +1160,11 @@ std::string SemanticBundleAdjustmentReport::ToString() const {
     << rms_reprojection_px << " px, depth " << rms_depth_px_initial << " -> "
     << rms_depth_px << " px, semantic " << rms_semantic_m_initial * 1000
     << " -> " << rms_semantic_m * 1000 << " mm\n"
-    << num_iterations << " iterations, " << termination << ", " << time_s
-    << " s";
+    << "Eq. (9) solve: " << solve.ToString() << "\n"
+    << "total " << time_s << " s";
   if (num_axis_residuals > 0) {
     s << "\npre-alignment: " << num_axis_residuals << " axis residuals, "
-      << prealignment_num_iterations << " iterations, "
-      << prealignment_termination;
+      << prealignment_solve.ToString();
   }
   s << "\nframe correlation " << frame_correlation << " (estimated "
     << frame_correlation_estimated << ": sigma within a frame "
@@ -1005,6 +1233,11 @@ std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
       {"num_iterations", rep.num_iterations},
       {"converged", rep.converged},
       {"termination", rep.termination},
+      {"termination_type", rep.solve.termination_type},
+      {"max_num_iterations", rep.solve.max_num_iterations},
+      {"iteration_cap_reached", rep.solve.cap_reached},
+      {"initial_cost", rep.solve.initial_cost},
+      {"final_cost", rep.solve.final_cost},
       {"num_axis_residuals", rep.num_axis_residuals},
       {"prealignment_num_iterations", rep.prealignment_num_iterations},
       {"frame_correlation", rep.frame_correlation},
@@ -1017,6 +1250,25 @@ std::string AlignmentToJson(const SemanticBundleAdjustmentResult& r) {
       {"prealignment_termination", rep.prealignment_termination},
       {"prealignment_iteration_costs", rep.prealignment_iteration_costs},
       {"time_s", rep.time_s}};
+  // Every solve in full (the flat fields above repeat the Eq. (9) solve's).
+  auto solve = [](const SemanticBaSolveReport& o) {
+    return ordered_json{{"num_iterations", o.num_iterations},
+                        {"max_num_iterations", o.max_num_iterations},
+                        {"iteration_cap_reached", o.cap_reached},
+                        {"converged", o.converged},
+                        {"termination_type", o.termination_type},
+                        {"termination_message", o.message},
+                        {"initial_cost", o.initial_cost},
+                        {"final_cost", o.final_cost},
+                        {"num_invalid_steps", o.num_invalid_steps},
+                        {"num_unsuccessful_steps", o.num_unsuccessful_steps},
+                        {"last_pose_motion_m", o.last_pose_motion_m},
+                        {"linear_solver", o.linear_solver},
+                        {"time_s", o.time_s}};
+  };
+  j["solves"] = {{"eq9", solve(rep.solve)},
+                 {"prealignment", solve(rep.prealignment_solve)},
+                 {"tilt_reset_object_fit", solve(rep.tilt_reset_fit_solve)}};
   ordered_json objs = ordered_json::array();
   for (const auto& o : r.objects) {
     const Eigen::Vector3d p =

@@ -27,7 +27,103 @@
 //    the transformed back fit (axes sign-aligned, points averaged after
 //    projecting the back point onto the front axis / plane normal line).
 // Gauge: the pose of the first front image (name order) is held constant;
-// scale is fixed by the metric depth terms. Solved with Levenberg-Marquardt.
+// scale is fixed by the metric depth terms; each object's own gauge is left
+// out (see "Object gauge"). Solved with Levenberg-Marquardt, to convergence
+// (see "Stopping").
+//
+// Object gauge (why the solve used to end on "more than 5 consecutive
+// invalid steps"). No residual of Eq. (9) can fail to evaluate at a trial
+// point: E_o and E_i project the model point with fixed intrinsics and
+// compare it with the keypoint and with the depth point Xbar_p measured
+// once, at the keypoint, before the solve (no depth map is looked up during
+// the solve, so a point whose projection leaves the image at a trial point
+// keeps a smooth, finite residual), and phi_0 / phi_1 are defined
+// everywhere (semantic_ba_cost_functions.h). And a cost that cannot be
+// evaluated at a trial point is not an invalid step in Ceres: the step is
+// rejected (infinite cost) and the trust region shrinks. The invalid steps
+// were the linear solver's: "CHOLMOD warning: Matrix not positive
+// definite" (the log of the 4-tree `tiny` demo row shows 16 in its 50
+// iterations, 243 in 500 with the grounds left out). Two things made the
+// reduced camera system singular once Levenberg-Marquardt's damping had
+// become small (trust region radius up to Ceres' 1e16):
+//  * each object's pose had directions that no residual sees: a trunk
+//    cylinder's turn about and slide along its own axis, a ground slab's
+//    turn about its normal and slide in its plane. They are now left out of
+//    the solve (NewObjectRotationManifold / NewObjectTranslationManifold),
+//    which changes no cost and no minimum (SemanticBaGauge test);
+//  * a ground slab whose points all lie inside it (phi_0 = 0, no Jacobian)
+//    or with only one or two points outside has no or rank-deficient
+//    information, and Ceres eliminates the objects like the 3D points
+//    (Schur complement). The trust region is capped at
+//    max_trust_region_radius = 1e8, so the damping never falls below 1e-8
+//    of the Jacobian's column norms: still Gauss-Newton on every observed
+//    direction, but the system stays factorizable (the `tiny` row: 5
+//    invalid steps with the manifolds alone, none with the cap).
+// The modelling gap behind the second point (an annotated ground patch
+// that lies inside its slab carries no information about the slab's pose)
+// is Eq. (9)'s own: phi_0 is zero inside the slab; it is left as printed.
+//
+// Stopping. The solves run to convergence; the iteration caps (500) are a
+// safety net, and the report says which rule ended each solve
+// (SemanticBaSolveReport: iterations, Ceres' termination type and message,
+// initial and final cost, whether the cap was hit). What the later stages
+// need from Eq. (9) is the camera poses (fuse_cloud carries each frame's
+// depth map with its pose) and the objects, so the tolerances are chosen by
+// how far those still are from the minimum when the solve stops, against
+// reference solves to Ceres tolerances of 1e-15 (the synthetic merge
+// benchmark's 8- and 30-tree rows, no / default / strong drift; every
+// start reaches the same minimum, cost 815.6212 and 2992.2301):
+//  * the Eq. (9) solve takes non-monotonic steps (`nonmonotonic_steps`):
+//    its cost is a narrow curved valley (the row's soft bending, weakly
+//    observed by depth and trunks) with kinks (phi_0 at the slab faces,
+//    the Huber thresholds), where monotonic Levenberg-Marquardt rejected a
+//    third of its steps and crept: stopped at the former 50-iteration cap
+//    the cameras were 4.9-7.8 mm (8 trees) and 31-160 mm (30 trees) from
+//    the minimum, and monotonic LM with tolerance 1e-15 took up to 2422
+//    iterations; with non-monotonic steps the references take 17-213;
+//  * function_tolerance 1e-8 (an iteration that changes the cost by less
+//    than 1e-8 of it ends the solve) and, because non-monotonic steps can
+//    wander above the lowest cost and back without ever taking such a
+//    small step, the same tolerance on the lowest cost so far over the
+//    last best_cost_window = 30 iterations (StopMonitor; without it the
+//    benchmark's 30-tree row without drift, solved without the
+//    pre-alignment, ran into the 500 cap): the cameras end within 0.06 mm
+//    of the minimum (trunk axes 0.045 mm, ground planes 0.30 mm, which a
+//    slab leaves free inside it) after 13-102 iterations; function
+//    tolerances 1e-6 and 1e-7 leave up to 0.47 mm; a window of 10 stopped
+//    the drift rows 4-27 mm short;
+//  * pose_motion_tolerance_m 1e-5: the solve also ends when no camera and
+//    no object moves by more than 10 um (its centre plus 1 m times its
+//    rotation angle) in three successful iterations in a row, taken with
+//    the trust region at its cap (StopMonitor; Ceres reports
+//    USER_SUCCESS, the report converged). On the `tiny` demo row the
+//    depth terms of the sparse points creep for hundreds of iterations
+//    (Huber's linear part: each step a reweighted least-squares step)
+//    while the cameras stay put: the cost rule alone took 330 iterations,
+//    this one 32, with the cameras 0.054 mm from a 3000-iteration solve
+//    (1e-6: 107 iterations, 0.035 mm; the former 50-iteration cap: 0.05
+//    mm). On the synthetic rows it never fires before the cost rules.
+// Converged, the 30-tree benchmark rows end at the same minimum whatever
+// their drift: camera ATE 15.6 mm against the truth (the cap left 5.9-19.3
+// mm, wherever the creep had got to), trunks 0.19-0.20 mm as before.
+//
+// Speed (measured on a shared 2-core machine, other jobs at load 2-4):
+// on a synthetic row of real size (8 trees, 84 images, 49k points, 440k
+// reprojection and 440k depth residuals) an Eq. (9) iteration costs 1.5 s
+// on 1 thread: Jacobian evaluation 40 %, the linear solver (Schur
+// elimination of the points and objects, CHOLMOD on the cameras) 35 %,
+// residual evaluation 12 %, the per-term progress line 7 %; the
+// pre-alignment solve costs about as much as the Eq. (9) solve, setup
+// (problems built twice, RMS evaluations) 15 % of the stage. With long
+// tracks (330 images, 25k points seen 36 times each, 880k + 880k
+// residuals) the linear solver is 66 % (the Schur elimination grows with
+// the square of the track length). SPARSE_SCHUR stays the default:
+// DENSE_SCHUR gave the same answer in times within this machine's noise at
+// 84 and 330 images (it grows as the cube of the images: the rows have
+// 400-1200), ITERATIVE_SCHUR with SCHUR_JACOBI took 22 iterations and 8x
+// the time for a different answer (camera ATE 0.46 against 0.41 mm). Two
+// threads against one: 96 against 138 s for that Eq. (9) solve, same
+// answer (the pipeline passes all cores).
 //
 // Optimisation strategy (not a change of the objective): pre-alignment.
 // phi_1 has a small basin of convergence: when the two sides' halves of a
@@ -202,10 +298,14 @@ struct SemanticBundleAdjustmentOptions {
   double frame_point_correlation = 0.0;
   double ground_height_weight = 0.0;  // see "Ground heights" above
   int max_points_per_observation = 50;
-  int max_num_iterations = 50;  // of the Eq. (9) solve
+  // Every solve runs to convergence (see "Stopping" above): the iteration
+  // caps are a safety net only, and a solve that reaches one says so
+  // (SemanticBaSolveReport::cap_reached). 0: no iterations (the initial
+  // transformation alone).
+  int max_num_iterations = 500;  // of the Eq. (9) solve
   // Pre-alignment stage (see above); 0 iterations or false: Eq. (9) only.
   bool prealignment = true;
-  int prealignment_max_num_iterations = 50;
+  int prealignment_max_num_iterations = 500;
   double prealignment_huber_m = 0.01;  // Huber threshold on the axis offset
   // The pre-alignment only has to bring each trunk into phi_1's basin (well
   // within a radius), so it stops at a coarser relative cost change; its
@@ -214,6 +314,29 @@ struct SemanticBundleAdjustmentOptions {
   double function_tolerance = 1e-8;
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-9;
+  // See "Stopping" above: non-monotonic steps in the Eq. (9) solve, and
+  // Levenberg-Marquardt's trust region (the inverse of its damping, relative
+  // to the Jacobian's column norms) at most this large.
+  bool nonmonotonic_steps = true;
+  double max_trust_region_radius = 1e8;
+  // The Eq. (9) solve also ends when no camera and no object moves by more
+  // than pose_motion_tolerance_m (its origin, plus 1 m times its rotation
+  // angle) in pose_motion_window successful iterations in a row; 0: Ceres'
+  // tolerances only.
+  double pose_motion_tolerance_m = 1e-5;
+  int pose_motion_window = 3;
+  // With non-monotonic steps the Eq. (9) solve also ends when the lowest
+  // cost so far has dropped by at most function_tolerance of it in the last
+  // best_cost_window iterations (0: off).
+  int best_cost_window = 30;
+  // See "Object gauge" above; false: the object poses move in all six
+  // directions, as before (for comparison only: the solve then ends on
+  // consecutive invalid steps once the damping is small).
+  bool fix_object_gauge = true;
+  // Ceres linear solver of the solves: "sparse_schur" (SuiteSparse, or Eigen
+  // when Ceres has no SuiteSparse), "iterative_schur" (SCHUR_JACOBI
+  // preconditioner) or "dense_schur"; see "Speed" above.
+  std::string linear_solver = "sparse_schur";
   int num_threads = 2;
   bool print_progress = true;  // one line per iteration (cost per term)
   double default_measurement_height_m = 0.3;
@@ -242,6 +365,30 @@ struct SemanticObjectResult {
   Plane plane;
 };
 
+// One Ceres solve (the pre-alignment, Eq. (9), the tilt reset's object fit).
+struct SemanticBaSolveReport {
+  int num_iterations = 0;      // Ceres iterations (invalid steps included)
+  int max_num_iterations = 0;  // the cap it ran with
+  bool cap_reached = false;    // stopped by the cap, not by a tolerance
+  bool converged = false;      // termination_type == "CONVERGENCE"
+  // Ceres' TerminationType ("CONVERGENCE", "NO_CONVERGENCE", "FAILURE",
+  // ...; "NOT_RUN" when there was nothing to solve) and its message (which
+  // tolerance was reached, or why it stopped).
+  std::string termination_type = "NOT_RUN";
+  std::string message;
+  double initial_cost = 0, final_cost = 0;  // Ceres' 0.5 * sum rho(r^2)
+  // Steps the linear solver could not compute (invalid) or that did not
+  // lower the cost enough (unsuccessful).
+  int num_invalid_steps = 0, num_unsuccessful_steps = 0;
+  std::string linear_solver;  // as Ceres used it
+  // The largest pose motion of the last successful iteration (metres, see
+  // pose_motion_tolerance_m); 0 when not monitored.
+  double last_pose_motion_m = 0;
+  double time_s = 0;
+  std::vector<double> costs;  // after each iteration (0 = initial)
+  std::string ToString() const;  // one line
+};
+
 struct SemanticBundleAdjustmentReport {
   size_t num_images = 0, num_points = 0;
   size_t num_reprojection_residuals = 0, num_depth_residuals = 0;
@@ -266,11 +413,18 @@ struct SemanticBundleAdjustmentReport {
   double frame_sigma_within_m = 0, frame_sigma_between_m = 0;
   double tilt_reset_rad = 0;  // keep_initial_tilt: the rotation undone
   double height_reset_m = 0;  // and the shift along the vertical undone
+  // The Eq. (9) solve (num_iterations, converged and termination repeat
+  // its num_iterations, converged and message), the pre-alignment and the
+  // tilt reset's object fit.
+  SemanticBaSolveReport solve, prealignment_solve, tilt_reset_fit_solve;
   int num_iterations = 0;
   bool converged = false;
   std::string termination;
   double time_s = 0;
   std::string ToString() const;
+  // One line: iterations, cap, termination and cost of the pre-alignment
+  // and Eq. (9) solves.
+  std::string SolveLine() const;
 };
 
 struct SemanticBundleAdjustmentResult {

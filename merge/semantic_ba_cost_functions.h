@@ -20,9 +20,13 @@
 // applied by the problem, not here.
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/autodiff_manifold.h>
+#include <ceres/manifold.h>
 #include <ceres/rotation.h>
 
+#include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "colmap_ext/geometry.h"
 
@@ -148,6 +152,71 @@ class SemanticAxisCost {
   Eigen::Vector3d x_cam_;
   double sqrt_lambda_;
 };
+
+// The gauge of an object pose (see "Object gauge" in semantic_ba.h). phi_1
+// does not change when the cylinder object turns about its own axis (the
+// object x axis) together with its translation, or slides along it; phi_0
+// (and the ground-height terms) do not change when the slab turns about its
+// normal (the object z axis) or slides in its plane. Left free, these
+// directions have a zero (in floating point: a tiny, either-signed)
+// curvature, and once Levenberg-Marquardt's damping has become small the
+// reduced camera system is singular: CHOLMOD reports "Matrix not positive
+// definite", Ceres counts an invalid step, and five in a row end the solve
+// in FAILURE. So the object pose moves on a manifold that leaves them out:
+//   rotation (angle-axis block, 3 numbers, 2 degrees of freedom):
+//     R' = Exp(d) R with d's component along the object's own axis held at
+//     0 (d is in object coordinates: a perturbation applied on the left,
+//     x_object = R x_world + t); the turn about the axis is then never
+//     a step, while tilting the axis is;
+//   translation (3 numbers): t is in object coordinates, so t[0] (the slide
+//     along a cylinder's axis) or t[0], t[1] (the slide in a slab's plane)
+//     are held constant (ceres::SubsetManifold).
+// The cost is invariant along the removed directions, so the minima are the
+// same; only the arbitrary part of the object pose no longer wanders.
+// `own_axis`: 0 for a cylinder (its axis is the object x axis), 2 for a
+// plane slab (its normal is the object z axis).
+struct ObjectRotationPlus {
+  int own_axis = 0;
+
+  template <typename T>
+  bool Plus(const T* aa, const T* delta, T* aa_plus_delta) const {
+    T d[3];
+    for (int i = 0, k = 0; i < 3; ++i) d[i] = i == own_axis ? T(0) : delta[k++];
+    T q_d[4], q[4], q_new[4];
+    ceres::AngleAxisToQuaternion(d, q_d);
+    ceres::AngleAxisToQuaternion(aa, q);
+    ceres::QuaternionProduct(q_d, q, q_new);
+    ceres::QuaternionToAngleAxis(q_new, aa_plus_delta);
+    return true;
+  }
+
+  template <typename T>
+  bool Minus(const T* y, const T* x, T* y_minus_x) const {
+    T q_y[4], q_x[4], q_d[4], d[3];
+    ceres::AngleAxisToQuaternion(y, q_y);
+    ceres::AngleAxisToQuaternion(x, q_x);
+    const T q_x_inv[4] = {q_x[0], -q_x[1], -q_x[2], -q_x[3]};
+    ceres::QuaternionProduct(q_y, q_x_inv, q_d);
+    ceres::QuaternionToAngleAxis(q_d, d);
+    for (int i = 0, k = 0; i < 3; ++i) {
+      if (i != own_axis) y_minus_x[k++] = d[i];
+    }
+    return true;
+  }
+};
+
+// New manifolds (owned by the caller / the Ceres problem) for the angle-axis
+// and translation blocks of an object pose: `cylinder` true for a trunk
+// (gauge about and along the object x axis), false for a ground slab (about
+// the object z axis and in the object x-y plane).
+inline ceres::Manifold* NewObjectRotationManifold(bool cylinder) {
+  return new ceres::AutoDiffManifold<ObjectRotationPlus, 3, 2>(
+      new ObjectRotationPlus{cylinder ? 0 : 2});
+}
+inline ceres::Manifold* NewObjectTranslationManifold(bool cylinder) {
+  return new ceres::SubsetManifold(
+      3, cylinder ? std::vector<int>{0} : std::vector<int>{0, 1});
+}
 
 // phi_1 and phi_0 on plain values (object frame), for tests and reports.
 inline double CylinderLossPhi1(const Eigen::Vector3d& x_object, double radius) {

@@ -2,14 +2,22 @@
 
 #include <gtest/gtest.h>
 
+#include <ceres/ceres.h>
+
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <memory>
 #include <random>
 #include <nlohmann/json.hpp>
 
+#include "colmap_ext/depth_ba.h"
+#include "colmap_ext/depth_ba_cost_functions.h"
 #include "colmap_ext/model_io.h"
 #include "merge/drift.h"
 #include "merge/initial_transform.h"
 #include "merge/merge_reconstructions.h"
+#include "merge/semantic_ba_cost_functions.h"
 #include "merge/synthetic_two_sided.h"
 #include "tests/test_support.h"
 
@@ -359,6 +367,22 @@ TEST(SemanticBa, ExcludedCorrespondencesGetNoObject) {
   EXPECT_TRUE(j["trees"][0].contains("initial_distance_m"));
   EXPECT_TRUE(j["trees"][0].contains("semantic_ba_distance_m"));
   EXPECT_EQ(j["iteration_costs"].size(), r.report.iteration_costs.size());
+  // Two iterations: stopped by the cap, and alignment.json says so.
+  const auto& rep = j["report"];
+  EXPECT_EQ(rep["num_iterations"].get<int>(), 2);
+  EXPECT_TRUE(rep["iteration_cap_reached"].get<bool>());
+  EXPECT_FALSE(rep["converged"].get<bool>());
+  EXPECT_EQ(rep["termination_type"].get<std::string>(), "NO_CONVERGENCE");
+  EXPECT_GT(rep["initial_cost"].get<double>(), 0.0);
+  EXPECT_LE(rep["final_cost"].get<double>(), rep["initial_cost"].get<double>());
+  const auto& eq9 = j["solves"]["eq9"];
+  EXPECT_EQ(eq9["max_num_iterations"].get<int>(), 2);
+  EXPECT_FALSE(eq9["termination_message"].get<std::string>().empty());
+  EXPECT_EQ(j["solves"]["prealignment"]["iteration_cap_reached"].get<bool>(),
+            r.report.prealignment_solve.cap_reached);
+  EXPECT_NE(r.report.SolveLine().find("2 iterations (cap 2, reached)"),
+            std::string::npos)
+      << r.report.SolveLine();
 }
 
 // The scene options this file's tilt test relies on are checked, each
@@ -418,6 +442,21 @@ TEST(SemanticBa, OptionsCheckNamesTheField) {
   corr.frame_point_correlation = 1.5;
   test::ExpectInvalidArgumentNaming([&] { corr.Check(); },
                                     "frame_point_correlation");
+  SemanticBundleAdjustmentOptions solver;
+  solver.linear_solver = "cgnr";
+  test::ExpectInvalidArgumentNaming([&] { solver.Check(); }, "linear_solver");
+  solver = SemanticBundleAdjustmentOptions();
+  solver.max_trust_region_radius = 0;
+  test::ExpectInvalidArgumentNaming([&] { solver.Check(); },
+                                    "max_trust_region_radius");
+  solver = SemanticBundleAdjustmentOptions();
+  solver.pose_motion_tolerance_m = -1;
+  test::ExpectInvalidArgumentNaming([&] { solver.Check(); },
+                                    "pose_motion_tolerance_m");
+  solver = SemanticBundleAdjustmentOptions();
+  solver.best_cost_window = -1;
+  test::ExpectInvalidArgumentNaming([&] { solver.Check(); },
+                                    "best_cost_window");
 }
 
 // Variance components with known answers: frames of 20-60 points, a common
@@ -514,6 +553,223 @@ TEST(SemanticBa, CorrelatedFramePointsWeighAsFewerPoints) {
     ate_independent += CameraAte(s, ri);
   }
   EXPECT_LT(ate_weighted, ate_independent);
+}
+
+// Known answer: a drift-free truth, strong drift injected into the back
+// side, the sides aligned by the initial transformation, then Eq. (9) with
+// the default options. On noise-free data the truth is the minimum (cost
+// 0) and the solve must reach it: CONVERGENCE by a tolerance, not the cap,
+// no invalid step, every camera within a micrometre (the trunks' front /
+// back distance stays that of the sides' own fits, 20 um). The problem
+// holds depth observations at the image border (31 within 3 px), whose
+// points a trial step may carry out of the image: no residual of Eq. (9)
+// looks anything up at a trial point (E_i compares the model point with the
+// depth point measured once at the keypoint), so they stay ordinary smooth
+// residuals there (SemanticBaCost.ResidualsStayTotalOutsideTheImage).
+// With the noise, the error is the noise propagated through a (locally)
+// linear estimator: a tenth of the noise gives a tenth of the camera error
+// (here 0.23 against 2.3 mm ATE). Run as before this change (object gauge
+// free, monotonic steps, Ceres' default trust region, a 50-iteration cap)
+// the noise-free solve stops at the cap short of the truth.
+TEST(SemanticBa, ConvergesToTheTruthOnNoiseFreeDataAndErrorScalesWithNoise) {
+  struct Run {
+    SemanticBundleAdjustmentResult r;
+    double ate_m;
+  };
+  size_t near_border = 0;
+  const auto run = [&](double noise_scale,
+                       const SemanticBundleAdjustmentOptions& opt) {
+    SyntheticTwoSidedOptions so = SceneOptions();
+    so.pixel_noise_px *= noise_scale;
+    so.depth_noise_m *= noise_scale;
+    so.semantic_noise_m *= noise_scale;
+    SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(so);
+    const SyntheticTwoSidedScene truth = s;
+    DriftOptions d;
+    d.yaw_deg_per_10m = 3.0;
+    d.walk_sigma_m_per_sqrt_m = 0.004;
+    InjectDrift(d, &s.back, &s.back_semantics);
+    InitialTransformResult initial;
+    const SemanticBundleAdjustmentInput in = MakeInput(s, &initial);
+    EXPECT_TRUE(initial.ok()) << initial.message;
+    // Depth observations within 3 px of the image border.
+    near_border = 0;
+    const int w = s.rig.color.width, h = s.rig.color.height;
+    for (int side = 0; side < 2; ++side) {
+      for (const auto& o : side == 0 ? in.front_depth : in.back_depth) {
+        const Eigen::Vector2d& uv = o.uv_opencv;
+        if (uv.x() < 3 || uv.y() < 3 || uv.x() > w - 4 || uv.y() > h - 4) {
+          ++near_border;
+        }
+      }
+    }
+    Run out{SemanticBundleAdjust(s.rig, in, opt), 0};
+    out.ate_m = CameraAte(truth, out.r);
+    return out;
+  };
+  const Run exact = run(0.0, Quiet());
+  const SemanticBaSolveReport& e = exact.r.report.solve;
+  std::cout << "noise-free: " << e.ToString() << "; camera ATE "
+            << exact.ate_m * 1e6 << " um; depth observations within 3 px of "
+            << "the border " << near_border << std::endl;
+  EXPECT_GT(near_border, 0u);
+  EXPECT_EQ(e.termination_type, "CONVERGENCE") << e.message;
+  EXPECT_TRUE(e.converged);
+  EXPECT_FALSE(e.cap_reached);
+  EXPECT_EQ(e.num_invalid_steps, 0);
+  EXPECT_LT(e.final_cost, 1e-6 * e.initial_cost);
+  EXPECT_LT(exact.ate_m, 1e-6);
+  EXPECT_LT(Summarize(exact.r.alignment_final).max_m, 1e-4);
+  EXPECT_EQ(exact.r.report.prealignment_solve.termination_type, "CONVERGENCE");
+
+  SemanticBundleAdjustmentOptions before = Quiet();
+  before.fix_object_gauge = false;
+  before.nonmonotonic_steps = false;
+  before.max_trust_region_radius = 1e16;  // Ceres' default
+  before.pose_motion_tolerance_m = 0;
+  before.max_num_iterations = 50;
+  const Run old = run(0.0, before);
+  std::cout << "as before: " << old.r.report.solve.ToString()
+            << "; camera ATE " << old.ate_m * 1e6 << " um" << std::endl;
+  EXPECT_TRUE(old.r.report.solve.cap_reached);
+  EXPECT_GT(old.ate_m, 10 * exact.ate_m + 1e-6);
+
+  const Run full = run(1.0, Quiet());
+  const Run tenth = run(0.1, Quiet());
+  std::cout << "camera ATE with the noise: " << full.ate_m * 1000
+            << " mm, a tenth of it: " << tenth.ate_m * 1000 << " mm ("
+            << full.r.report.solve.ToString() << ")" << std::endl;
+  for (const Run* x : {&full, &tenth}) {
+    EXPECT_TRUE(x->r.report.solve.converged) << x->r.report.solve.message;
+    EXPECT_FALSE(x->r.report.solve.cap_reached);
+  }
+  EXPECT_LT(full.ate_m, 0.004);
+  EXPECT_GT(tenth.ate_m, 0.07 * full.ate_m);
+  EXPECT_LT(tenth.ate_m, 0.13 * full.ate_m);
+}
+
+// Every residual of Eq. (9) is total and smooth in the parameters: a trial
+// point that carries a depth observation's 3D point out of the image (here
+// one observed at the left border) evaluates like any other, and its
+// residual changes continuously across the border.
+TEST(SemanticBaCost, ResidualsStayTotalOutsideTheImage) {
+  const SyntheticTwoSidedScene s = MakeSyntheticTwoSidedScene(SceneOptions());
+  const DepthResidualModel model = MakeDepthResidualModel(s.rig);
+  const ModelCamera* cam = s.front.FindCamera(s.front.images[0].camera_id);
+  ASSERT_TRUE(cam);
+  const CameraIntrinsics intr = IntrinsicsOf(*cam);
+  // A depth observation at the left border, 1.5 m away.
+  DepthObservation o;
+  o.uv_opencv = Eigen::Vector2d(0.2, 200);
+  o.depth_m = 1.5;
+  o.x_color = o.depth_m * (s.rig.color.K().inverse() *
+                           Eigen::Vector3d(o.uv_opencv.x(), o.uv_opencv.y(), 1));
+  std::unique_ptr<ceres::CostFunction> depth(MakeDepthCost(model, o));
+  std::unique_ptr<ceres::CostFunction> reprojection(ReprojectionCost::Create(
+      intr, Eigen::Vector2d(o.uv_opencv.x() + 0.5, o.uv_opencv.y() + 0.5)));
+  double q[4] = {1, 0, 0, 0}, t[3] = {0, 0, 0};
+  double previous[3] = {0, 0, 0};
+  // The point moves left in the image (the camera to its right), across
+  // the border and well beyond it.
+  for (int k = 0; k <= 40; ++k) {
+    t[0] = -0.0025 * k;
+    double x[3] = {o.x_color.x(), o.x_color.y(), o.x_color.z()};
+    const double* params[3] = {q, t, x};
+    double r[3] = {0, 0, 0}, j_q[3 * 4], j_t[3 * 3], j_x[3 * 3];
+    double* jac[3] = {j_q, j_t, j_x};
+    ASSERT_TRUE(depth->Evaluate(params, r, jac)) << k;
+    for (int i = 0; i < depth->num_residuals(); ++i) {
+      ASSERT_TRUE(std::isfinite(r[i])) << k;
+      if (k > 0) {
+        EXPECT_LT(std::abs(r[i] - previous[i]), 2.0) << k;
+      }
+      previous[i] = r[i];
+    }
+    for (const double v : j_t) ASSERT_TRUE(std::isfinite(v));
+    double rr[2];
+    ASSERT_TRUE(reprojection->Evaluate(params, rr, nullptr)) << k;
+    ASSERT_TRUE(std::isfinite(rr[0]) && std::isfinite(rr[1]));
+    if (k == 40) {
+      EXPECT_LT(rr[0], -10.0);  // well outside the image
+    }
+  }
+}
+
+// The object gauge (semantic_ba_cost_functions.h, NewObjectRotationManifold):
+// phi_1 of a cylinder seen from all sides at several heights has a Jacobian
+// of rank 4 in the object's six pose numbers (the turn about and the slide
+// along its axis are free) and of full rank 4 on the manifold; phi_0 of
+// points outside a slab has rank 3 in six and full rank 3 on the manifold.
+// Plus and Minus of the rotation manifold are inverse to each other.
+TEST(SemanticBaGauge, ObjectManifoldsLeaveOutExactlyTheGaugeDirections) {
+  const Rigid3d object_from_world(
+      Eigen::Matrix3d(Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized())),
+      Eigen::Vector3d(0.2, -0.4, 0.9));
+  for (const bool cylinder : {true, false}) {
+    double q[4] = {1, 0, 0, 0}, t[3] = {0, 0, 0};
+    double aa[3], ts[3];
+    const Eigen::AngleAxisd a(object_from_world.rotation);
+    for (int k = 0; k < 3; ++k) {
+      aa[k] = a.angle() * a.axis()[k];
+      ts[k] = object_from_world.translation[k];
+    }
+    const double radius = 0.05, t_s = 0.01;
+    const auto jacobian_rank = [&](bool manifolds, int* cols) {
+      ceres::Problem problem;
+      for (int i = 0; i < 24; ++i) {
+        const double phi = 2 * M_PI * i / 24, h = 0.1 * (i % 4);
+        // In the object frame: on the cylinder's surface (plus 1 cm), or
+        // 2 cm above the slab, spread over its plane.
+        const Eigen::Vector3d x_object =
+            cylinder ? Eigen::Vector3d(h, (radius + 0.01) * std::cos(phi),
+                                       (radius + 0.01) * std::sin(phi))
+                     : Eigen::Vector3d(0.3 * std::cos(phi), 0.3 * std::sin(phi),
+                                       t_s + 0.02);
+        const Eigen::Vector3d x_cam = object_from_world.Inverse() * x_object;
+        problem.AddResidualBlock(
+            cylinder ? SemanticCylinderCost::Create(x_cam, radius, 1.0)
+                     : SemanticPlaneCost::Create(x_cam, t_s, 1.0),
+            nullptr, q, t, aa, ts);
+      }
+      problem.SetParameterBlockConstant(q);
+      problem.SetParameterBlockConstant(t);
+      if (manifolds) {
+        problem.SetManifold(aa, NewObjectRotationManifold(cylinder));
+        problem.SetManifold(ts, NewObjectTranslationManifold(cylinder));
+      }
+      ceres::CRSMatrix crs;
+      ceres::Problem::EvaluateOptions eo;
+      eo.parameter_blocks = {aa, ts};
+      problem.Evaluate(eo, nullptr, nullptr, nullptr, &crs);
+      Eigen::MatrixXd j = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+      for (int r = 0; r < crs.num_rows; ++r) {
+        for (int k = crs.rows[r]; k < crs.rows[r + 1]; ++k) {
+          j(r, crs.cols[k]) = crs.values[k];
+        }
+      }
+      *cols = crs.num_cols;
+      const Eigen::JacobiSVD<Eigen::MatrixXd> svd(j);
+      const Eigen::VectorXd sv = svd.singularValues();
+      int rank = 0;
+      for (int k = 0; k < sv.size(); ++k) rank += sv[k] > 1e-9 * sv[0];
+      return rank;
+    };
+    int cols_ambient = 0, cols_manifold = 0;
+    const int rank_ambient = jacobian_rank(false, &cols_ambient);
+    const int rank_manifold = jacobian_rank(true, &cols_manifold);
+    EXPECT_EQ(cols_ambient, 6);
+    EXPECT_EQ(rank_ambient, cylinder ? 4 : 3);
+    EXPECT_EQ(cols_manifold, cylinder ? 4 : 3);
+    EXPECT_EQ(rank_manifold, cols_manifold);
+
+    std::unique_ptr<ceres::Manifold> m(NewObjectRotationManifold(cylinder));
+    const double delta[2] = {0.03, -0.02};
+    double moved[3], back[2];
+    ASSERT_TRUE(m->Plus(aa, delta, moved));
+    ASSERT_TRUE(m->Minus(moved, aa, back));
+    EXPECT_NEAR(back[0], delta[0], 1e-12);
+    EXPECT_NEAR(back[1], delta[1], 1e-12);
+  }
 }
 
 TEST(MergeReconstructions, UniqueIdsPrefixedNamesAndStockColmapLoadsIt) {
