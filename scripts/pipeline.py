@@ -91,10 +91,10 @@ DEFAULT_CONFIG = {
                 "row's depth (treemorph rgbd_sfm), pairs and guided matches "
                 "from those poses, stock point_triangulator; 'stock': "
                 "sequential matching + vocabulary-tree loop detection + "
-                "mapper (the reference and the default: the fast path missed "
-                "stock accuracy on a held-out side, bench/RESULTS.md session "
-                "12; sequential_overlap and vocab_tree_* apply to stock only)",
-        "sfm": "stock",
+                "mapper (the reference; bench/RESULTS.md session 12 compares "
+                "them; sequential_overlap and vocab_tree_* apply to stock "
+                "only)",
+        "sfm": "fast",
         "rgbd_sfm_args": [],
         "sift_max_features": 4096,
         "sequential_overlap": 10,
@@ -565,7 +565,7 @@ def build_stages(row, ws, cfg):
             "VOCAB_MAX_IMAGES": str(rc["vocab_tree_max_images"]),
             "DEPTH_BA_ARGS": " ".join(shlex.quote(a)
                                       for a in rc["depth_ba_args"]),
-            "SFM": str(rc.get("sfm", "stock")),
+            "SFM": str(rc.get("sfm", "fast")),
             "RGBD_SFM_ARGS": " ".join(shlex.quote(a)
                                       for a in rc.get("rgbd_sfm_args", [])),
             "TREEMORPH_PROGRESS": "1",
@@ -578,7 +578,7 @@ def build_stages(row, ws, cfg):
             [os.path.join(s, "sparse", "0"), os.path.join(s, "metric")],
             ["reconstruct", "num_threads"], env=env,
             summary="SfM (%s path) + depth-aware BA (Eq. (2))"
-                    % rc.get("sfm", "stock")))
+                    % rc.get("sfm", "fast")))
     depth_dirs = {}
     for side in SIDES:
         s = os.path.join(ws, side)

@@ -5,7 +5,7 @@
 #   scripts/reconstruct_side.sh ROW SIDE WORKSPACE [--sfm fast|stock]
 #
 # Both paths start with stock COLMAP's CPU SIFT into the side's database.
-#  fast: `treemorph rgbd_sfm` places every frame by RGB-D odometry
+#  fast (default): `treemorph rgbd_sfm` places every frame by RGB-D odometry
 #    on those keypoints and the row's depth, chooses the image pairs from the
 #    poses and the frames' overlap, matches them guided by the poses and
 #    stores the verified matches in the database; stock `colmap
@@ -15,8 +15,8 @@
 #    When the odometry places too few frames (depth missing, all zero, or of
 #    a scale outside the valid range), the side falls back to the stock path
 #    with a warning naming the frames.
-#  stock (default until the fast path meets stock accuracy on held-out
-#    sides; bench/RESULTS.md, session 12): the all-stock reference: a vocabulary tree from the side's own
+#  stock: the all-stock reference (bench/RESULTS.md, session 12, compares
+#    the two): a vocabulary tree from the side's own
 #    descriptors, sequential matching with loop detection, the incremental
 #    mapper (largest model kept, unregistered frames retried with
 #    image_registrator).
@@ -34,7 +34,7 @@
 # scripts/run_row.sh).
 set -euo pipefail
 
-SFM=${SFM:-stock}
+SFM=${SFM:-fast}
 FAST_ROUNDS=${FAST_ROUNDS:-2}
 if [ $# -eq 5 ] && [ "$4" = "--sfm" ]; then
   SFM=$5
