@@ -103,14 +103,16 @@ for (row, side), paths in sorted(by.items()):
             continue
         st = r["stages"]
         match = st.get("rgbd_sfm", 0) + st.get("vocab_tree_builder", 0) + st.get("sequential_matcher", 0)
-        tri = st.get("point_triangulator", 0) + st.get("mapper", 0) + st.get("image_registrator", 0)
+        tri = (st.get("point_triangulator", 0) + st.get("point_triangulator_round2", 0) +
+               st.get("mapper", 0) + st.get("image_registrator", 0))
         n = r["frames"] or r["registered"]
         ratio = ""
         if sfm == "fast" and "stock" in paths:
             ratio = "%.3f" % (r["wall_s"] / paths["stock"]["wall_s"])
         md.append("| %s | %s | %s | %s / %s | %.0f | %.2f | %.0f | %.0f | %.0f | %.0f | %.2f | %+.3f | %s | %s |" % (
             row, side, sfm, r["registered"], n, r["wall_s"], r["wall_s"] / max(1, n),
-            st.get("feature_extractor", 0), match, tri, st.get("depth_ba", 0),
+            st.get("feature_extractor", 0), match, tri,
+            st.get("depth_ba", 0) + st.get("depth_ba_round1", 0),
             r["ate_rms_mm"], r["scale_error_percent"],
             "%.0f" % r["peak_rss_mb"] if r["peak_rss_mb"] else "", ratio))
 open(out, "w").write("\n".join(md) + "\n")
