@@ -143,6 +143,10 @@ int RunDepthBa(int argc, char** argv) {
                        "model has " + std::to_string(rec.images.size()) +
                            " registered images; depth_ba needs at least 3");
     }
+    // Read (and reject a malformed rgbd_sfm report) before the adjustment;
+    // the model's image names do not change in it.
+    const nlohmann::json sfm_paths =
+        SfmPathReport(sfm, sfm_report_path, rec, row.frames(side).size());
     std::map<std::string, const Frame*> frames;
     for (const Frame& f : row.frames(side)) {
       frames[fs::path(f.color_path).filename().string()] = &f;
@@ -213,8 +217,7 @@ int RunDepthBa(int argc, char** argv) {
       j["iterations"] = report.num_iterations;
       j["converged"] = report.converged;
       j["time_s"] = report.time_s;
-      j["sfm"] = SfmPathReport(sfm, sfm_report_path, rec,
-                               row.frames(side).size());
+      j["sfm"] = sfm_paths;
       WriteStringAtomically(report_path, j.dump(2) + "\n");
     }
     std::cout << "depth_ba: wrote " << output_path << std::endl;

@@ -31,6 +31,13 @@ inline void QuaternionToColmap(const Eigen::Quaterniond& q,
 }
 
 // A rigid transform b -> a (named a_from_b by its users).
+// [v]x: SkewSymmetric(v) * w == v.cross(w).
+inline Eigen::Matrix3d SkewSymmetric(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d s;
+  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return s;
+}
+
 struct Rigid3d {
   Eigen::Quaterniond rotation = Eigen::Quaterniond::Identity();
   Eigen::Vector3d translation = Eigen::Vector3d::Zero();

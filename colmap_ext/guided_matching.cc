@@ -13,9 +13,41 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& t) {
-  Eigen::Matrix3d s;
-  s << 0, -t.z(), t.y(), t.z(), 0, -t.x(), -t.y(), t.x(), 0;
+// Distance of p from the segment a-b.
+double PointSegmentDistance(const Eigen::Vector2d& p, const Eigen::Vector2d& a,
+                            const Eigen::Vector2d& b) {
+  const Eigen::Vector2d d = b - a;
+  const double len2 = d.squaredNorm();
+  const double t = len2 > 0 ? std::clamp((p - a).dot(d) / len2, 0.0, 1.0) : 0.0;
+  return (p - (a + t * d)).norm();
+}
+
+Rigid3d PoseFromCv(const cv::Mat& rvec, const cv::Mat& tvec) {
+  cv::Mat r;
+  cv::Rodrigues(rvec, r);
+  Eigen::Matrix3d rot;
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) rot(a, b) = r.at<double>(a, b);
+  }
+  return Rigid3d(rot, Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1),
+                                      tvec.at<double>(2)));
+}
+
+void PoseToCv(const Rigid3d& pose, cv::Mat* rvec, cv::Mat* tvec) {
+  cv::Mat r(3, 3, CV_64F);
+  *tvec = cv::Mat(3, 1, CV_64F);
+  const Eigen::Matrix3d rot = pose.RotationMatrix();
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) r.at<double>(a, b) = rot(a, b);
+    tvec->at<double>(a) = pose.translation[a];
+  }
+  cv::Rodrigues(r, *rvec);
+}
+
+MatchMatrix SwapColumns(const MatchMatrix& m) {
+  MatchMatrix s(m.rows(), 2);
+  s.col(0) = m.col(1);
+  s.col(1) = m.col(0);
   return s;
 }
 
@@ -55,8 +87,9 @@ bool PassesRatio(const Candidate& c, const GuidedMatchingOptions& o) {
   return best < o.max_ratio * std::sqrt(static_cast<double>(c.second));
 }
 
-// One direction of the guided search: keypoints of `from` with depth, moved
-// by to_from_from, searched in `to`. Appends (k_from, k_to, distance).
+// One direction of the guided search: keypoints of `from` with depth (or a
+// depth bracket), moved by to_from_from, searched in `to`. Appends (k_from,
+// k_to, distance).
 struct RawMatch {
   int k1, k2, distance;
 };
@@ -92,12 +125,8 @@ void GuidedOneWay(const FrameFeatures& from, const FrameFeatures& to,
       }
       const double wide = o.radius_px + o.ratio_margin_px;
       to_grid.Query(mid, 0.5 * len + wide, &candidates);
-      const Eigen::Vector2d dir = len > 1e-9 ? Eigen::Vector2d((b - a) / len)
-                                             : Eigen::Vector2d(1, 0);
       auto segment_distance = [&](int c) {
-        const Eigen::Vector2d d = to.xy[c] - a;
-        const double t = std::clamp(d.dot(dir), 0.0, len);
-        return (d - t * dir).norm();
+        return PointSegmentDistance(to.xy[c], a, b);
       };
       candidates.erase(std::remove_if(candidates.begin(), candidates.end(),
                                       [&](int c) { return segment_distance(c) > wide; }),
@@ -363,10 +392,7 @@ double MatchError(const FrameFeatures& f1, const FrameFeatures& f2,
             b_from_a * BackProjectDepthPixel(camera, fa.xy[ka], fa.depth_far[ka]), &q)) {
       return kInf;
     }
-    const Eigen::Vector2d d = q - p;
-    const double len2 = d.squaredNorm();
-    const double t = len2 > 0 ? std::clamp((xb - p).dot(d) / len2, 0.0, 1.0) : 0.0;
-    return (xb - (p + t * d)).norm();
+    return PointSegmentDistance(xb, p, q);
   };
   const bool b1 = f1.depth_near.size() == f1.xy.size() && f1.depth_near[k1] > 0;
   const bool b2 = f2.depth_near.size() == f2.xy.size() && f2.depth_near[k2] > 0;
@@ -426,17 +452,7 @@ PairVerification VerifyPairWithDepth(const FrameFeatures& f1,
     cv::solvePnPRefineLM(obj_in, img_in, k_identity, cv::noArray(), rvec, tvec);
   }
   out.num_pnp_inliers = static_cast<int>(inliers.size());
-  auto to_pose = [&]() {
-    cv::Mat r;
-    cv::Rodrigues(rvec, r);
-    Eigen::Matrix3d rot;
-    for (int a = 0; a < 3; ++a) {
-      for (int b = 0; b < 3; ++b) rot(a, b) = r.at<double>(a, b);
-    }
-    return Rigid3d(rot, Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1),
-                                        tvec.at<double>(2)));
-  };
-  Rigid3d pose = to_pose();
+  Rigid3d pose = PoseFromCv(rvec, tvec);
 
   if (grid1 && grid2 && options.rematch_radius_px > 0) {
     GuidedMatchingOptions tight = rematch;
@@ -444,24 +460,19 @@ PairVerification VerifyPairWithDepth(const FrameFeatures& f1,
     out.matches = GuidedMatch(f1, f2, camera, pose, *grid1, *grid2, tight);
     // Refine once more on every re-matched point with depth in image 1 that
     // reprojects within the bound.
-    std::vector<cv::Point3d> obj_in;
-    std::vector<cv::Point2d> img_in;
+    std::vector<Eigen::Vector3d> obj_in;
+    std::vector<Eigen::Vector2d> img_in;
     for (Eigen::Index i = 0; i < out.matches.rows(); ++i) {
       const int k1 = out.matches(i, 0), k2 = out.matches(i, 1);
       if (!(f1.depth[k1] > 0)) continue;
       if (MatchError(f1, f2, camera, pose, k1, k2) > options.max_error_px) {
         continue;
       }
-      const Eigen::Vector3d x =
-          BackProjectDepthPixel(camera, f1.xy[k1], f1.depth[k1]);
-      const Eigen::Vector2d n = camera.CameraFromImage(f2.xy[k2]);
-      obj_in.emplace_back(x.x(), x.y(), x.z());
-      img_in.emplace_back(n.x(), n.y());
+      obj_in.push_back(BackProjectDepthPixel(camera, f1.xy[k1], f1.depth[k1]));
+      img_in.push_back(camera.CameraFromImage(f2.xy[k2]));
     }
     if (static_cast<int>(obj_in.size()) >= options.min_num_inliers) {
-      cv::solvePnPRefineLM(obj_in, img_in, k_identity, cv::noArray(), rvec,
-                           tvec);
-      pose = to_pose();
+      pose = RefinePoseLM(obj_in, img_in, pose);
     }
   }
   out.cam2_from_cam1 = pose;
@@ -489,8 +500,47 @@ PairVerification VerifyPairWithDepth(const FrameFeatures& f1,
   return out;
 }
 
+Rigid3d RefinePoseLM(const std::vector<Eigen::Vector3d>& points,
+                     const std::vector<Eigen::Vector2d>& normalised,
+                     const Rigid3d& cam_from_points) {
+  std::vector<cv::Point3d> obj;
+  std::vector<cv::Point2d> img;
+  obj.reserve(points.size());
+  img.reserve(points.size());
+  for (size_t k = 0; k < points.size(); ++k) {
+    obj.emplace_back(points[k].x(), points[k].y(), points[k].z());
+    img.emplace_back(normalised[k].x(), normalised[k].y());
+  }
+  cv::Mat rvec, tvec;
+  PoseToCv(cam_from_points, &rvec, &tvec);
+  cv::solvePnPRefineLM(obj, img, cv::Mat::eye(3, 3, CV_64F), cv::noArray(), rvec,
+                       tvec);
+  return PoseFromCv(rvec, tvec);
+}
+
+PairVerification VerifyPairEitherWay(const FrameFeatures& f1,
+                                     const FrameFeatures& f2,
+                                     const CameraIntrinsics& camera,
+                                     const MatchMatrix& matches,
+                                     const KeypointGrid& grid1,
+                                     const KeypointGrid& grid2,
+                                     const GuidedMatchingOptions& rematch,
+                                     const PairVerificationOptions& options) {
+  if (f1.NumWithDepth() >= f2.NumWithDepth()) {
+    return VerifyPairWithDepth(f1, f2, camera, matches, &grid1, &grid2, rematch,
+                               options);
+  }
+  PairVerification v = VerifyPairWithDepth(f2, f1, camera, SwapColumns(matches),
+                                           &grid2, &grid1, rematch, options);
+  v.cam2_from_cam1 = v.cam2_from_cam1.Inverse();
+  v.matches = SwapColumns(v.matches);
+  v.inlier_matches = SwapColumns(v.inlier_matches);
+  return v;
+}
+
 Eigen::Matrix3d EssentialFromPose(const Rigid3d& cam2_from_cam1) {
-  return Skew(cam2_from_cam1.translation) * cam2_from_cam1.RotationMatrix();
+  return SkewSymmetric(cam2_from_cam1.translation) *
+         cam2_from_cam1.RotationMatrix();
 }
 
 Eigen::Matrix3d FundamentalFromPose(const Rigid3d& cam2_from_cam1,

@@ -155,6 +155,24 @@ PairVerification VerifyPairWithDepth(const FrameFeatures& f1,
                                      const GuidedMatchingOptions& rematch,
                                      const PairVerificationOptions& options);
 
+// VerifyPairWithDepth in the direction with more keypoints with depth (the
+// 3D points come from that image), its result expressed for (f1, f2) either
+// way: cam2_from_cam1, matches and inliers with f1's keypoints in column 0.
+PairVerification VerifyPairEitherWay(const FrameFeatures& f1,
+                                     const FrameFeatures& f2,
+                                     const CameraIntrinsics& camera,
+                                     const MatchMatrix& matches,
+                                     const KeypointGrid& grid1,
+                                     const KeypointGrid& grid2,
+                                     const GuidedMatchingOptions& rematch,
+                                     const PairVerificationOptions& options);
+
+// Levenberg-Marquardt refinement (OpenCV's solvePnPRefineLM) of
+// cam_from_points on 3D points and their normalised image coordinates.
+Rigid3d RefinePoseLM(const std::vector<Eigen::Vector3d>& points,
+                     const std::vector<Eigen::Vector2d>& normalised,
+                     const Rigid3d& cam_from_points);
+
 // Reprojection error (pixels) of match (k1, k2) under cam2_from_cam1, from
 // whichever keypoint has depth (image 1 first); without depth, the distance
 // to the epipolar segment of the keypoints' depth brackets (the larger of the

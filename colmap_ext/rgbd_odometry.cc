@@ -2,7 +2,6 @@
 
 #include <cmath>
 #include <memory>
-#include <opencv2/calib3d.hpp>
 #include <stdexcept>
 
 #include "colmap_ext/row_dataset.h"
@@ -10,29 +9,20 @@
 namespace treemorph {
 namespace {
 
-// cam_b_from_cam_a from a verification of (f_ref, f_new) in whichever
-// direction has more depth. Returns cam_new_from_cam_ref on success.
+// cam_new_from_cam_ref from a verification of (ref, cur) in whichever
+// direction has more depth, when it has enough inliers.
 std::optional<Rigid3d> Verify(const FrameFeatures& ref, const FrameFeatures& cur,
                               const CameraIntrinsics& camera,
                               const MatchMatrix& matches_ref_cur,
                               const KeypointGrid& grid_ref,
                               const KeypointGrid& grid_cur,
                               const RgbdOdometryOptions& o, int* num_inliers) {
-  const bool forward = ref.NumWithDepth() >= cur.NumWithDepth();
-  PairVerification v;
-  if (forward) {
-    v = VerifyPairWithDepth(ref, cur, camera, matches_ref_cur, &grid_ref,
-                            &grid_cur, o.matching, o.verification);
-  } else {
-    MatchMatrix swapped(matches_ref_cur.rows(), 2);
-    swapped.col(0) = matches_ref_cur.col(1);
-    swapped.col(1) = matches_ref_cur.col(0);
-    v = VerifyPairWithDepth(cur, ref, camera, swapped, &grid_cur, &grid_ref,
-                            o.matching, o.verification);
-  }
+  const PairVerification v =
+      VerifyPairEitherWay(ref, cur, camera, matches_ref_cur, grid_ref, grid_cur,
+                          o.matching, o.verification);
   *num_inliers = static_cast<int>(v.inlier_matches.rows());
   if (!v.success || *num_inliers < o.min_num_inliers) return std::nullopt;
-  return forward ? v.cam2_from_cam1 : v.cam2_from_cam1.Inverse();
+  return v.cam2_from_cam1;
 }
 
 // The window refinement of frame `cur`'s pose (world_from_cur, updated).
@@ -67,14 +57,13 @@ void RefineInWindow(const std::vector<FrameFeatures>& frames,
   }
   if (static_cast<int>(world_points.size()) < o.min_num_inliers) return;
   // Two rounds of gate + LM from the current pose.
-  const cv::Mat k_identity = cv::Mat::eye(3, 3, CV_64F);
   Rigid3d cur_from_world = world_from_cur.Inverse();
   int used = 0;
   double rms = 0;
   for (int round = 0; round < 2; ++round) {
     const double gate = o.verification.max_error_px * (round == 0 ? 2.0 : 1.0);
-    std::vector<cv::Point3d> obj;
-    std::vector<cv::Point2d> img;
+    std::vector<Eigen::Vector3d> obj;
+    std::vector<Eigen::Vector2d> img;
     double sum_sq = 0;
     for (size_t k = 0; k < world_points.size(); ++k) {
       Eigen::Vector2d uv;
@@ -84,27 +73,11 @@ void RefineInWindow(const std::vector<FrameFeatures>& frames,
       const double e = (uv - pixels[k]).norm();
       if (e > gate) continue;
       sum_sq += e * e;
-      obj.emplace_back(world_points[k].x(), world_points[k].y(),
-                       world_points[k].z());
-      img.emplace_back(normalised[k].x(), normalised[k].y());
+      obj.push_back(world_points[k]);
+      img.push_back(normalised[k]);
     }
     if (static_cast<int>(obj.size()) < o.min_num_inliers) return;
-    cv::Mat r(3, 3, CV_64F), rvec, tvec(3, 1, CV_64F);
-    const Eigen::Matrix3d rot = cur_from_world.RotationMatrix();
-    for (int a = 0; a < 3; ++a) {
-      for (int b = 0; b < 3; ++b) r.at<double>(a, b) = rot(a, b);
-      tvec.at<double>(a) = cur_from_world.translation[a];
-    }
-    cv::Rodrigues(r, rvec);
-    cv::solvePnPRefineLM(obj, img, k_identity, cv::noArray(), rvec, tvec);
-    cv::Rodrigues(rvec, r);
-    Eigen::Matrix3d out_r;
-    for (int a = 0; a < 3; ++a) {
-      for (int b = 0; b < 3; ++b) out_r(a, b) = r.at<double>(a, b);
-    }
-    cur_from_world = Rigid3d(out_r, Eigen::Vector3d(tvec.at<double>(0),
-                                                    tvec.at<double>(1),
-                                                    tvec.at<double>(2)));
+    cur_from_world = RefinePoseLM(obj, img, cur_from_world);
     used = static_cast<int>(obj.size());
     rms = std::sqrt(sum_sq / used);
   }

@@ -2,8 +2,6 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdio>
-#include <cstdlib>
 #include <limits>
 #include <memory>
 #include <opencv2/calib3d.hpp>
@@ -18,13 +16,6 @@ namespace {
 double SecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0)
       .count();
-}
-
-MatchMatrix Swap(const MatchMatrix& m) {
-  MatchMatrix s(m.rows(), 2);
-  s.col(0) = m.col(1);
-  s.col(1) = m.col(0);
-  return s;
 }
 
 // The calibrated two-view geometry of a metric relative pose.
@@ -57,25 +48,12 @@ bool VerifyPosed(const RgbdSfmFrame& a, const RgbdSfmFrame& b,
   m.radius_px = radius;
   const MatchMatrix matches =
       GuidedMatch(a.features, b.features, camera, b_from_a, ga, gb, m);
-  const bool forward = a.features.NumWithDepth() >= b.features.NumWithDepth();
-  PairVerification v;
-  if (forward) {
-    v = VerifyPairWithDepth(a.features, b.features, camera, matches, &ga, &gb,
-                            o.matching, o.verification);
-  } else {
-    v = VerifyPairWithDepth(b.features, a.features, camera, Swap(matches), &gb,
-                            &ga, o.matching, o.verification);
-  }
-  if (std::getenv("TREEMORPH_DEBUG_PAIRS")) {
-    std::fprintf(stderr, "pair %s %s r=%.0f guided=%ld pnp=%d matches=%ld inliers=%ld ok=%d\n",
-                 a.name.c_str(), b.name.c_str(), radius, (long)matches.rows(),
-                 v.num_pnp_inliers, (long)v.matches.rows(), (long)v.inlier_matches.rows(), v.success);
-  }
+  const PairVerification v =
+      VerifyPairEitherWay(a.features, b.features, camera, matches, ga, gb,
+                          o.matching, o.verification);
   if (!v.success) return false;
-  const Rigid3d pose = forward ? v.cam2_from_cam1 : v.cam2_from_cam1.Inverse();
-  out->matches = forward ? v.matches : Swap(v.matches);
-  out->geometry = CalibratedGeometry(
-      pose, camera, forward ? v.inlier_matches : Swap(v.inlier_matches));
+  out->matches = v.matches;
+  out->geometry = CalibratedGeometry(v.cam2_from_cam1, camera, v.inlier_matches);
   return true;
 }
 

@@ -24,12 +24,6 @@ namespace {
 
 constexpr double kRadToDeg = 180.0 / M_PI;
 
-Eigen::Matrix3d Skew(const Eigen::Vector3d& v) {
-  Eigen::Matrix3d s;
-  s << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
-  return s;
-}
-
 double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   return std::atan2(a.cross(b).norm(), a.dot(b)) * kRadToDeg;
 }
@@ -131,7 +125,7 @@ bool SolveTranslation(const Correspondences& c, const Eigen::Matrix3d& r,
   Eigen::Vector3d atb = Eigen::Vector3d::Zero();
   for (const auto* lines : {&c.trunks, &c.poles}) {
     for (const auto& l : *lines) {
-      const Eigen::Matrix3d s = Skew(l.front_axis);
+      const Eigen::Matrix3d s = SkewSymmetric(l.front_axis);
       const Eigen::Vector3d rhs = s * (l.front_origin - r * l.back_origin);
       ata += s.transpose() * s;
       atb += s.transpose() * rhs;
@@ -533,7 +527,7 @@ void BuildLinearSystem(const std::vector<LineCorrespondence>& trunks,
   for (const auto& g : grounds) axis_rows(g.back_normal, g.front_normal);
   // Eq. (6): n' x (R O + t - O') = 0, i.e. [n']x R O + [n']x t = [n']x O'.
   for (const auto& t : trunks) {
-    const Eigen::Matrix3d s = Skew(t.front_axis);
+    const Eigen::Matrix3d s = SkewSymmetric(t.front_axis);
     const Eigen::Vector3d& o = t.back_origin;
     const Eigen::Vector3d rhs = s * t.front_origin;
     for (int i = 0; i < 3; ++i, ++row) {

@@ -78,29 +78,37 @@ stage_failed() {  # stage_failed NAME
   exit 1
 }
 
+# The bookkeeping both stage runners share: the log's first line, the "..."
+# line, and at the end the "done in" line and WS/SIDE/timings.txt.
+stage_begin() {  # stage_begin NAME COMMAND...
+  local name=$1; shift
+  echo "[$SIDE] $name: $*" > "$LOGS/$name.log"
+  echo "[$SIDE] $name ..."
+}
+stage_end() {  # stage_end NAME T0_MS [SUFFIX]
+  local ms=$(( $(date +%s%3N) - $2 ))
+  printf "[%s] %s done in %d.%03d s%s\n" "$SIDE" "$1" $((ms / 1000)) $((ms % 1000)) "${3:-}"
+  printf "%s %d.%03d\n" "$1" $((ms / 1000)) $((ms % 1000)) >> "$OUT/timings.txt"
+}
+
 # stage_rc VAR NAME command...: like stage, but stores the exit code in VAR
 # instead of failing.
 stage_rc() {
   local var=$1 name=$2; shift 2
-  local log=$LOGS/$name.log
   local t0; t0=$(date +%s%3N)
-  echo "[$SIDE] $name: $*" > "$log"
-  echo "[$SIDE] $name ..."
+  stage_begin "$name" "$@"
   local code=0
-  "$@" >> "$log" 2>&1 || code=$?
+  "$@" >> "$LOGS/$name.log" 2>&1 || code=$?
   printf -v "$var" '%s' "$code"
-  local ms=$(( $(date +%s%3N) - t0 ))
-  printf "[%s] %s done in %d.%03d s (exit %d)\n" "$SIDE" "$name" $((ms / 1000)) $((ms % 1000)) "$code"
-  printf "%s %d.%03d\n" "$name" $((ms / 1000)) $((ms % 1000)) >> "$OUT/timings.txt"
-  grep -E "^rgbd_sfm: " "$log" | sed "s/^/  [$SIDE] /" || true
+  stage_end "$name" "$t0" " (exit $code)"
+  grep -E "^rgbd_sfm: " "$LOGS/$name.log" | sed "s/^/  [$SIDE] /" || true
 }
 
 stage() {  # stage NAME command...
   local name=$1; shift
   local log=$LOGS/$name.log
   local t0; t0=$(date +%s%3N)
-  echo "[$SIDE] $name: $*" > "$log"
-  echo "[$SIDE] $name ..."
+  stage_begin "$name" "$@"
   local ok=1
   if [ "$TREEMORPH_PROGRESS" = 1 ]; then
     "$@" 2>&1 | tee -a "$log" | { grep --line-buffered -E '\[[0-9]+/[0-9]+\]' | sed -u "s/^/  [$SIDE] $name: /" || true; } || ok=0
@@ -110,9 +118,7 @@ stage() {  # stage NAME command...
   if [ $ok = 0 ]; then
     stage_failed "$name"
   fi
-  local ms=$(( $(date +%s%3N) - t0 ))
-  printf "[%s] %s done in %d.%03d s\n" "$SIDE" "$name" $((ms / 1000)) $((ms % 1000))
-  printf "%s %d.%03d\n" "$name" $((ms / 1000)) $((ms % 1000)) >> "$OUT/timings.txt"
+  stage_end "$name" "$t0"
 }
 
 rm -f "$OUT/timings.txt"
