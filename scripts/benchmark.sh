@@ -1,20 +1,26 @@
 #!/usr/bin/env bash
 # The project's benchmark against the paper: accuracy on synthetic rows with
 # ground truth, the time of every stage, and how time and memory scale with
-# the row length. Writes bench/RESULTS.md (and the raw JSON lines beside the
-# work folder).
+# the row length. Writes its tables into bench/RESULTS.md, between the
+# "benchmark.sh begin/end" markers (the notes around them are kept), and the
+# raw JSON lines into WORK_DIR/results.jsonl.
 #
 #   scripts/benchmark.sh [WORK_DIR]
 #   environment (defaults):
 #     ACCURACY="default:1 default:2 row30:1"   preset:seed rows for accuracy
 #     SCALING="4 8 16 30"                      trees per row for scaling
 #     FRAMES_PER_TREE=25                       frames per side per tree (scaling)
+#     SFMS="fast"                              SfM paths to run every row with
+#                       ("fast stock": both, in this one script; a stock
+#                       row's workspace is WORK_DIR/ws/NAME-stock, its
+#                       config.json says "reconstruct": {"sfm": "stock"})
 #     TREEMORPH=build/treemorph
 #     RUN_ROW_FROM=""   "NAME:STAGE ...": row NAME runs with --from STAGE
 #                       (run_row.sh) (e.g. a row whose SfM was
 #                       made by scripts/bench_single_side.sh in the same
 #                       WORK_DIR/ws/NAME layout: "row30-s1:refine_depth_front";
 #                       its SfM times then come from WS/SIDE/timings.txt)
+#     RESULTS_MD=bench/RESULTS.md   the file whose generated block is replaced
 #     COLLECT_ONLY=""   non-empty: run nothing, collect the tables from the
 #                       finished workspaces of WORK_DIR
 #   SCALING may name "row30": the row30-s1 row of the accuracy list. A row
@@ -30,40 +36,56 @@ WORK=$(realpath -m "${1:-$HERE/bench/benchmark_work}")
 ACCURACY=${ACCURACY:-default:1 default:2 row30:1}
 SCALING=${SCALING:-4 8 16 30}
 FRAMES_PER_TREE=${FRAMES_PER_TREE:-25}
+SFMS=${SFMS:-fast}
+RESULTS_MD=${RESULTS_MD:-$HERE/bench/RESULTS.md}
 TREEMORPH=${TREEMORPH:-$HERE/build/treemorph}
 export TREEMORPH GLOG_logtostderr=1
 mkdir -p "$WORK/rows" "$WORK/ws"
 RESULTS=$WORK/results.jsonl
 : > "$RESULTS"
 
-run() {  # run KIND NAME SYNTH_ARGS...
-  local kind=$1 name=$2; shift 2
-  local row=$WORK/rows/$name ws=$WORK/ws/$name
+run() {  # run KIND NAME SYNTH_ARGS...: the row, once per SfM path of SFMS
+  local kind=$1 name=$2 sfm; shift 2
+  for sfm in $SFMS; do run_one "$kind" "$name" "$sfm" "$@"; done
+}
+
+run_one() {  # run_one KIND NAME SFM SYNTH_ARGS...
+  local kind=$1 name=$2 sfm=$3; shift 3
+  local row=$WORK/rows/$name ws=$WORK/ws/$name key=$name
+  if [ "$sfm" != fast ]; then ws=$WORK/ws/$name-$sfm; key=$name-$sfm; fi
   if [ ! -f "$row/ground_truth.json" ] && [ -z "${COLLECT_ONLY:-}" ]; then
     local t0; t0=$(date +%s)
     "$TREEMORPH" synth "$@" --output "$row" > "$WORK/rows/$name.synth.log" 2>&1
     echo "benchmark: synthesised $name in $(( $(date +%s) - t0 )) s"
   fi
   local rc=0 from=()
-  if [ -n "${COLLECT_ONLY:-}" ] || [[ " $RAN " == *" $name "* ]]; then
+  if [ -n "${COLLECT_ONLY:-}" ] && [ ! -d "$ws" ]; then
+    echo "benchmark: $kind $key: no workspace $ws, left out of the tables"
+    return 0
+  fi
+  if [ -n "${COLLECT_ONLY:-}" ] || [[ " $RAN " == *" $key "* ]]; then
     # Collect the finished workspace as it is (a row listed twice, e.g. in
     # the accuracy and the scaling lists, runs once).
     if [ ! -f "$ws/measurements.csv" ] ||
        grep -q '"status": "failed"' "$ws/timings.json" 2>/dev/null; then
       rc=1
     fi
-    echo "benchmark: $kind $name: collected (no run)"
+    echo "benchmark: $kind $key: collected (no run)"
   else
     for spec in ${RUN_ROW_FROM:-}; do
-      if [ "${spec%%:*}" = "$name" ]; then from=(--from "${spec#*:}"); fi
+      if [ "${spec%%:*}" = "$key" ]; then from=(--from "${spec#*:}"); fi
     done
-    RAN="$RAN $name"
-    "$HERE/scripts/run_row.sh" "$row" "$ws" "${from[@]}" > "$WORK/ws/$name.run.log" 2>&1 || rc=$?
-    echo "benchmark: $kind $name: run_row exit $rc (log $WORK/ws/$name.run.log)"
+    RAN="$RAN $key"
+    mkdir -p "$ws"
+    if [ ! -f "$ws/config.json" ]; then
+      echo "{\"reconstruct\": {\"sfm\": \"$sfm\"}}" > "$ws/config.json"
+    fi
+    "$HERE/scripts/run_row.sh" "$row" "$ws" "${from[@]}" > "$WORK/ws/$key.run.log" 2>&1 || rc=$?
+    echo "benchmark: $kind $key: run_row exit $rc (log $WORK/ws/$key.run.log)"
   fi
-  /usr/bin/python3 - "$kind" "$name" "$row" "$ws" "$rc" >> "$RESULTS" <<'PYEOF'
+  /usr/bin/python3 - "$kind" "$name" "$row" "$ws" "$rc" "$sfm" >> "$RESULTS" <<'PYEOF'
 import json, os, sys
-kind, name, row, ws, rc = sys.argv[1:6]
+kind, name, row, ws, rc, sfm = sys.argv[1:7]
 def load(p):
     try:
         with open(p) as f: return json.load(f)
@@ -83,7 +105,7 @@ for side in ("front", "back"):
     except (OSError, ValueError):
         pass
 frames = {s: len(gt.get("cameras", {}).get(s, [])) for s in ("front", "back")}
-print(json.dumps({"kind": kind, "name": name, "exit": int(rc), "frames": frames,
+print(json.dumps({"kind": kind, "name": name, "sfm": sfm, "exit": int(rc), "frames": frames,
   "trees": len(gt.get("trees", [])),
   "timings": timings,
   "evaluation": load(os.path.join(ws, "evaluation.json")),
@@ -109,15 +131,17 @@ for n in $SCALING; do
   fi
 done
 
-CMD="ACCURACY=\"$ACCURACY\" SCALING=\"$SCALING\""
+CMD="ACCURACY=\"$ACCURACY\" SCALING=\"$SCALING\" SFMS=\"$SFMS\""
 if [ -n "${RUN_ROW_FROM:-}" ]; then CMD="$CMD RUN_ROW_FROM=\"$RUN_ROW_FROM\""; fi
 if [ -n "${COLLECT_ONLY:-}" ]; then CMD="$CMD COLLECT_ONLY=1"; fi
-/usr/bin/python3 - "$RESULTS" "$HERE/bench/RESULTS.md" "$CMD scripts/benchmark.sh" <<'PYEOF'
+/usr/bin/python3 - "$RESULTS" "$RESULTS_MD" "$CMD scripts/benchmark.sh" <<'PYEOF'
 import json, sys
 rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]
+for r in rows:
+    r.setdefault("sfm", "fast")
+    r["label"] = r["name"] + ("" if r["sfm"] == "fast" else " (%s SfM)" % r["sfm"])
 cmd = sys.argv[3]
-out = ["# treemorph benchmark against the paper\n",
-       "Command: `%s` (2-core Debian 12 machine, no GPU). Rows are synthetic "
+out = ["Command: `%s` (2-core Debian 12 machine, no GPU). Rows are synthetic "
        "(`treemorph synth`), so every figure is against exact ground truth; "
        "the paper's figures are on real trees and its own hardware.\n" % cmd]
 
@@ -134,12 +158,14 @@ def f(v, scale=1.0, prec=1):
 out.append("## Accuracy\n")
 out.append("| row | trees measured | diameter mean / max abs err (mm) | front only mean (mm) | back only mean (mm) | height mean / max abs err (cm) | alpha volume mean abs err (%) | hull volume mean abs err (%) | cylinder volume mean abs err (%) | run |")
 out.append("|---|---|---|---|---|---|---|---|---|---|")
+seen = set()
 for r in rows:
-    if r["kind"] != "accuracy": continue
+    if r["label"] in seen: continue  # a row of both lists
+    seen.add(r["label"])
     ev = r["evaluation"]
     n = s(ev, "trunk_diameter", "num_compared")
     out.append("| %s | %s/%d | %s / %s | %s | %s | %s / %s | %s | %s | %s | %s |" % (
-        r["name"], "-" if n is None else n, r["trees"],
+        r["label"], "-" if n is None else n, r["trees"],
         f(s(ev, "trunk_diameter"), 1000), f(s(ev, "trunk_diameter", "max_abs_error"), 1000),
         f(s(ev, "trunk_diameter_front_only"), 1000), f(s(ev, "trunk_diameter_back_only"), 1000),
         f(s(ev, "tree_height"), 100), f(s(ev, "tree_height", "max_abs_error"), 100),
@@ -167,17 +193,29 @@ groups = [("SfM + depth BA, front", ["reconstruct_front"]),
 paper = {"SfM + depth BA, front": "~900 (15 min)", "SfM + depth BA, back": "~900 (15 min)",
          "alignment (align_sides)": "~180 (3 min)", "semantic BA": "~480 (8 min)"}
 out.append("## Time per stage (s)\n")
-names = [r["name"] for r in rows]
+uniq = []
+for r in rows:
+    if r["label"] not in [u["label"] for u in uniq]: uniq.append(r)
+names = [r["label"] for r in uniq]
 out.append("| stage | " + " | ".join(names) + " | paper |")
 out.append("|---|" + "---|" * len(names) + "---|")
 for label, st in groups:
-    out.append("| %s | %s | %s |" % (label, " | ".join(f(stage_time(r["timings"], st), 1, 0) for r in rows), paper.get(label, "")))
+    out.append("| %s | %s | %s |" % (label, " | ".join(f(stage_time(r["timings"], st), 1, 0) for r in uniq), paper.get(label, "")))
 all_stages = [n for _, st in groups for n in st] + ["validate"]
-out.append("| **total** | %s | ~2400 (40 min incl. 2 x 15 min SfM) |" % " | ".join(f(stage_time(r["timings"], all_stages), 1, 0) for r in rows))
+out.append("| **total** | %s | ~2400 (40 min incl. 2 x 15 min SfM) |" % " | ".join(f(stage_time(r["timings"], all_stages), 1, 0) for r in uniq))
 
 out.append("\n## Scaling with the row length\n")
-out.append("| trees | frames (both sides) | total (s) | s / frame | SfM s / frame | semantic BA (s) | peak memory (MB, largest stage) | stage with the peak |")
-out.append("|---|---|---|---|---|---|---|---|")
+per_frame = [("SfM", ["reconstruct_front", "reconstruct_back"]),
+             ("refine_depth", ["refine_depth_front", "refine_depth_back"]),
+             ("semantic BA", ["semantic_ba"]),
+             ("rest", ["validate", "annotations_front", "annotations_back", "semantics_front",
+                       "semantics_back", "align_sides", "fuse_cloud", "build_trees",
+                       "measure_trees", "report", "evaluate"])]
+totals = {(r["name"], r["sfm"]): stage_time(r["timings"], all_stages) for r in rows}
+out.append("| trees | SfM path | frames (both sides) | total (s) | s / frame | " +
+           " | ".join("%s s / frame" % l for l, _ in per_frame) +
+           " | time / stock path's | peak memory (MB, largest stage) | stage with the peak |")
+out.append("|---|---|---|---|---|" + "---|" * len(per_frame) + "---|---|---|")
 for r in rows:
     if r["kind"] != "scaling": continue
     t = r["timings"] or {}
@@ -189,11 +227,29 @@ for r in rows:
         m = v.get("peak_rss_mb")
         if isinstance(m, (int, float)) and (peak is None or m > peak):
             peak, peak_stage = m, n
-    out.append("| %d | %d | %s | %s | %s | %s | %s | %s |" % (
-        r["trees"], nf, f(tot, 1, 0), f(tot / nf if tot else None, 1, 2),
-        f(sfm / nf if sfm else None, 1, 2), f(stage_time(t, ["semantic_ba"]), 1, 0),
-        f(peak, 1, 0), peak_stage))
-out.append("\nSequential matching with a fixed overlap and loop detection at a fixed period is linear in the number of frames; the incremental mapper's repeated global bundle adjustments grow faster than linearly; the semantic BA is one sparse problem over all cameras and points (linear solver cost grows with the row).\n")
-open(sys.argv[2], "w").write("\n".join(out) + "\n")
+    stock = totals.get((r["name"], "stock"))
+    ratio = "-" if (r["sfm"] == "stock" or not stock or not tot) else "%.2f" % (tot / stock)
+    pf = [stage_time(t, st) for _, st in per_frame]
+    out.append("| %d | %s | %d | %s | %s | %s | %s | %s | %s |" % (
+        r["trees"], r["sfm"], nf, f(tot, 1, 0), f(tot / nf if tot else None, 1, 2),
+        " | ".join(f(v / nf if v else None, 1, 2) for v in pf),
+        ratio, f(peak, 1, 0), peak_stage))
+out.append("\nA stage is linear in the frames where its s / frame stays flat as the row grows. The stock path's mapper (repeated global bundle adjustments) grows faster than linearly; the fast path chooses a fixed number of partners per frame; the semantic BA is one sparse problem over all cameras and points.\n")
+# Only the generated block of bench/RESULTS.md is replaced; the notes of
+# earlier sessions around it stay.
+BEGIN, END = "<!-- benchmark.sh begin -->", "<!-- benchmark.sh end -->"
+block = BEGIN + "\n" + "\n".join(out) + "\n" + END
+try:
+    old = open(sys.argv[2]).read()
+except OSError:
+    old = "# treemorph benchmark against the paper\n\n" + BEGIN + "\n" + END + "\n"
+if BEGIN in old and END in old:
+    new = old[:old.index(BEGIN)] + block + old[old.index(END) + len(END):]
+else:
+    new = old.rstrip("\n") + "\n\n" + block + "\n"
+tmp = sys.argv[2] + ".tmp"
+open(tmp, "w").write(new)
+import os
+os.replace(tmp, sys.argv[2])
 print("\n".join(out))
 PYEOF

@@ -6,14 +6,14 @@
 # report.html.
 #   scripts/demo.sh [DEMO_DIR]        (default: ./demo)
 # Environment: PRESET, SEED (1), BUILD_DIR, JOBS.
-#   PRESET=quick (default): the `tiny` preset's 4 trees at 640x480, 20 frames
-#     per side: the whole demo, build included, took 9 min 39 s from a
-#     clean clone on an idle 2-core machine (ccache off). Its camera passes low only, so no tree top is seen: heights
-#     are reported as top_not_observed and canopy volumes are partial (a
-#     high pass with 24 frames per side left the mapper without a model);
+#   PRESET=quick (default): the `tiny` preset's 4 trees at 640x480 with the
+#     high pass (60 frames per side, about half of them high), so every
+#     tree's top and whole canopy are seen and every measurement (diameter,
+#     height, the three volumes) is reported. With the fast SfM path the row
+#     itself takes about 2 min 20 s on an idle 2-core machine (README);
 #   PRESET=default: the `default` row (8 trees, 200 frames per side), the
-#     benchmark's row: its stock COLMAP SfM alone takes 12-21 minutes per
-#     side on 2 cores (bench/RESULTS.md), about 45 minutes in all;
+#     benchmark's row: 10-20 minutes on 2 cores with the fast SfM path,
+#     39-51 with `"reconstruct": {"sfm": "stock"}` (bench/RESULTS.md);
 #   PRESET=tiny | row30: those presets as they are.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,7 +35,8 @@ WS=$DEMO/workspace-$PRESET-s$SEED
 if [ ! -f "$ROW/ground_truth.json" ]; then
   echo "demo: synthesising the $PRESET row (seed $SEED) into $ROW"
   if [ "$PRESET" = quick ]; then
-    SYNTH=(--preset tiny --width 640 --height 480 --frames_per_side 20)
+    SYNTH=(--preset tiny --width 640 --height 480 --high_pass 1
+            --frames_per_side 60)
   else
     SYNTH=(--preset "$PRESET")
   fi
@@ -47,11 +48,6 @@ echo
 echo "demo: per-tree measurements against the ground truth"
 "$TREEMORPH" evaluate_measurements --measurements "$WS/measurements.csv" \
   --ground_truth "$ROW/ground_truth.json"
-if [ "$PRESET" = quick ]; then
-  echo "demo: (the quick row's low camera never sees the tree tops: heights are"
-  echo "demo:  flagged top_not_observed, volumes cover the observed canopy only;"
-  echo "demo:  PRESET=default scripts/demo.sh measures all of it, in about 45 min)"
-fi
 echo
 echo "demo: report: $WS/report.html"
 echo "demo: measurements: $WS/measurements.csv"
