@@ -26,6 +26,8 @@ import subprocess
 import sys
 import time
 
+from rows import NoRowsError, discover_rows
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
@@ -86,14 +88,10 @@ def main():
     if a.jobs < 1:
         print("error: -j must be >= 1", file=sys.stderr)
         return 2
-    if not os.path.isdir(a.rows_dir):
-        print("error: %s: no such folder" % a.rows_dir, file=sys.stderr)
-        return 2
-    rows = sorted(n for n in os.listdir(a.rows_dir)
-                  if os.path.isfile(os.path.join(a.rows_dir, n, "rig.json")))
-    if not rows:
-        print("error: %s: no row folders (sub-folders with rig.json)" %
-              a.rows_dir, file=sys.stderr)
+    try:
+        rows = discover_rows(a.rows_dir)
+    except NoRowsError as e:
+        print("error: %s" % e, file=sys.stderr)
         return 2
     out = os.path.abspath(a.out_dir)
     os.makedirs(out, exist_ok=True)

@@ -1,8 +1,10 @@
 // scripts/Snakefile (the batch workflow for clusters) on two `tiny` rows with
 // Debian's snakemake, local executor: every rule runs, both rows are
 // measured, the combined measurements.csv has a `row` column with both rows'
-// trees. And scripts/run_batch.sh on the same rows plus a broken one: the
-// broken row is reported, the others finish.
+// trees; the rows are symbolic links, as gathered recordings usually are.
+// A folder without rows is an error for both entry points. And
+// scripts/run_batch.sh on rows plus a broken one: the broken row is
+// reported, the others finish.
 
 #include <gtest/gtest.h>
 
@@ -36,13 +38,19 @@ size_t CountLinesStartingWith(const std::string& text,
   return n;
 }
 
-void MakeRows(const std::string& rows) {
+// Two `tiny` rows, written elsewhere and gathered into `rows` by symbolic
+// links, the usual way to collect recordings (Snakemake's glob_wildcards
+// does not follow links: the Snakefile once planned no row at all here).
+void MakeLinkedRows(const std::string& recordings, const std::string& rows) {
+  fs::create_directories(rows);
   for (int seed : {4, 5}) {
+    const std::string name = "row" + std::to_string(seed);
     const auto synth = RunCommand(
         ShellQuote(test::TreemorphExecutable()) +
         " synth --preset tiny --seed " + std::to_string(seed) + " --output " +
-        ShellQuote(rows + "/row" + std::to_string(seed)));
+        ShellQuote(recordings + "/" + name));
     ASSERT_EQ(synth.exit_code, 0) << synth.output;
+    fs::create_directory_symlink(recordings + "/" + name, rows + "/" + name);
   }
 }
 
@@ -73,7 +81,7 @@ TEST(Batch, SnakefileRunsTwoTinyRows) {
   }
   test::TempDir dir("treemorph_snakefile");
   const std::string rows = dir / "rows", out = dir / "out";
-  MakeRows(rows);
+  MakeLinkedRows(dir / "recordings", rows);
   const auto run = RunCommand(
       "cd " + ShellQuote(dir.path()) + " && TREEMORPH=" +
       ShellQuote(test::TreemorphExecutable()) + " snakemake -s " +
@@ -98,6 +106,30 @@ TEST(Batch, SnakefileRunsTwoTinyRows) {
   ASSERT_EQ(again.exit_code, 0) << again.output;
   EXPECT_NE(again.output.find("Nothing to be done"), std::string::npos)
       << again.output;
+}
+
+// A folder without rows is an error for both entry points, not a
+// "successful" run with an empty measurements.csv.
+TEST(Batch, NoRowsIsAnErrorForBothEntryPoints) {
+  test::TempDir dir("treemorph_no_rows");
+  const std::string rows = dir / "rows";
+  fs::create_directories(rows + "/not_a_row");  // no rig.json
+  const std::string expected = "no row folders";
+  if (RunCommand("command -v snakemake").exit_code == 0) {
+    const auto snake = RunCommand(
+        "cd " + ShellQuote(dir.path()) + " && snakemake -s " +
+        ShellQuote(test::SourceDir() + "/scripts/Snakefile") +
+        " -n --cores 1 --config rows=" + ShellQuote(rows) +
+        " out=" + ShellQuote(dir / "out"));
+    EXPECT_NE(snake.exit_code, 0) << snake.output;
+    EXPECT_NE(snake.output.find(expected), std::string::npos) << snake.output;
+    EXPECT_FALSE(fs::exists(dir / "out/measurements.csv"));
+  }
+  const auto batch = RunCommand(
+      ShellQuote(test::SourceDir() + "/scripts/run_batch.sh") + " " +
+      ShellQuote(rows) + " " + ShellQuote(dir / "out_batch"));
+  EXPECT_EQ(batch.exit_code, 2) << batch.output;
+  EXPECT_NE(batch.output.find(expected), std::string::npos) << batch.output;
 }
 
 TEST(Batch, RunBatchReportsABrokenRowAndFinishesTheOthers) {
