@@ -1,5 +1,5 @@
 // treemorph validate_row: loads a row dataset
-// (../shared/docs/dataset-format.md), decodes every depth frame and parses
+// (docs/row-format.md), decodes every depth frame and parses
 // every annotation, and prints a summary, or one line "error: <file>:
 // <problem>" and a non-zero exit.
 

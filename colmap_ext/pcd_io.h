@@ -1,7 +1,7 @@
 #pragma once
 
 // PCD point clouds (PCL's format, v0.6 / v0.7) for the LiDAR trunk slices of
-// ../shared/docs/dataset-format.md: the x, y, z fields (float32, or float64)
+// docs/row-format.md: the x, y, z fields (float32, or float64)
 // in metres, from DATA ascii, binary or binary_compressed (LZF) files; other
 // fields (intensity, rgb, ...) are skipped.
 

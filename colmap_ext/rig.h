@@ -1,6 +1,6 @@
 #pragma once
 
-// rig.json of the row dataset contract (../shared/docs/dataset-format.md):
+// rig.json of the row dataset (docs/row-format.md):
 // the colour camera, the (left) infrared camera of the stereo depth sensor,
 // ir_from_color, and the depth encoding. Intrinsics are in the OpenCV pixel
 // convention (top-left pixel centre at 0, 0).

@@ -1,6 +1,6 @@
 #pragma once
 
-// The row dataset of ../shared/docs/dataset-format.md:
+// The row dataset of docs/row-format.md:
 //   ROW/rig.json, ROW/{front,back}/{color,depth,annotations}/, and an
 //   optional ROW/ground_truth.json.
 // The loader lists and validates the frames up front (names, pairing, sizes

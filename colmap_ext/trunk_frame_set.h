@@ -1,6 +1,6 @@
 #pragma once
 
-// Trunk frame sets of ../shared/docs/dataset-format.md: single RGB-D frames
+// Trunk frame sets of docs/row-format.md: single RGB-D frames
 // (no trajectory), one "trunk:<tree_id>" polygon per frame, and optional
 // caliper values:
 //   SET/rig.json, SET/color/NNN.png, SET/depth/NNN.png,

@@ -1,7 +1,6 @@
 #pragma once
 
-// Result files of the morphology stage (contract:
-// ../shared/docs/dataset-format.md, "Results"):
+// Result files of the morphology stage (documented in docs/results.md):
 //  * measurements.csv: header
 //      tree_id,trunk_diameter_m,tree_height_m,canopy_volume_alpha_m3,
 //      canopy_volume_convex_hull_m3,canopy_volume_cylinder_m3,alpha_m,status

@@ -7,7 +7,7 @@
         [--max_points 60000]
 
 RESULTS_DIR is what `treemorph measure_trees --output_path` writes
-(morphology/export.h; contract: ../shared/docs/dataset-format.md, "Results"):
+(morphology/export.h; format: docs/results.md):
 measurements.csv (required), measurements.json (per-tree details and the
 volume-vs-alpha-radius curve), trees/<id>_hull.ply, merged_cloud.ply (with the
 per-point "tree" label). WS/alignment.json is written by

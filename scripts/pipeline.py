@@ -678,8 +678,8 @@ def build_stages(row, ws, cfg):
         [os.path.join(ws, "merged")] + [depth_dirs[s] for s in SIDES],
         [os.path.join(ws, "trees.json")], ["build_trees", "extract_semantics"],
         summary="two-sided trunk diameter, Eq. (8)"))
-    # The contract (dataset-format.md, "Results") puts the results at the top
-    # of the workspace, beside alignment.json and the models.
+    # The results go at the top of the workspace, beside alignment.json and
+    # the models (docs/results.md).
     results = ws
     mt = cfg["measure_trees"]
     argv = [tm, "measure_trees", "--trees_path", os.path.join(ws, "trees.json"),

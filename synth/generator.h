@@ -1,7 +1,7 @@
 #pragma once
 
 // `treemorph synth`: renders a synthetic two-sided orchard row and writes it
-// as a row dataset (../shared/docs/dataset-format.md): rig.json, front/ and
+// as a row dataset (docs/row-format.md): rig.json, front/ and
 // back/ colour + depth + LabelMe annotations, ground_truth.json. Nothing
 // else is written, so the pipeline cannot tell it from a real recording.
 
