@@ -24,3 +24,9 @@ endforeach()
 add_test(NAME run_row_lock_test
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/run_row_lock_test.py)
 set_tests_properties(run_row_lock_test PROPERTIES LABELS integration TIMEOUT 300)
+
+# scripts/diagnostics/side_offsets.py on known answers (Python, TXT models:
+# no build needed; a second).
+add_test(NAME side_offsets_test
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/side_offsets_test.py)
+set_tests_properties(side_offsets_test PROPERTIES LABELS unit TIMEOUT 60)
