@@ -11,22 +11,8 @@
 namespace treemorph {
 namespace {
 
+using test::ExpectInputErrorAt;
 using test::TempDir;
-
-template <typename Body>
-void ExpectInputError(const std::string& path, const std::string& fragment,
-                      Body body) {
-  try {
-    body();
-    ADD_FAILURE() << "no InputError; expected one containing '" << fragment
-                  << "'";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.path(), path);
-    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos)
-        << e.what();
-  }
-}
 
 LabelMeShape Shape(AnnotationKind kind, const std::string& tree_id,
                    const std::string& shape_type,
@@ -167,46 +153,63 @@ TEST(AnnotationStore, RejectsBadShapesAndChangesNothing) {
   Fixture f;
   ReplaceAnnotationsForImage(f.db, "front/000001.png", {Trunk("T-01")});
   const auto before = ReadAnnotations(f.db);
-  ExpectInputError(
-      f.path, "no image named 'front/999.png' in the database", [&] {
-        ReplaceAnnotationsForImage(f.db, "front/999.png", {Trunk("T-01")});
-      });
-  ExpectInputError(f.path, "no image named 'front/999.png'",
-                   [&] { ReadAnnotationsForImage(f.db, "front/999.png"); });
+  ExpectInputErrorAt(f.path,
+                     [&] {
+                       ReplaceAnnotationsForImage(f.db, "front/999.png",
+                                                  {Trunk("T-01")});
+                     },
+                     {"no image named 'front/999.png' in the database"});
+  ExpectInputErrorAt(f.path,
+                     [&] { ReadAnnotationsForImage(f.db, "front/999.png"); },
+                     {"no image named 'front/999.png'"});
   const std::string image = "front/000001.png";
-  ExpectInputError(
+  ExpectInputErrorAt(
       f.path,
-      "image 'front/000001.png', shape 1 ('trunk:T-02'): a trunk "
-      "polygon needs at least 3 points, has 2",
       [&] {
         ReplaceAnnotationsForImage(
             f.db, image,
             {Trunk("T-02"), Shape(AnnotationKind::kTrunk, "T-02", "polygon",
                                   {{1, 1}, {2, 2}}, true)});
-      });
-  ExpectInputError(f.path, "invalid tree id 'T 02'", [&] {
-    ReplaceAnnotationsForImage(f.db, image, {Trunk("T 02")});
-  });
-  ExpectInputError(f.path, "invalid tree id ''", [&] {
-    ReplaceAnnotationsForImage(f.db, image, {Trunk("")});
-  });
-  ExpectInputError(f.path, "a second trunk shape for tree 'T-02'", [&] {
-    ReplaceAnnotationsForImage(f.db, image, {Trunk("T-02"), Trunk("T-02", 5)});
-  });
-  ExpectInputError(f.path, "non-finite point", [&] {
-    ReplaceAnnotationsForImage(
-        f.db, image,
-        {Shape(AnnotationKind::kGround, "T-02", "point",
-               {{std::numeric_limits<double>::quiet_NaN(), 1.0}})});
-  });
-  ExpectInputError(f.path, "no points", [&] {
-    ReplaceAnnotationsForImage(
-        f.db, image, {Shape(AnnotationKind::kGround, "T-02", "polygon", {})});
-  });
-  ExpectInputError(f.path, "empty shape_type", [&] {
-    ReplaceAnnotationsForImage(
-        f.db, image, {Shape(AnnotationKind::kGround, "T-02", "", {{1, 1}})});
-  });
+      },
+      {"image 'front/000001.png', shape 1 ('trunk:T-02'): a trunk "
+       "polygon needs at least 3 points, has 2"});
+  ExpectInputErrorAt(
+      f.path, [&] { ReplaceAnnotationsForImage(f.db, image, {Trunk("T 02")}); },
+      {"invalid tree id 'T 02'"});
+  ExpectInputErrorAt(
+      f.path, [&] { ReplaceAnnotationsForImage(f.db, image, {Trunk("")}); },
+      {"invalid tree id ''"});
+  ExpectInputErrorAt(f.path,
+                     [&] {
+                       ReplaceAnnotationsForImage(
+                           f.db, image, {Trunk("T-02"), Trunk("T-02", 5)});
+                     },
+                     {"a second trunk shape for tree 'T-02'"});
+  ExpectInputErrorAt(
+      f.path,
+      [&] {
+        ReplaceAnnotationsForImage(
+            f.db, image,
+            {Shape(AnnotationKind::kGround, "T-02", "point",
+                   {{std::numeric_limits<double>::quiet_NaN(), 1.0}})});
+      },
+      {"non-finite point"});
+  ExpectInputErrorAt(
+      f.path,
+      [&] {
+        ReplaceAnnotationsForImage(
+            f.db, image,
+            {Shape(AnnotationKind::kGround, "T-02", "polygon", {})});
+      },
+      {"no points"});
+  ExpectInputErrorAt(
+      f.path,
+      [&] {
+        ReplaceAnnotationsForImage(
+            f.db, image,
+            {Shape(AnnotationKind::kGround, "T-02", "", {{1, 1}})});
+      },
+      {"empty shape_type"});
   const auto after = ReadAnnotations(f.db);
   ASSERT_EQ(after.size(), before.size());
   EXPECT_EQ(after[0].annotation_id, before[0].annotation_id);
@@ -275,33 +278,35 @@ TEST(AnnotationStore, SchemaVersionsNewerOrUnknownAreRejected) {
   const std::string newer =
       "treemorph tables have schema version 2, newer than this treemorph "
       "understands (1)";
-  ExpectInputError(f.path, newer, [&] { EnsureSchema(f.db); });
-  ExpectInputError(f.path, newer, [&] { ReadAnnotations(f.db); });
-  ExpectInputError(f.path, newer, [&] { CountAnnotations(f.db); });
-  ExpectInputError(f.path, newer, [&] {
-    ReplaceAnnotationsForImage(f.db, "front/000001.png", {Trunk("T-01")});
-  });
+  ExpectInputErrorAt(f.path, [&] { EnsureSchema(f.db); }, {newer});
+  ExpectInputErrorAt(f.path, [&] { ReadAnnotations(f.db); }, {newer});
+  ExpectInputErrorAt(f.path, [&] { CountAnnotations(f.db); }, {newer});
+  ExpectInputErrorAt(f.path,
+                     [&] {
+                       ReplaceAnnotationsForImage(f.db, "front/000001.png",
+                                                  {Trunk("T-01")});
+                     },
+                     {newer});
   f.db.Execute("UPDATE treemorph_schema SET version = 0");
-  ExpectInputError(f.path, "unknown schema version 0",
-                   [&] { EnsureSchema(f.db); });
-  ExpectInputError(f.path, "unknown schema version 3",
-                   [&] { MigrateAnnotationSchema(f.db, 3); });
+  ExpectInputErrorAt(f.path, [&] { EnsureSchema(f.db); },
+                     {"unknown schema version 0"});
+  ExpectInputErrorAt(f.path, [&] { MigrateAnnotationSchema(f.db, 3); },
+                     {"unknown schema version 3"});
   f.db.Execute("UPDATE treemorph_schema SET version = 1");
   MigrateAnnotationSchema(f.db, 1);  // current: nothing to do
   EXPECT_EQ(AnnotationSchemaVersion(f.db), 1);
   f.db.Execute("INSERT INTO treemorph_schema VALUES(1)");
-  ExpectInputError(f.path, "treemorph_schema holds 2 rows",
-                   [&] { AnnotationSchemaVersion(f.db); });
+  ExpectInputErrorAt(f.path, [&] { AnnotationSchemaVersion(f.db); },
+                     {"treemorph_schema holds 2 rows"});
 }
 
 TEST(AnnotationStore, CorruptPointsBlobNamesTheRow) {
   Fixture f;
   ReplaceAnnotationsForImage(f.db, "front/000001.png", {Trunk("T-01")});
   f.db.Execute("UPDATE treemorph_annotations SET points = zeroblob(17)");
-  ExpectInputError(f.path,
-                   "treemorph_annotations (annotation_id 1): points blob of "
-                   "17 bytes is not a list of float64 (x, y) pairs",
-                   [&] { ReadAnnotations(f.db); });
+  ExpectInputErrorAt(f.path, [&] { ReadAnnotations(f.db); },
+                     {"treemorph_annotations (annotation_id 1): points blob of "
+                      "17 bytes is not a list of float64 (x, y) pairs"});
 }
 
 TEST(AnnotationStore, ReadOnlyDatabaseWithoutTables) {
@@ -310,10 +315,9 @@ TEST(AnnotationStore, ReadOnlyDatabaseWithoutTables) {
   Database db(f.path, DatabaseMode::kReadOnly);
   EXPECT_TRUE(ReadAnnotations(db).empty());
   EXPECT_EQ(CountAnnotations(db).trunk, 0);
-  ExpectInputError(f.path,
-                   "cannot create the treemorph tables: database is "
-                   "opened read-only",
-                   [&] { EnsureSchema(db); });
+  ExpectInputErrorAt(f.path, [&] { EnsureSchema(db); },
+                     {"cannot create the treemorph tables: database is "
+                      "opened read-only"});
 }
 
 }  // namespace

@@ -16,24 +16,8 @@ namespace treemorph {
 namespace {
 
 namespace fs = std::filesystem;
+using test::ExpectInputErrorAt;
 using test::TempDir;
-
-// Expects `body` to throw InputError whose message names `path` and
-// contains `fragment`.
-template <typename Body>
-void ExpectInputError(const std::string& path, const std::string& fragment,
-                      Body body) {
-  try {
-    body();
-    ADD_FAILURE() << "no InputError; expected one containing '" << fragment
-                  << "'";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.path(), path);
-    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos)
-        << e.what();
-  }
-}
 
 // Runs SQL on a database file through a separate raw connection (to build
 // malformed databases the Database class would refuse to write).
@@ -180,16 +164,16 @@ TEST(Database, CamerasRoundTripEveryModel) {
 
   DatabaseCamera bad = Pinhole();
   bad.model_id = 11;
-  ExpectInputError(f.path, "unknown camera model id 11",
-                   [&] { f.db.WriteCamera(bad); });
+  ExpectInputErrorAt(f.path, [&] { f.db.WriteCamera(bad); },
+                     {"unknown camera model id 11"});
   bad = Pinhole();
   bad.params.pop_back();
-  ExpectInputError(f.path, "PINHOLE needs 4 parameters, got 3",
-                   [&] { f.db.WriteCamera(bad); });
+  ExpectInputErrorAt(f.path, [&] { f.db.WriteCamera(bad); },
+                     {"PINHOLE needs 4 parameters, got 3"});
   bad = Pinhole();
   bad.camera_id = 4242;
-  ExpectInputError(f.path, "no camera with camera_id 4242",
-                   [&] { f.db.UpdateCamera(bad); });
+  ExpectInputErrorAt(f.path, [&] { f.db.UpdateCamera(bad); },
+                     {"no camera with camera_id 4242"});
 }
 
 TEST(Database, ImagesAreMappedByNameWithPriors) {
@@ -237,13 +221,13 @@ TEST(Database, ImagesAreMappedByNameWithPriors) {
   DatabaseImage dup;
   dup.name = "b.png";
   dup.camera_id = f.camera_id;
-  ExpectInputError(f.path, "an image named 'b.png' exists already",
-                   [&] { f.db.WriteImage(dup); });
+  ExpectInputErrorAt(f.path, [&] { f.db.WriteImage(dup); },
+                     {"an image named 'b.png' exists already"});
   DatabaseImage orphan;
   orphan.name = "orphan.png";
   orphan.camera_id = 77;
-  ExpectInputError(f.path, "camera_id 77, which does not exist",
-                   [&] { f.db.WriteImage(orphan); });
+  ExpectInputErrorAt(f.path, [&] { f.db.WriteImage(orphan); },
+                     {"camera_id 77, which does not exist"});
 }
 
 TEST(Database, KeypointsRoundTripAndConvertPixelConvention) {
@@ -289,8 +273,8 @@ TEST(Database, KeypointsRoundTripAndConvertPixelConvention) {
   const image_t c = f.AddImage("c.png");
   EXPECT_FALSE(f.db.ExistsKeypoints(c));
   EXPECT_EQ(f.db.ReadKeypoints(c).size(), 0);
-  ExpectInputError(f.path, "keypoints (image_id 99): no such image",
-                   [&] { f.db.WriteKeypoints(99, from_cv); });
+  ExpectInputErrorAt(f.path, [&] { f.db.WriteKeypoints(99, from_cv); },
+                     {"keypoints (image_id 99): no such image"});
   Keypoints bad_cols;
   bad_cols.data.resize(3, 5);
   EXPECT_THROW(f.db.WriteKeypoints(f.a, bad_cols), std::invalid_argument);
@@ -461,42 +445,40 @@ TEST(Database, BlobOfWrongSizeNamesTableAndRow) {
   f.db.WriteTwoViewGeometry(f.a, f.b, g);
 
   f.db.Execute("UPDATE keypoints SET rows = 5");
-  ExpectInputError(f.path,
-                   "keypoints (image_id 2): blob of 96 bytes, expected 120",
-                   [&] { f.db.ReadKeypoints(f.a); });
+  ExpectInputErrorAt(
+      f.path, [&] { f.db.ReadKeypoints(f.a); },
+      {"keypoints (image_id 2): blob of 96 bytes, expected 120"});
   f.db.Execute("UPDATE keypoints SET rows = 8, cols = 3");
-  ExpectInputError(f.path,
-                   "keypoints (image_id 2): 3 columns, expected 2, 4 or 6",
-                   [&] { f.db.ReadKeypoints(f.a); });
+  ExpectInputErrorAt(f.path, [&] { f.db.ReadKeypoints(f.a); },
+                     {"keypoints (image_id 2): 3 columns, expected 2, 4 or 6"});
   f.db.Execute("UPDATE descriptors SET cols = 127");
-  ExpectInputError(f.path, "descriptors (image_id 2): blob of 512 bytes",
-                   [&] { f.db.ReadDescriptors(f.a); });
+  ExpectInputErrorAt(f.path, [&] { f.db.ReadDescriptors(f.a); },
+                     {"descriptors (image_id 2): blob of 512 bytes"});
   f.db.Execute("UPDATE matches SET rows = 2, cols = 4");
-  ExpectInputError(f.path,
-                   "matches (pair_id 2147483649, images 1 and 2): 4 columns",
-                   [&] { f.db.ReadMatches(f.a, f.b); });
+  ExpectInputErrorAt(
+      f.path, [&] { f.db.ReadMatches(f.a, f.b); },
+      {"matches (pair_id 2147483649, images 1 and 2): 4 columns"});
   f.db.Execute("UPDATE matches SET rows = 3, cols = 2");
-  ExpectInputError(f.path, "matches (pair_id 2147483649",
-                   [&] { f.db.ReadAllMatches(); });
+  ExpectInputErrorAt(f.path, [&] { f.db.ReadAllMatches(); },
+                     {"matches (pair_id 2147483649"});
   f.db.Execute("UPDATE two_view_geometries SET F = zeroblob(71)");
-  ExpectInputError(f.path,
-                   "two_view_geometries (pair_id 2147483649, images 1 and 2) "
-                   "F: blob of 71 bytes, expected 72",
-                   [&] { f.db.ReadTwoViewGeometry(f.a, f.b); });
+  ExpectInputErrorAt(
+      f.path, [&] { f.db.ReadTwoViewGeometry(f.a, f.b); },
+      {"two_view_geometries (pair_id 2147483649, images 1 and 2) "
+       "F: blob of 71 bytes, expected 72"});
   f.db.Execute("UPDATE two_view_geometries SET F = NULL, tvec = zeroblob(16)");
-  ExpectInputError(f.path, "tvec: blob of 16 bytes, expected 24",
-                   [&] { f.db.ReadAllTwoViewGeometries(); });
+  ExpectInputErrorAt(f.path, [&] { f.db.ReadAllTwoViewGeometries(); },
+                     {"tvec: blob of 16 bytes, expected 24"});
   f.db.Execute("UPDATE cameras SET params = zeroblob(24)");
-  ExpectInputError(
-      f.path,
-      "cameras (camera_id 1): params blob of 24 bytes, expected 32 for PINHOLE",
-      [&] { f.db.ReadAllCameras(); });
+  ExpectInputErrorAt(f.path, [&] { f.db.ReadAllCameras(); },
+                     {"cameras (camera_id 1): params blob of 24 bytes, "
+                      "expected 32 for PINHOLE"});
   f.db.Execute("UPDATE cameras SET model = 99");
-  ExpectInputError(f.path, "cameras (camera_id 1): unknown camera model id 99",
-                   [&] { f.db.ReadCamera(1); });
+  ExpectInputErrorAt(f.path, [&] { f.db.ReadCamera(1); },
+                     {"cameras (camera_id 1): unknown camera model id 99"});
   f.db.Execute("UPDATE keypoints SET rows = -1");
-  ExpectInputError(f.path, "invalid blob shape -1 x 3",
-                   [&] { f.db.ReadKeypoints(f.a); });
+  ExpectInputErrorAt(f.path, [&] { f.db.ReadKeypoints(f.a); },
+                     {"invalid blob shape -1 x 3"});
   // Error paths finalised their statements.
   EXPECT_EQ(f.db.NumLiveStatements(), 0);
 }
@@ -539,11 +521,13 @@ TEST(Database, TransactionsCommitOrRollBack) {
 TEST(Database, ReadOnlyNeverCreatesNorWrites) {
   TempDir dir;
   const std::string missing = dir / "missing.db";
-  ExpectInputError(missing, "database does not exist",
-                   [&] { Database db(missing, DatabaseMode::kReadOnly); });
+  ExpectInputErrorAt(missing,
+                     [&] { Database db(missing, DatabaseMode::kReadOnly); },
+                     {"database does not exist"});
   EXPECT_FALSE(fs::exists(missing));
-  ExpectInputError(missing, "database does not exist",
-                   [&] { Database db(missing, DatabaseMode::kReadWrite); });
+  ExpectInputErrorAt(missing,
+                     [&] { Database db(missing, DatabaseMode::kReadWrite); },
+                     {"database does not exist"});
   EXPECT_FALSE(fs::exists(missing));
 
   const std::string path = dir / "db.db";
@@ -558,14 +542,14 @@ TEST(Database, ReadOnlyNeverCreatesNorWrites) {
     Database db(path, DatabaseMode::kReadOnly);
     EXPECT_TRUE(db.read_only());
     EXPECT_EQ(db.NumCameras(), 1);
-    ExpectInputError(path, "database is opened read-only",
-                     [&] { db.WriteCamera(Pinhole()); });
+    ExpectInputErrorAt(path, [&] { db.WriteCamera(Pinhole()); },
+                       {"database is opened read-only"});
     DatabaseImage image;
     image.name = "x.png";
     image.camera_id = 1;
-    ExpectInputError(path, "read-only", [&] { db.WriteImage(image); });
-    ExpectInputError(path, "read-only",
-                     [&] { db.WriteKeypoints(1, Keypoints()); });
+    ExpectInputErrorAt(path, [&] { db.WriteImage(image); }, {"read-only"});
+    ExpectInputErrorAt(path, [&] { db.WriteKeypoints(1, Keypoints()); },
+                       {"read-only"});
     EXPECT_THROW(db.Execute("DELETE FROM cameras"), InputError);
   }
   EXPECT_EQ(fs::file_size(path), size_before);
@@ -591,8 +575,8 @@ TEST(Database, RejectsFilesThatAreNotColmapDatabases) {
   for (const std::string& path : {text, noise}) {
     for (DatabaseMode mode : {DatabaseMode::kReadOnly, DatabaseMode::kReadWrite,
                               DatabaseMode::kCreate}) {
-      ExpectInputError(path, "not a COLMAP database: not an SQLite file",
-                       [&] { Database db(path, mode); });
+      ExpectInputErrorAt(path, [&] { Database db(path, mode); },
+                         {"not a COLMAP database: not an SQLite file"});
     }
   }
   // An SQLite file with other tables.
@@ -600,48 +584,53 @@ TEST(Database, RejectsFilesThatAreNotColmapDatabases) {
   RawSql(other, "CREATE TABLE fruit(name TEXT); INSERT INTO fruit VALUES('a')");
   for (DatabaseMode mode :
        {DatabaseMode::kReadOnly, DatabaseMode::kReadWrite}) {
-    ExpectInputError(other,
-                     "not a COLMAP database: missing tables cameras, images, "
-                     "keypoints, descriptors, matches, two_view_geometries",
-                     [&] { Database db(other, mode); });
+    ExpectInputErrorAt(
+        other, [&] { Database db(other, mode); },
+        {"not a COLMAP database: missing tables cameras, images, "
+         "keypoints, descriptors, matches, two_view_geometries"});
   }
-  ExpectInputError(
-      other, "not a COLMAP database: an SQLite file with other tables (fruit)",
-      [&] { Database db(other, DatabaseMode::kCreate); });
+  ExpectInputErrorAt(
+      other, [&] { Database db(other, DatabaseMode::kCreate); },
+      {"not a COLMAP database: an SQLite file with other tables (fruit)"});
   // Only some COLMAP tables.
   const std::string partial = dir / "partial.db";
   { Database db(partial, DatabaseMode::kCreate); }
   RawSql(partial, "DROP TABLE matches");
-  ExpectInputError(partial, "not a COLMAP database: missing table matches",
-                   [&] { Database db(partial, DatabaseMode::kReadOnly); });
-  ExpectInputError(partial, "missing table matches",
-                   [&] { Database db(partial, DatabaseMode::kCreate); });
+  ExpectInputErrorAt(partial,
+                     [&] { Database db(partial, DatabaseMode::kReadOnly); },
+                     {"not a COLMAP database: missing table matches"});
+  ExpectInputErrorAt(partial,
+                     [&] { Database db(partial, DatabaseMode::kCreate); },
+                     {"missing table matches"});
   // A newer COLMAP's images table (no prior columns) is not misread.
   const std::string newer = dir / "newer.db";
   { Database db(newer, DatabaseMode::kCreate); }
   RawSql(newer,
          "DROP TABLE images; CREATE TABLE images (image_id INTEGER PRIMARY "
          "KEY, name TEXT, camera_id INTEGER)");
-  ExpectInputError(newer,
-                   "not a COLMAP database: table images has columns "
-                   "(image_id, name, camera_id), COLMAP 3.8 has",
-                   [&] { Database db(newer, DatabaseMode::kReadOnly); });
+  ExpectInputErrorAt(newer,
+                     [&] { Database db(newer, DatabaseMode::kReadOnly); },
+                     {"not a COLMAP database: table images has columns "
+                      "(image_id, name, camera_id), COLMAP 3.8 has"});
   // A folder.
-  ExpectInputError(dir.path(), "is a folder",
-                   [&] { Database db(dir.path(), DatabaseMode::kReadOnly); });
+  ExpectInputErrorAt(dir.path(),
+                     [&] { Database db(dir.path(), DatabaseMode::kReadOnly); },
+                     {"is a folder"});
   // An empty file is a fine start for kCreate, but not a database to read.
   const std::string empty = dir / "empty.db";
   { std::ofstream out(empty); }
-  ExpectInputError(empty, "not a COLMAP database: missing tables",
-                   [&] { Database db(empty, DatabaseMode::kReadOnly); });
+  ExpectInputErrorAt(empty,
+                     [&] { Database db(empty, DatabaseMode::kReadOnly); },
+                     {"not a COLMAP database: missing tables"});
   {
     Database db(empty, DatabaseMode::kCreate);
     EXPECT_EQ(db.UserVersion(), 3800);
   }
   // A folder that does not exist.
-  ExpectInputError(dir / "no/such/db.db", "cannot open database", [&] {
-    Database db(dir / "no/such/db.db", DatabaseMode::kCreate);
-  });
+  ExpectInputErrorAt(
+      dir / "no/such/db.db",
+      [&] { Database db(dir / "no/such/db.db", DatabaseMode::kCreate); },
+      {"cannot open database"});
 }
 
 TEST(Database, MovesKeepOneOwner) {
@@ -660,7 +649,7 @@ TEST(Database, MovesKeepOneOwner) {
   c.Close();
   c.Close();
   EXPECT_FALSE(c.is_open());
-  ExpectInputError(path, "database is closed", [&] { c.NumCameras(); });
+  ExpectInputErrorAt(path, [&] { c.NumCameras(); }, {"database is closed"});
 }
 
 }  // namespace

@@ -3,10 +3,12 @@
 #include <ceres/numeric_diff_cost_function.h>
 #include <gtest/gtest.h>
 
+#include <memory>
 #include <random>
 
 #include "colmap_ext/depth_ba_cost_functions.h"
 #include "colmap_ext/pixel_convention.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -45,22 +47,11 @@ void ExpectJacobiansMatchNumeric(Functor* functor_for_numeric,
                                  const double* t, const double* x) {
   ceres::NumericDiffCostFunction<Functor, ceres::CENTRAL, kResiduals, 4, 3, 3>
       numeric(functor_for_numeric);
+  const std::unique_ptr<ceres::CostFunction> owned(autodiff);
   const double* params[3] = {q, t, x};
-  double ra[kResiduals], rn[kResiduals];
-  double ja[3][kResiduals * 4], jn[3][kResiduals * 4];
-  double* jac_a[3] = {ja[0], ja[1], ja[2]};
-  double* jac_n[3] = {jn[0], jn[1], jn[2]};
-  ASSERT_TRUE(autodiff->Evaluate(params, ra, jac_a));
-  ASSERT_TRUE(numeric.Evaluate(params, rn, jac_n));
-  const int sizes[3] = {4, 3, 3};
-  for (int k = 0; k < kResiduals; ++k) EXPECT_NEAR(ra[k], rn[k], 1e-9);
-  for (int b = 0; b < 3; ++b) {
-    for (int i = 0; i < kResiduals * sizes[b]; ++i) {
-      EXPECT_NEAR(ja[b][i], jn[b][i], 1e-5 * (1 + std::abs(jn[b][i])))
-          << "block " << b << " entry " << i;
-    }
-  }
-  delete autodiff;
+  test::ExpectJacobiansMatch(
+      *autodiff, numeric, params,
+      {1e-5, test::JacobianTolerance::Scale::kOnePlusNumeric, 1e-9});
 }
 
 TEST(DepthBaCostFunctions, ZeroResidualAtTruth) {

@@ -2,6 +2,7 @@
 
 #include <stdexcept>
 #include <string>
+#include <string_view>
 
 namespace treemorph {
 
@@ -27,6 +28,18 @@ class InputError : public std::runtime_error {
 inline void RequireInput(bool condition, const std::string& path,
                          const std::string& problem) {
   if (!condition) throw InputError(path, problem);
+}
+
+// A bad option value: the Options::Check() convention. Throws
+// std::invalid_argument("<options>.<field> <what>") when `ok` is false, e.g.
+// RequireOption(n >= 1, "TsdfOptions", "num_threads", "must be >= 1") throws
+// "TsdfOptions.num_threads must be >= 1".
+inline void RequireOption(bool ok, std::string_view options,
+                          std::string_view field, std::string_view what) {
+  if (ok) return;
+  std::string message(options);
+  message.append(".").append(field).append(" ").append(what);
+  throw std::invalid_argument(message);
 }
 
 }  // namespace treemorph

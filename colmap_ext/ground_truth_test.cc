@@ -36,14 +36,9 @@ const char kGroundTruth[] = R"({
 
 void ExpectGtError(const std::string& text, const std::string& needle) {
   const std::string path = "/row/ground_truth.json";
-  try {
-    ParseGroundTruth(text, path);
-    FAIL() << "accepted: " << text;
-  } catch (const InputError& e) {
-    EXPECT_EQ(std::string(e.what()).rfind(path, 0), 0u) << e.what();
-    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos)
-        << e.what();
-  }
+  SCOPED_TRACE(text);
+  test::ExpectInputErrorAt(path, [&] { ParseGroundTruth(text, path); },
+                           {needle});
 }
 
 std::string Replace(std::string s, const std::string& from,

@@ -29,16 +29,9 @@ const char kTriangle[] = "[[10, 10], [20, 10], [15, 30]]";
 void ExpectLabelMeError(const std::string& text,
                         const std::vector<std::string>& needles) {
   const std::string path = "/row/front/annotations/000001.json";
-  try {
-    ParseLabelMe(text, path);
-    FAIL() << "accepted: " << text;
-  } catch (const InputError& e) {
-    const std::string what = e.what();
-    EXPECT_EQ(what.rfind(path, 0), 0u) << what;
-    for (const auto& n : needles) {
-      EXPECT_NE(what.find(n), std::string::npos) << n << " not in " << what;
-    }
-  }
+  SCOPED_TRACE(text);
+  test::ExpectInputErrorAt(
+      path, [&] { ParseLabelMe(text, path); }, needles);
 }
 
 TEST(TreeId, Validity) {

@@ -17,6 +17,7 @@
 namespace treemorph {
 namespace {
 namespace fs = std::filesystem;
+using test::ExpectInputError;
 using test::TempDir;
 
 // Bitwise equality, so that -0.0 vs 0.0 or a changed last bit is caught.
@@ -187,22 +188,6 @@ void WriteText(const std::string& path, const std::string& contents) {
   out << contents;
 }
 
-// Expects `f` to throw InputError whose message names `file` and contains
-// `problem`.
-template <typename F>
-void ExpectInputError(F f, const std::string& file,
-                      const std::string& problem) {
-  try {
-    f();
-    ADD_FAILURE() << "no InputError for " << file << " (" << problem << ")";
-  } catch (const InputError& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find(file), std::string::npos) << what;
-    EXPECT_NE(what.find(problem), std::string::npos)
-        << "'" << what << "' lacks '" << problem << "'";
-  }
-}
-
 TEST(ModelIo, BinaryRoundTripIsByteIdentical) {
   TempDir dir;
   Reconstruction rec = RandomModel(1);
@@ -358,22 +343,22 @@ TEST(ModelIo, ReadModelPrefersTheCompleteBinarySet) {
 
 TEST(ModelIo, RejectsMissingFoldersAndFiles) {
   TempDir dir;
-  ExpectInputError([&] { ReadModel(dir / "nope"); }, dir / "nope",
-                   "does not exist");
+  ExpectInputError([&] { ReadModel(dir / "nope"); },
+                   {dir / "nope", "does not exist"});
   fs::create_directories(dir / "empty");
-  ExpectInputError([&] { ReadModel(dir / "empty"); }, dir / "empty",
-                   "no COLMAP model");
+  ExpectInputError([&] { ReadModel(dir / "empty"); },
+                   {dir / "empty", "no COLMAP model"});
   WriteText(dir / "file", "x");
-  ExpectInputError([&] { ReadModel(dir / "file"); }, dir / "file",
-                   "not a folder");
+  ExpectInputError([&] { ReadModel(dir / "file"); },
+                   {dir / "file", "not a folder"});
   WriteTextModel(dir / "m", RandomModel(5));
   fs::remove(dir / "m/images.txt");
-  ExpectInputError([&] { ReadModel(dir / "m"); }, dir / "m/images.txt",
-                   "does not exist");
+  ExpectInputError([&] { ReadModel(dir / "m"); },
+                   {dir / "m/images.txt", "does not exist"});
   WriteBinaryModel(dir / "b", RandomModel(5));
   fs::remove(dir / "b/images.bin");
-  ExpectInputError([&] { ReadBinaryModel(dir / "b"); }, dir / "b/images.bin",
-                   "does not exist");
+  ExpectInputError([&] { ReadBinaryModel(dir / "b"); },
+                   {dir / "b/images.bin", "does not exist"});
 }
 
 // A valid small text model, one line per entry of the vectors below.
@@ -456,9 +441,9 @@ TEST(ModelIo, RejectsMalformedText) {
     lines.at(c.line_index) = c.replacement;
     const std::string path = dir / ("m/" + c.file);
     WriteText(path, JoinLines(lines));
-    ExpectInputError([&] { ReadModel(dir / "m"); }, path, c.problem);
-    ExpectInputError([&] { ReadModel(dir / "m"); }, path,
-                     "line " + std::to_string(c.line_index + 1) + ":");
+    ExpectInputError([&] { ReadModel(dir / "m"); }, {path, c.problem});
+    ExpectInputError([&] { ReadModel(dir / "m"); },
+                     {path, "line " + std::to_string(c.line_index + 1) + ":"});
   }
 }
 
@@ -475,11 +460,11 @@ TEST(ModelIo, RejectsTruncatedBinaryAtEveryByte) {
     const std::string good = Bytes(path);
     for (size_t n = 0; n < good.size(); ++n) {
       WriteText(path, good.substr(0, n));
-      ExpectInputError([&] { ReadModel(dir / "m"); }, path,
-                       n == 0 ? "truncated" : "");
+      ExpectInputError([&] { ReadModel(dir / "m"); },
+                       {path, n == 0 ? "truncated" : ""});
     }
     WriteText(path, good + std::string(1, '\0'));
-    ExpectInputError([&] { ReadModel(dir / "m"); }, path, "trailing bytes");
+    ExpectInputError([&] { ReadModel(dir / "m"); }, {path, "trailing bytes"});
     WriteText(path, good);
     EXPECT_NO_THROW(ReadModel(dir / "m"));
   }
@@ -501,35 +486,35 @@ TEST(ModelIo, RejectsCorruptBinary) {
   // A count far larger than the file (no huge allocation must happen).
   const uint64_t huge = uint64_t{1} << 60;
   WriteText(cams, patch(good_cams, 0, &huge, 8));
-  ExpectInputError([&] { ReadModel(dir / "m"); }, cams, "count");
+  ExpectInputError([&] { ReadModel(dir / "m"); }, {cams, "count"});
   WriteText(cams, good_cams);
   WriteText(imgs, patch(good_imgs, 0, &huge, 8));
-  ExpectInputError([&] { ReadModel(dir / "m"); }, imgs, "count");
+  ExpectInputError([&] { ReadModel(dir / "m"); }, {imgs, "count"});
   WriteText(imgs, good_imgs);
   WriteText(pts, patch(good_pts, 0, &huge, 8));
-  ExpectInputError([&] { ReadModel(dir / "m"); }, pts, "count");
+  ExpectInputError([&] { ReadModel(dir / "m"); }, {pts, "count"});
   WriteText(pts, good_pts);
   // Unknown camera model id (the first camera's model field).
   for (int32_t bad : {11, -1, 1000}) {
     WriteText(cams, patch(good_cams, 8 + 4, &bad, 4));
-    ExpectInputError([&] { ReadModel(dir / "m"); }, cams,
-                     "unknown camera model id " + std::to_string(bad));
+    ExpectInputError([&] { ReadModel(dir / "m"); },
+                     {cams, "unknown camera model id " + std::to_string(bad)});
   }
   WriteText(cams, good_cams);
   // Huge number of 2D points in the first image.
   const size_t name_end = good_imgs.find('\0', 8 + 4 + 56 + 4);
   WriteText(imgs, patch(good_imgs, name_end + 1, &huge, 8));
-  ExpectInputError([&] { ReadModel(dir / "m"); }, imgs, "2D point count");
+  ExpectInputError([&] { ReadModel(dir / "m"); }, {imgs, "2D point count"});
   // Huge track length of the first point.
   WriteText(imgs, good_imgs);
   WriteText(pts, patch(good_pts, 8 + 8 + 24 + 3 + 8, &huge, 8));
-  ExpectInputError([&] { ReadModel(dir / "m"); }, pts, "track element count");
+  ExpectInputError([&] { ReadModel(dir / "m"); }, {pts, "track element count"});
   // Duplicate ids.
   WriteText(pts, good_pts);
   rec.cameras[1].camera_id = rec.cameras[0].camera_id;
   WriteBinaryModel(dir / "d", rec);
-  ExpectInputError([&] { ReadModel(dir / "d"); }, dir / "d/cameras.bin",
-                   "duplicate camera id");
+  ExpectInputError([&] { ReadModel(dir / "d"); },
+                   {dir / "d/cameras.bin", "duplicate camera id"});
   EXPECT_NO_THROW(ReadModel(dir / "m"));
 }
 
@@ -575,13 +560,13 @@ TEST(ModelIo, FailedWriteLeavesTheOldModel) {
   Reconstruction bad = good;
   bad.images.back().name = "has space.jpg";
   ExpectInputError([&] { WriteTextModel(dir / "m", bad); },
-                   dir / "m/images.txt", "cannot be stored");
+                   {dir / "m/images.txt", "cannot be stored"});
   EXPECT_EQ(Bytes(dir / "m/cameras.txt"), before);
   ExpectSameModel(good, ReadTextModel(dir / "m"));
   bad = good;
   bad.cameras[2].params.pop_back();
   ExpectInputError([&] { WriteBinaryModel(dir / "m", bad); },
-                   dir / "m/cameras.bin", "parameter count");
+                   {dir / "m/cameras.bin", "parameter count"});
   EXPECT_FALSE(fs::exists(dir / "m/cameras.bin"));
   // Nothing staged is left behind.
   size_t num_files = 0;
@@ -593,7 +578,7 @@ TEST(ModelIo, FailedWriteLeavesTheOldModel) {
   // A folder that cannot be created.
   WriteText(dir / "file", "x");
   ExpectInputError([&] { WriteBinaryModel(dir / "file/m", good); },
-                   dir / "file/m", "cannot create");
+                   {dir / "file/m", "cannot create"});
 }
 
 TEST(ModelIo, WritingKeepsOtherFiles) {

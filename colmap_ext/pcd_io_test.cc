@@ -13,6 +13,7 @@
 namespace treemorph {
 namespace {
 namespace fs = std::filesystem;
+using test::ExpectInputError;
 
 std::vector<Eigen::Vector3d> RandomFloatPoints(int n) {
   std::mt19937 rng(3);
@@ -20,19 +21,6 @@ std::vector<Eigen::Vector3d> RandomFloatPoints(int n) {
   std::vector<Eigen::Vector3d> pts;
   for (int i = 0; i < n; ++i) pts.emplace_back(u(rng), u(rng), u(rng));
   return pts;
-}
-
-template <typename F>
-void ExpectInputError(F f, const std::vector<std::string>& needles) {
-  try {
-    f();
-    ADD_FAILURE() << "no InputError";
-  } catch (const InputError& e) {
-    for (const auto& n : needles) {
-      EXPECT_NE(std::string(e.what()).find(n), std::string::npos)
-          << "\"" << n << "\" not in: " << e.what();
-    }
-  }
 }
 
 TEST(Pcd, RoundTripAllFormats) {

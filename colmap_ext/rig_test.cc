@@ -35,14 +35,8 @@ const char kMinimalRig[] = R"({
 // `needle`.
 void ExpectRigError(const std::string& text, const std::string& needle) {
   const std::string path = "/some/row/rig.json";
-  try {
-    ParseRig(text, path);
-    FAIL() << "accepted: " << text;
-  } catch (const InputError& e) {
-    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find(needle), std::string::npos)
-        << e.what();
-  }
+  SCOPED_TRACE(text);
+  test::ExpectInputError([&] { ParseRig(text, path); }, {path, needle});
 }
 
 std::string Replace(std::string s, const std::string& from,

@@ -13,6 +13,7 @@
 namespace treemorph {
 namespace {
 namespace fs = std::filesystem;
+using test::ExpectInputError;
 
 constexpr int kW = 32, kH = 24;
 
@@ -66,20 +67,6 @@ void MakeRow(const std::string& row) {
     }
   }
   WriteLabelMe(row + "/front/annotations/000001.json", TrunkAnnotation("T-1"));
-}
-
-// Expects `f` to throw an InputError whose message contains every needle.
-template <typename F>
-void ExpectInputError(F f, const std::vector<std::string>& needles) {
-  try {
-    f();
-    ADD_FAILURE() << "no InputError";
-  } catch (const InputError& e) {
-    for (const auto& n : needles) {
-      EXPECT_NE(std::string(e.what()).find(n), std::string::npos)
-          << "\"" << n << "\" not in: " << e.what();
-    }
-  }
 }
 
 TEST(RowDataset, LoadsTinyRow) {

@@ -13,19 +13,7 @@
 namespace treemorph {
 namespace {
 namespace fs = std::filesystem;
-
-template <typename F>
-void ExpectInputError(F f, const std::vector<std::string>& needles) {
-  try {
-    f();
-    ADD_FAILURE() << "no InputError";
-  } catch (const InputError& e) {
-    for (const auto& n : needles) {
-      EXPECT_NE(std::string(e.what()).find(n), std::string::npos)
-          << "\"" << n << "\" not in: " << e.what();
-    }
-  }
-}
+using test::ExpectInputError;
 
 void MakeSet(const std::string& dir) {
   Rig rig;

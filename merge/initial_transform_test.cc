@@ -511,14 +511,8 @@ TEST(InitialTransform, JsonRoundTripAndBadFiles) {
   auto expect_bad = [&](const std::string& text, const std::string& what) {
     const std::string bad = dir / "bad.json";
     std::ofstream(bad) << text;
-    try {
-      ReadInitialTransform(bad);
-      FAIL() << text;
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find(bad), std::string::npos);
-      EXPECT_NE(std::string(e.what()).find(what), std::string::npos)
-          << e.what();
-    }
+    SCOPED_TRACE(text);
+    test::ExpectInputError([&] { ReadInitialTransform(bad); }, {bad, what});
   };
   expect_bad("{", "malformed JSON");
   expect_bad("{\"status\": \"degenerate\", \"message\": \"x\"}", "degenerate");

@@ -6,6 +6,8 @@
 #include <memory>
 #include <random>
 
+#include "tests/test_support.h"
+
 namespace treemorph {
 namespace {
 
@@ -109,32 +111,14 @@ TEST(SemanticBaCost, PlaneIsZeroInsideTheSlabAndLinearOutside) {
   EXPECT_NEAR(PlaneLossPhi0(Eigen::Vector3d(0, 0, -0.3), 0.0), 0.3, 1e-15);
 }
 
-template <typename Functor>
+// Takes ownership of both cost functions.
 void CompareJacobians(ceres::CostFunction* autodiff,
                       ceres::CostFunction* numeric, Poses& p) {
-  double* params[4] = {p.q, p.t, p.aa, p.ts};
-  const int sizes[4] = {4, 3, 3, 3};
-  double ra = 0, rn = 0;
-  std::vector<std::vector<double>> ja(4), jn(4);
-  double* pa[4];
-  double* pn[4];
-  for (int i = 0; i < 4; ++i) {
-    ja[i].resize(sizes[i]);
-    jn[i].resize(sizes[i]);
-    pa[i] = ja[i].data();
-    pn[i] = jn[i].data();
-  }
-  ASSERT_TRUE(autodiff->Evaluate(params, &ra, pa));
-  ASSERT_TRUE(numeric->Evaluate(params, &rn, pn));
-  EXPECT_NEAR(ra, rn, 1e-12);
-  for (int i = 0; i < 4; ++i) {
-    for (int k = 0; k < sizes[i]; ++k) {
-      EXPECT_NEAR(ja[i][k], jn[i][k], 1e-6 * std::max(1.0, std::abs(ja[i][k])))
-          << "block " << i << " entry " << k;
-    }
-  }
-  delete autodiff;
-  delete numeric;
+  const std::unique_ptr<ceres::CostFunction> a(autodiff), n(numeric);
+  const double* params[4] = {p.q, p.t, p.aa, p.ts};
+  test::ExpectJacobiansMatch(
+      *a, *n, params,
+      {1e-6, test::JacobianTolerance::Scale::kAtLeastOne, 1e-12});
 }
 
 TEST(SemanticBaCost, AutodiffJacobiansMatchNumericOnes) {
@@ -145,7 +129,7 @@ TEST(SemanticBaCost, AutodiffJacobiansMatchNumericOnes) {
     // Cylinder: a point off the surface (not on the axis).
     const Eigen::Vector3d xc =
         CameraPoint(p, Eigen::Vector3d(u(rng), 0.05 + 0.02 * u(rng), 0.04));
-    CompareJacobians<SemanticCylinderCost>(
+    CompareJacobians(
         SemanticCylinderCost::Create(xc, 0.03, 4e4),
         new ceres::NumericDiffCostFunction<SemanticCylinderCost, ceres::CENTRAL,
                                            1, 4, 3, 3, 3>(
@@ -155,7 +139,7 @@ TEST(SemanticBaCost, AutodiffJacobiansMatchNumericOnes) {
     for (double x3 : {0.05, -0.07}) {
       const Eigen::Vector3d xp =
           CameraPoint(p, Eigen::Vector3d(u(rng), u(rng), x3));
-      CompareJacobians<SemanticPlaneCost>(
+      CompareJacobians(
           SemanticPlaneCost::Create(xp, 0.02, 4e4),
           new ceres::NumericDiffCostFunction<SemanticPlaneCost, ceres::CENTRAL,
                                              1, 4, 3, 3, 3>(
@@ -164,7 +148,7 @@ TEST(SemanticBaCost, AutodiffJacobiansMatchNumericOnes) {
     }
     // Inside the slab the Jacobian is zero.
     const Eigen::Vector3d xi = CameraPoint(p, Eigen::Vector3d(0.1, 0.2, 0.005));
-    CompareJacobians<SemanticPlaneCost>(
+    CompareJacobians(
         SemanticPlaneCost::Create(xi, 0.02, 4e4),
         new ceres::NumericDiffCostFunction<SemanticPlaneCost, ceres::CENTRAL, 1,
                                            4, 3, 3, 3>(

@@ -5,12 +5,10 @@
 #include <map>
 #include <stdexcept>
 
+#include "colmap_ext/error.h"
+
 namespace treemorph {
 namespace {
-
-void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok) throw std::invalid_argument(field + " " + what);
-}
 
 // Value at percentile q (0..100) of sorted values (linear interpolation).
 double Percentile(const std::vector<double>& sorted, double q) {
@@ -38,10 +36,12 @@ Eigen::Vector3d Across(const Eigen::Vector3d& up,
 }  // namespace
 
 void AlphaCurveOptions::Check() const {
-  Require(min_radius_m > 0, "AlphaCurveOptions.min_radius_m", "must be > 0");
-  Require(max_radius_m > min_radius_m, "AlphaCurveOptions.max_radius_m",
-          "must be > min_radius_m");
-  Require(num_steps >= 2, "AlphaCurveOptions.num_steps", "must be >= 2");
+  RequireOption(min_radius_m > 0, "AlphaCurveOptions", "min_radius_m",
+                "must be > 0");
+  RequireOption(max_radius_m > min_radius_m, "AlphaCurveOptions",
+                "max_radius_m", "must be > min_radius_m");
+  RequireOption(num_steps >= 2, "AlphaCurveOptions", "num_steps",
+                "must be >= 2");
 }
 
 std::vector<double> AlphaCurveOptions::Radii() const {
@@ -68,18 +68,22 @@ std::vector<AlphaCurvePoint> VolumeCurve(const AlphaShape& shape,
 }
 
 void AlphaSelectionOptions::Check() const {
-  Require(fixed_radius_m >= 0, "AlphaSelectionOptions.fixed_radius_m",
-          "must be >= 0 (0 = automatic)");
+  RequireOption(fixed_radius_m >= 0, "AlphaSelectionOptions", "fixed_radius_m",
+                "must be >= 0 (0 = automatic)");
   curve.Check();
-  Require(min_main_component_fraction > 0 && min_main_component_fraction <= 1,
-          "AlphaSelectionOptions.min_main_component_fraction",
-          "must be in (0, 1]");
-  Require(max_void_fraction >= 0 && max_void_fraction < 1,
-          "AlphaSelectionOptions.max_void_fraction", "must be in [0, 1)");
-  Require(min_point_coverage >= 0 && min_point_coverage <= 1,
-          "AlphaSelectionOptions.min_point_coverage", "must be in [0, 1]");
-  Require(refine_iterations >= 0 && refine_iterations <= 60,
-          "AlphaSelectionOptions.refine_iterations", "must be in [0, 60]");
+  RequireOption(
+      min_main_component_fraction > 0 && min_main_component_fraction <= 1,
+      "AlphaSelectionOptions", "min_main_component_fraction",
+      "must be in (0, 1]");
+  RequireOption(max_void_fraction >= 0 && max_void_fraction < 1,
+                "AlphaSelectionOptions", "max_void_fraction",
+                "must be in [0, 1)");
+  RequireOption(min_point_coverage >= 0 && min_point_coverage <= 1,
+                "AlphaSelectionOptions", "min_point_coverage",
+                "must be in [0, 1]");
+  RequireOption(refine_iterations >= 0 && refine_iterations <= 60,
+                "AlphaSelectionOptions", "refine_iterations",
+                "must be in [0, 60]");
 }
 
 bool IsHoleFreeSolid(const AlphaShapeTopology& t,
@@ -136,8 +140,8 @@ AlphaSelection SelectAlphaRadius(const AlphaShape& shape,
 }
 
 void CanopyWidthOptions::Check() const {
-  Require(lower_percentile >= 0 && lower_percentile < 50,
-          "CanopyWidthOptions.lower_percentile", "must be in [0, 50)");
+  RequireOption(lower_percentile >= 0 && lower_percentile < 50,
+                "CanopyWidthOptions", "lower_percentile", "must be in [0, 50)");
 }
 
 CanopyWidth MeasureCanopyWidth(const std::vector<Eigen::Vector3d>& canopy,
@@ -178,18 +182,21 @@ CylinderModel MeasureCylinderModel(const std::vector<Eigen::Vector3d>& canopy,
 }
 
 void CanopyBaseOptions::Check() const {
-  Require(min_radius_m > 0, "CanopyBaseOptions.min_radius_m", "must be > 0");
-  Require(bin_m > 0, "CanopyBaseOptions.bin_m", "must be > 0");
-  Require(max_gap_m >= bin_m, "CanopyBaseOptions.max_gap_m",
-          "must be >= bin_m");
-  Require(foliage_min_excess_green > -1 && foliage_min_excess_green < 2,
-          "CanopyBaseOptions.foliage_min_excess_green", "must be in (-1, 2)");
-  Require(foliage_min_share >= 0 && foliage_min_share <= 1,
-          "CanopyBaseOptions.foliage_min_share", "must be in [0, 1]");
-  Require(foliage_min_tree_share >= 0 && foliage_min_tree_share <= 1,
-          "CanopyBaseOptions.foliage_min_tree_share", "must be in [0, 1]");
-  Require(min_run_share >= 0 && min_run_share <= 1,
-          "CanopyBaseOptions.min_run_share", "must be in [0, 1]");
+  RequireOption(min_radius_m > 0, "CanopyBaseOptions", "min_radius_m",
+                "must be > 0");
+  RequireOption(bin_m > 0, "CanopyBaseOptions", "bin_m", "must be > 0");
+  RequireOption(max_gap_m >= bin_m, "CanopyBaseOptions", "max_gap_m",
+                "must be >= bin_m");
+  RequireOption(foliage_min_excess_green > -1 && foliage_min_excess_green < 2,
+                "CanopyBaseOptions", "foliage_min_excess_green",
+                "must be in (-1, 2)");
+  RequireOption(foliage_min_share >= 0 && foliage_min_share <= 1,
+                "CanopyBaseOptions", "foliage_min_share", "must be in [0, 1]");
+  RequireOption(foliage_min_tree_share >= 0 && foliage_min_tree_share <= 1,
+                "CanopyBaseOptions", "foliage_min_tree_share",
+                "must be in [0, 1]");
+  RequireOption(min_run_share >= 0 && min_run_share <= 1, "CanopyBaseOptions",
+                "min_run_share", "must be in [0, 1]");
 }
 
 double ExcessGreen(const std::array<uint8_t, 3>& rgb) {

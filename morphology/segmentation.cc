@@ -10,15 +10,11 @@
 #include <stdexcept>
 #include <unordered_map>
 
+#include "colmap_ext/error.h"
 #include "semantic/cylinder.h"
 
 namespace treemorph {
 namespace {
-
-void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok)
-    throw std::invalid_argument("SegmentationOptions." + field + " " + what);
-}
 
 // Orthonormal horizontal basis (e1, e2) for `up`.
 void HorizontalBasis(const Eigen::Vector3d& up, Eigen::Vector3d* e1,
@@ -83,59 +79,93 @@ struct VoxelHash {
 }  // namespace
 
 void SegmentationOptions::Check() const {
-  Require(ground_band_m >= 0, "ground_band_m", "must be >= 0");
-  Require(end_half_length_m >= 0, "end_half_length_m", "must be >= 0");
-  Require(single_tree_half_length_m > 0, "single_tree_half_length_m",
-          "must be > 0");
-  Require(cuboid_half_width_m >= 0, "cuboid_half_width_m",
-          "must be >= 0 (0 = the distance to the cutting plane)");
-  Require(pole_search_max_height_m > pole_search_min_height_m,
-          "pole_search_max_height_m", "must be > pole_search_min_height_m");
-  Require(pole_min_distance_m >= 0, "pole_min_distance_m", "must be >= 0");
-  Require(pole_max_distance_m > pole_min_distance_m, "pole_max_distance_m",
-          "must be > pole_min_distance_m");
-  Require(pole_min_radius_m > 0, "pole_min_radius_m", "must be > 0");
-  Require(pole_max_radius_m > pole_min_radius_m, "pole_max_radius_m",
-          "must be > pole_min_radius_m");
-  Require(pole_inlier_m > 0, "pole_inlier_m", "must be > 0");
-  Require(pole_min_inliers >= 3, "pole_min_inliers", "must be >= 3");
-  Require(pole_min_height_coverage >= 0 && pole_min_height_coverage <= 1,
-          "pole_min_height_coverage", "must be in [0, 1]");
-  Require(pole_margin_m >= 0, "pole_margin_m", "must be >= 0");
-  Require(pole_max_inside_fraction >= 0, "pole_max_inside_fraction",
-          "must be >= 0");
-  Require(pole_track_slice_m > 0, "pole_track_slice_m", "must be > 0");
-  Require(pole_detect_slab_m > 0, "pole_detect_slab_m", "must be > 0");
-  Require(cut_bin_m > 0, "cut_bin_m", "must be > 0");
-  Require(cut_smoothing_m >= 0, "cut_smoothing_m", "must be >= 0");
-  Require(cut_search_margin >= 0 && cut_search_margin < 0.5,
-          "cut_search_margin", "must be in [0, 0.5)");
-  Require(cut_min_points >= 0, "cut_min_points", "must be >= 0");
-  Require(cut_band_m >= 0, "cut_band_m", "must be >= 0");
-  Require(cut_band_min_points >= 1, "cut_band_min_points", "must be >= 1");
-  Require(cut_band_max_valley_depth >= 0 && cut_band_max_valley_depth <= 1,
-          "cut_band_max_valley_depth", "must be in [0, 1]");
-  Require(pole_ransac_iterations > 0, "pole_ransac_iterations", "must be > 0");
-  Require(wire_radius_m > 0, "wire_radius_m", "must be > 0");
-  Require(wire_min_neighbors >= 3, "wire_min_neighbors", "must be >= 3");
-  Require(wire_max_neighbors > wire_min_neighbors, "wire_max_neighbors",
-          "must be > wire_min_neighbors");
-  Require(wire_min_linearity > 0.5 && wire_min_linearity <= 1.0,
-          "wire_min_linearity", "must be in (1/2, 1]");
-  Require(wire_max_angle_deg >= 0 && wire_max_angle_deg < 90,
-          "wire_max_angle_deg", "must be in [0, 90)");
-  Require(wire_extend_m >= 0, "wire_extend_m", "must be >= 0");
-  Require(wire_extend_tube_m > 0, "wire_extend_tube_m", "must be > 0");
-  Require(wire_bridge_max_gap_m >= 0, "wire_bridge_max_gap_m", "must be >= 0");
-  Require(wire_min_length_m >= 0, "wire_min_length_m", "must be >= 0");
-  Require(wire_track_tolerance_m > 0, "wire_track_tolerance_m", "must be > 0");
-  Require(wire_tube_sigmas > 0, "wire_tube_sigmas", "must be > 0");
-  Require(wire_tube_min_m > 0, "wire_tube_min_m", "must be > 0");
-  Require(wire_tube_max_m >= wire_tube_min_m, "wire_tube_max_m",
-          "must be >= wire_tube_min_m");
-  Require(component_voxel_m > 0, "component_voxel_m", "must be > 0");
-  Require(min_component_fraction >= 0 && min_component_fraction <= 1,
-          "min_component_fraction", "must be in [0, 1]");
+  RequireOption(ground_band_m >= 0, "SegmentationOptions", "ground_band_m",
+                "must be >= 0");
+  RequireOption(end_half_length_m >= 0, "SegmentationOptions",
+                "end_half_length_m", "must be >= 0");
+  RequireOption(single_tree_half_length_m > 0, "SegmentationOptions",
+                "single_tree_half_length_m", "must be > 0");
+  RequireOption(cuboid_half_width_m >= 0, "SegmentationOptions",
+                "cuboid_half_width_m",
+                "must be >= 0 (0 = the distance to the cutting plane)");
+  RequireOption(pole_search_max_height_m > pole_search_min_height_m,
+                "SegmentationOptions", "pole_search_max_height_m",
+                "must be > pole_search_min_height_m");
+  RequireOption(pole_min_distance_m >= 0, "SegmentationOptions",
+                "pole_min_distance_m", "must be >= 0");
+  RequireOption(pole_max_distance_m > pole_min_distance_m,
+                "SegmentationOptions", "pole_max_distance_m",
+                "must be > pole_min_distance_m");
+  RequireOption(pole_min_radius_m > 0, "SegmentationOptions",
+                "pole_min_radius_m", "must be > 0");
+  RequireOption(pole_max_radius_m > pole_min_radius_m, "SegmentationOptions",
+                "pole_max_radius_m", "must be > pole_min_radius_m");
+  RequireOption(pole_inlier_m > 0, "SegmentationOptions", "pole_inlier_m",
+                "must be > 0");
+  RequireOption(pole_min_inliers >= 3, "SegmentationOptions",
+                "pole_min_inliers", "must be >= 3");
+  RequireOption(pole_min_height_coverage >= 0 && pole_min_height_coverage <= 1,
+                "SegmentationOptions", "pole_min_height_coverage",
+                "must be in [0, 1]");
+  RequireOption(pole_margin_m >= 0, "SegmentationOptions", "pole_margin_m",
+                "must be >= 0");
+  RequireOption(pole_max_inside_fraction >= 0, "SegmentationOptions",
+                "pole_max_inside_fraction", "must be >= 0");
+  RequireOption(pole_track_slice_m > 0, "SegmentationOptions",
+                "pole_track_slice_m", "must be > 0");
+  RequireOption(pole_detect_slab_m > 0, "SegmentationOptions",
+                "pole_detect_slab_m", "must be > 0");
+  RequireOption(cut_bin_m > 0, "SegmentationOptions", "cut_bin_m",
+                "must be > 0");
+  RequireOption(cut_smoothing_m >= 0, "SegmentationOptions", "cut_smoothing_m",
+                "must be >= 0");
+  RequireOption(cut_search_margin >= 0 && cut_search_margin < 0.5,
+                "SegmentationOptions", "cut_search_margin",
+                "must be in [0, 0.5)");
+  RequireOption(cut_min_points >= 0, "SegmentationOptions", "cut_min_points",
+                "must be >= 0");
+  RequireOption(cut_band_m >= 0, "SegmentationOptions", "cut_band_m",
+                "must be >= 0");
+  RequireOption(cut_band_min_points >= 1, "SegmentationOptions",
+                "cut_band_min_points", "must be >= 1");
+  RequireOption(
+      cut_band_max_valley_depth >= 0 && cut_band_max_valley_depth <= 1,
+      "SegmentationOptions", "cut_band_max_valley_depth", "must be in [0, 1]");
+  RequireOption(pole_ransac_iterations > 0, "SegmentationOptions",
+                "pole_ransac_iterations", "must be > 0");
+  RequireOption(wire_radius_m > 0, "SegmentationOptions", "wire_radius_m",
+                "must be > 0");
+  RequireOption(wire_min_neighbors >= 3, "SegmentationOptions",
+                "wire_min_neighbors", "must be >= 3");
+  RequireOption(wire_max_neighbors > wire_min_neighbors, "SegmentationOptions",
+                "wire_max_neighbors", "must be > wire_min_neighbors");
+  RequireOption(wire_min_linearity > 0.5 && wire_min_linearity <= 1.0,
+                "SegmentationOptions", "wire_min_linearity",
+                "must be in (1/2, 1]");
+  RequireOption(wire_max_angle_deg >= 0 && wire_max_angle_deg < 90,
+                "SegmentationOptions", "wire_max_angle_deg",
+                "must be in [0, 90)");
+  RequireOption(wire_extend_m >= 0, "SegmentationOptions", "wire_extend_m",
+                "must be >= 0");
+  RequireOption(wire_extend_tube_m > 0, "SegmentationOptions",
+                "wire_extend_tube_m", "must be > 0");
+  RequireOption(wire_bridge_max_gap_m >= 0, "SegmentationOptions",
+                "wire_bridge_max_gap_m", "must be >= 0");
+  RequireOption(wire_min_length_m >= 0, "SegmentationOptions",
+                "wire_min_length_m", "must be >= 0");
+  RequireOption(wire_track_tolerance_m > 0, "SegmentationOptions",
+                "wire_track_tolerance_m", "must be > 0");
+  RequireOption(wire_tube_sigmas > 0, "SegmentationOptions", "wire_tube_sigmas",
+                "must be > 0");
+  RequireOption(wire_tube_min_m > 0, "SegmentationOptions", "wire_tube_min_m",
+                "must be > 0");
+  RequireOption(wire_tube_max_m >= wire_tube_min_m, "SegmentationOptions",
+                "wire_tube_max_m", "must be >= wire_tube_min_m");
+  RequireOption(component_voxel_m > 0, "SegmentationOptions",
+                "component_voxel_m", "must be > 0");
+  RequireOption(min_component_fraction >= 0 && min_component_fraction <= 1,
+                "SegmentationOptions", "min_component_fraction",
+                "must be in [0, 1]");
 }
 
 Eigen::Vector3d TrunkBase(const TreeSeed& tree, const Plane& ground) {

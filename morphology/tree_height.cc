@@ -4,6 +4,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "colmap_ext/error.h"
+
 namespace treemorph {
 
 void TreeHeightOptions::Check() const {
@@ -14,15 +16,16 @@ void TreeHeightOptions::Check() const {
 }
 
 void VisibilityOptions::Check() const {
-  auto require = [](bool ok, const char* what) {
-    if (!ok)
-      throw std::invalid_argument(std::string("VisibilityOptions.") + what);
-  };
-  require(border_px >= 0, "border_px must be >= 0");
-  require(min_depth_m >= 0, "min_depth_m must be >= 0");
-  require(max_depth_m > min_depth_m, "max_depth_m must be > min_depth_m");
-  require(top_clearance_m >= 0, "top_clearance_m must be >= 0");
-  require(sample_spacing_m > 0, "sample_spacing_m must be > 0");
+  RequireOption(border_px >= 0, "VisibilityOptions", "border_px",
+                "must be >= 0");
+  RequireOption(min_depth_m >= 0, "VisibilityOptions", "min_depth_m",
+                "must be >= 0");
+  RequireOption(max_depth_m > min_depth_m, "VisibilityOptions", "max_depth_m",
+                "must be > min_depth_m");
+  RequireOption(top_clearance_m >= 0, "VisibilityOptions", "top_clearance_m",
+                "must be >= 0");
+  RequireOption(sample_spacing_m > 0, "VisibilityOptions", "sample_spacing_m",
+                "must be > 0");
 }
 
 std::optional<TreeHeight> MeasureTreeHeight(

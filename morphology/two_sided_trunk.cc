@@ -5,17 +5,11 @@
 #include <memory>
 #include <stdexcept>
 
+#include "colmap_ext/error.h"
 #include "semantic/cylinder.h"
 
 namespace treemorph {
 namespace {
-
-void Require(bool ok, const char* field, const std::string& what) {
-  if (!ok) {
-    throw std::invalid_argument(std::string("TwoSidedTrunkOptions.") + field +
-                                " " + what);
-  }
-}
 
 // One side's unknowns in one solve: axis (unit, on the sphere) and the
 // origin's 2-dof offset from origin0 perpendicular to the initial axis.
@@ -336,26 +330,39 @@ void FitOneSide(const TwoSidedTrunkSideInput& in, const Plane& ground, double h,
 }  // namespace
 
 void TwoSidedTrunkOptions::Check() const {
-  Require(slice_half_height_m > 0.0, "slice_half_height_m", "must be > 0");
-  Require(point_sigma_m > 0.0, "point_sigma_m", "must be > 0");
-  Require(huber_sigmas > 0.0, "huber_sigmas", "must be > 0");
-  Require(depth_effective_samples > 0.0, "depth_effective_samples",
-          "must be > 0");
-  Require(edge_sigma_px > 0.0, "edge_sigma_px", "must be > 0");
-  Require(huber_edge_sigmas > 0.0, "huber_edge_sigmas", "must be > 0");
-  Require(edge_gate_m > 0.0, "edge_gate_m", "must be > 0");
-  Require(edge_residual == "normal" || edge_residual == "ends", "edge_residual",
-          "must be \"normal\" or \"ends\"");
-  Require(max_arc_deg > 0.0 && max_arc_deg <= 90.0, "max_arc_deg",
-          "must be in (0, 90]");
-  Require(initial_gate_m > 0.0, "initial_gate_m", "must be > 0");
-  Require(gate_sigmas > 0.0, "gate_sigmas", "must be > 0");
-  Require(num_rounds >= 1, "num_rounds", "must be >= 1");
-  Require(min_radius_m > 0.0, "min_radius_m", "must be > 0");
-  Require(max_radius_m > min_radius_m, "max_radius_m",
-          "must be > min_radius_m");
-  Require(min_points >= 5, "min_points", "must be >= 5");
-  Require(max_num_iterations >= 1, "max_num_iterations", "must be >= 1");
+  RequireOption(slice_half_height_m > 0.0, "TwoSidedTrunkOptions",
+                "slice_half_height_m", "must be > 0");
+  RequireOption(point_sigma_m > 0.0, "TwoSidedTrunkOptions", "point_sigma_m",
+                "must be > 0");
+  RequireOption(huber_sigmas > 0.0, "TwoSidedTrunkOptions", "huber_sigmas",
+                "must be > 0");
+  RequireOption(depth_effective_samples > 0.0, "TwoSidedTrunkOptions",
+                "depth_effective_samples", "must be > 0");
+  RequireOption(edge_sigma_px > 0.0, "TwoSidedTrunkOptions", "edge_sigma_px",
+                "must be > 0");
+  RequireOption(huber_edge_sigmas > 0.0, "TwoSidedTrunkOptions",
+                "huber_edge_sigmas", "must be > 0");
+  RequireOption(edge_gate_m > 0.0, "TwoSidedTrunkOptions", "edge_gate_m",
+                "must be > 0");
+  RequireOption(edge_residual == "normal" || edge_residual == "ends",
+                "TwoSidedTrunkOptions", "edge_residual",
+                "must be \"normal\" or \"ends\"");
+  RequireOption(max_arc_deg > 0.0 && max_arc_deg <= 90.0,
+                "TwoSidedTrunkOptions", "max_arc_deg", "must be in (0, 90]");
+  RequireOption(initial_gate_m > 0.0, "TwoSidedTrunkOptions", "initial_gate_m",
+                "must be > 0");
+  RequireOption(gate_sigmas > 0.0, "TwoSidedTrunkOptions", "gate_sigmas",
+                "must be > 0");
+  RequireOption(num_rounds >= 1, "TwoSidedTrunkOptions", "num_rounds",
+                "must be >= 1");
+  RequireOption(min_radius_m > 0.0, "TwoSidedTrunkOptions", "min_radius_m",
+                "must be > 0");
+  RequireOption(max_radius_m > min_radius_m, "TwoSidedTrunkOptions",
+                "max_radius_m", "must be > min_radius_m");
+  RequireOption(min_points >= 5, "TwoSidedTrunkOptions", "min_points",
+                "must be >= 5");
+  RequireOption(max_num_iterations >= 1, "TwoSidedTrunkOptions",
+                "max_num_iterations", "must be >= 1");
 }
 
 double HeightAlongAxis(const Cylinder& trunk, const Plane& ground,

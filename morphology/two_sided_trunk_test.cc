@@ -14,6 +14,10 @@ namespace {
 constexpr double kRadius = 0.04;
 constexpr double kHeight = 0.3;
 constexpr double kFocal = 433.0;
+// Autodiff Jacobians against central differences: within 1e-5 (1 + |autodiff
+// entry|); the residuals are not compared.
+const test::JacobianTolerance kJacobianTolerance{
+    1e-5, test::JacobianTolerance::Scale::kOnePlusAutodiff, std::nullopt};
 
 Plane FlatGround() {
   return Plane{Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitZ()};
@@ -165,18 +169,7 @@ TEST(WorldCylinderBoundaryLineCostTest, ZeroAtTruthAndJacobianMatchesNumeric) {
               new WorldCylinderBoundaryLineCost(obs, f.cam_from_world, c.point,
                                                 e1, e2, kFocal)));
       const double* params[3] = {axis_p, offset_p, &r_p};
-      double ja[3][9], jn[3][9], ra[3], rn[3];
-      double* jac_a[3] = {ja[0], ja[1], ja[2]};
-      double* jac_n[3] = {jn[0], jn[1], jn[2]};
-      ASSERT_TRUE(ad->Evaluate(params, ra, jac_a));
-      ASSERT_TRUE(nd->Evaluate(params, rn, jac_n));
-      const int sizes[3] = {3, 2, 1};
-      for (int b = 0; b < 3; ++b) {
-        for (int k = 0; k < 3 * sizes[b]; ++k) {
-          EXPECT_NEAR(ja[b][k], jn[b][k], 1e-5 * (1.0 + std::abs(ja[b][k])))
-              << "block " << b << " entry " << k;
-        }
-      }
+      test::ExpectJacobiansMatch(*ad, *nd, params, kJacobianTolerance);
     }
   }
 }
@@ -220,17 +213,7 @@ TEST(WorldCylinderBoundaryEndsCostTest, ZeroAtTruthAndJacobianMatchesNumeric) {
       double offset_p[2] = {0.003, -0.002};
       double r_p = 0.045;
       const double* params[3] = {axis_p, offset_p, &r_p};
-      double ja[3][6], jn[3][6], ra[2], rn[2];
-      double* jac_a[3] = {ja[0], ja[1], ja[2]};
-      double* jac_n[3] = {jn[0], jn[1], jn[2]};
-      ASSERT_TRUE(ad->Evaluate(params, ra, jac_a));
-      ASSERT_TRUE(nd->Evaluate(params, rn, jac_n));
-      const int sizes[3] = {3, 2, 1};
-      for (int b = 0; b < 3; ++b) {
-        for (int i = 0; i < 2 * sizes[b]; ++i) {
-          EXPECT_NEAR(ja[b][i], jn[b][i], 1e-5 * (1.0 + std::abs(ja[b][i])));
-        }
-      }
+      test::ExpectJacobiansMatch(*ad, *nd, params, kJacobianTolerance);
     }
   }
 }

@@ -12,6 +12,7 @@
 namespace treemorph {
 namespace {
 namespace fs = std::filesystem;
+using test::ExpectInputError;
 
 // A database with one 640x480 camera and images 000000.png ... 000004.png.
 std::string MakeDatabase(const test::TempDir& dir) {
@@ -50,20 +51,6 @@ std::string Polygon(const std::string& label, const std::string& points =
 void Write(const std::string& path, const std::string& text) {
   fs::create_directories(fs::path(path).parent_path());
   std::ofstream(path) << text;
-}
-
-// Expects InputError whose message contains every one of `parts`.
-template <typename F>
-void ExpectInputError(F f, std::vector<std::string> parts) {
-  try {
-    f();
-    ADD_FAILURE() << "no InputError";
-  } catch (const InputError& e) {
-    for (const std::string& p : parts) {
-      EXPECT_NE(std::string(e.what()).find(p), std::string::npos)
-          << "\"" << p << "\" not in: " << e.what();
-    }
-  }
 }
 
 TEST(AnnotationIo, LabelMeImportTwiceGivesNoDuplicates) {

@@ -6,15 +6,10 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "colmap_ext/error.h"
+
 namespace treemorph {
 namespace {
-
-void Require(bool ok, const char* field, const std::string& what) {
-  if (!ok) {
-    throw std::invalid_argument(std::string("PropagationOptions.") + field +
-                                " must be " + what);
-  }
-}
 
 double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
@@ -37,20 +32,28 @@ std::vector<cv::Point> ToCvPolygon(const std::vector<Eigen::Vector2d>& poly) {
 }  // namespace
 
 void PropagationOptions::Check() const {
-  Require(std::isfinite(max_trunk_depth_deviation_m) &&
-              max_trunk_depth_deviation_m > 0,
-          "max_trunk_depth_deviation_m", "positive");
-  Require(min_trunk_points >= 3, "min_trunk_points", ">= 3");
-  Require(min_projected_points >= 3, "min_projected_points", ">= 3");
-  Require(std::isfinite(on_trunk_tolerance_m) && on_trunk_tolerance_m > 0,
-          "on_trunk_tolerance_m", "positive");
-  Require(std::isfinite(max_median_offset_m) && max_median_offset_m > 0,
-          "max_median_offset_m", "positive");
-  Require(max_off_trunk_fraction >= 0 && max_off_trunk_fraction <= 1,
-          "max_off_trunk_fraction", "in [0, 1]");
-  Require(min_valid_fraction >= 0 && min_valid_fraction <= 1,
-          "min_valid_fraction", "in [0, 1]");
-  Require(point_stride >= 1, "point_stride", ">= 1");
+  RequireOption(std::isfinite(max_trunk_depth_deviation_m) &&
+                    max_trunk_depth_deviation_m > 0,
+                "PropagationOptions", "max_trunk_depth_deviation_m",
+                "must be positive");
+  RequireOption(min_trunk_points >= 3, "PropagationOptions", "min_trunk_points",
+                "must be >= 3");
+  RequireOption(min_projected_points >= 3, "PropagationOptions",
+                "min_projected_points", "must be >= 3");
+  RequireOption(std::isfinite(on_trunk_tolerance_m) && on_trunk_tolerance_m > 0,
+                "PropagationOptions", "on_trunk_tolerance_m",
+                "must be positive");
+  RequireOption(std::isfinite(max_median_offset_m) && max_median_offset_m > 0,
+                "PropagationOptions", "max_median_offset_m",
+                "must be positive");
+  RequireOption(max_off_trunk_fraction >= 0 && max_off_trunk_fraction <= 1,
+                "PropagationOptions", "max_off_trunk_fraction",
+                "must be in [0, 1]");
+  RequireOption(min_valid_fraction >= 0 && min_valid_fraction <= 1,
+                "PropagationOptions", "min_valid_fraction",
+                "must be in [0, 1]");
+  RequireOption(point_stride >= 1, "PropagationOptions", "point_stride",
+                "must be >= 1");
 }
 
 cv::Mat PolygonMask(const std::vector<Eigen::Vector2d>& polygon,

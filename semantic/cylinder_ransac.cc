@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <unordered_map>
 
+#include "colmap_ext/error.h"
 #include "semantic/cylinder.h"
 #include "semantic/trunk_cost_functions.h"
 
@@ -18,40 +19,36 @@ namespace {
 
 constexpr double kDegToRad = M_PI / 180.0;
 
-void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok) throw std::invalid_argument(field + " " + what);
-}
-
 }  // namespace
 
 void CylinderRansacOptions::Check() const {
-  Require(min_radius_m > 0.0, "CylinderRansacOptions.min_radius_m",
-          "must be > 0");
-  Require(max_radius_m > min_radius_m, "CylinderRansacOptions.max_radius_m",
-          "must be > min_radius_m");
-  Require(inlier_threshold_m > 0.0, "CylinderRansacOptions.inlier_threshold_m",
-          "must be > 0");
-  Require(min_iterations >= 1, "CylinderRansacOptions.min_iterations",
-          "must be >= 1");
-  Require(max_iterations >= min_iterations,
-          "CylinderRansacOptions.max_iterations", "must be >= min_iterations");
-  Require(confidence > 0.0 && confidence < 1.0,
-          "CylinderRansacOptions.confidence", "must be in (0, 1)");
-  Require(
+  RequireOption(min_radius_m > 0.0, "CylinderRansacOptions", "min_radius_m",
+                "must be > 0");
+  RequireOption(max_radius_m > min_radius_m, "CylinderRansacOptions",
+                "max_radius_m", "must be > min_radius_m");
+  RequireOption(inlier_threshold_m > 0.0, "CylinderRansacOptions",
+                "inlier_threshold_m", "must be > 0");
+  RequireOption(min_iterations >= 1, "CylinderRansacOptions", "min_iterations",
+                "must be >= 1");
+  RequireOption(max_iterations >= min_iterations, "CylinderRansacOptions",
+                "max_iterations", "must be >= min_iterations");
+  RequireOption(confidence > 0.0 && confidence < 1.0, "CylinderRansacOptions",
+                "confidence", "must be in (0, 1)");
+  RequireOption(
       min_sample_normal_angle_deg >= 0.0 && min_sample_normal_angle_deg < 90.0,
-      "CylinderRansacOptions.min_sample_normal_angle_deg",
+      "CylinderRansacOptions", "min_sample_normal_angle_deg",
       "must be in [0, 90)");
 }
 
 void CylinderRefineOptions::Check() const {
-  Require(loss_scale_m > 0.0, "CylinderRefineOptions.loss_scale_m",
-          "must be > 0");
-  Require(min_radius_m > 0.0, "CylinderRefineOptions.min_radius_m",
-          "must be > 0");
-  Require(max_radius_m > min_radius_m, "CylinderRefineOptions.max_radius_m",
-          "must be > min_radius_m");
-  Require(max_num_iterations >= 1, "CylinderRefineOptions.max_num_iterations",
-          "must be >= 1");
+  RequireOption(loss_scale_m > 0.0, "CylinderRefineOptions", "loss_scale_m",
+                "must be > 0");
+  RequireOption(min_radius_m > 0.0, "CylinderRefineOptions", "min_radius_m",
+                "must be > 0");
+  RequireOption(max_radius_m > min_radius_m, "CylinderRefineOptions",
+                "max_radius_m", "must be > min_radius_m");
+  RequireOption(max_num_iterations >= 1, "CylinderRefineOptions",
+                "max_num_iterations", "must be >= 1");
 }
 
 CylinderRansacResult RansacCylinder(const std::vector<Eigen::Vector3d>& points,

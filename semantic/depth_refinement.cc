@@ -10,6 +10,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "colmap_ext/error.h"
 #include "colmap_ext/parallel.h"
 
 namespace treemorph {
@@ -18,13 +19,6 @@ namespace {
 double Seconds(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
       .count();
-}
-
-void Require(bool ok, const char* field, const std::string& what) {
-  if (!ok) {
-    throw std::invalid_argument(std::string("DepthRefinementOptions.") + field +
-                                " must be " + what);
-  }
 }
 
 }  // namespace
@@ -50,22 +44,30 @@ DepthNoiseModel DepthNoiseModel::FromRig(const Rig& rig,
 
 void DepthRefinementOptions::Check() const {
   tsdf.Check();
-  Require(num_fused_frames >= 1, "num_fused_frames", ">= 1");
-  Require(std::isfinite(angle_weight_m_per_rad) && angle_weight_m_per_rad >= 0,
-          "angle_weight_m_per_rad", ">= 0");
-  Require(std::isfinite(consistency_sigmas) && consistency_sigmas > 0,
-          "consistency_sigmas", "positive");
-  Require(std::isfinite(min_consistency_threshold_m) &&
-              min_consistency_threshold_m >= 0,
-          "min_consistency_threshold_m", ">= 0");
-  Require(std::isfinite(floating_radius_m) && floating_radius_m > 0,
-          "floating_radius_m", "positive");
-  Require(floating_min_neighbors >= 0, "floating_min_neighbors", ">= 0");
-  Require(std::isfinite(floating_noise_sigmas) && floating_noise_sigmas >= 0,
-          "floating_noise_sigmas", ">= 0");
-  Require(std::isfinite(floating_pixel_footprints) &&
-              floating_pixel_footprints >= 0,
-          "floating_pixel_footprints", ">= 0");
+  RequireOption(num_fused_frames >= 1, "DepthRefinementOptions",
+                "num_fused_frames", "must be >= 1");
+  RequireOption(
+      std::isfinite(angle_weight_m_per_rad) && angle_weight_m_per_rad >= 0,
+      "DepthRefinementOptions", "angle_weight_m_per_rad", "must be >= 0");
+  RequireOption(std::isfinite(consistency_sigmas) && consistency_sigmas > 0,
+                "DepthRefinementOptions", "consistency_sigmas",
+                "must be positive");
+  RequireOption(std::isfinite(min_consistency_threshold_m) &&
+                    min_consistency_threshold_m >= 0,
+                "DepthRefinementOptions", "min_consistency_threshold_m",
+                "must be >= 0");
+  RequireOption(std::isfinite(floating_radius_m) && floating_radius_m > 0,
+                "DepthRefinementOptions", "floating_radius_m",
+                "must be positive");
+  RequireOption(floating_min_neighbors >= 0, "DepthRefinementOptions",
+                "floating_min_neighbors", "must be >= 0");
+  RequireOption(
+      std::isfinite(floating_noise_sigmas) && floating_noise_sigmas >= 0,
+      "DepthRefinementOptions", "floating_noise_sigmas", "must be >= 0");
+  RequireOption(std::isfinite(floating_pixel_footprints) &&
+                    floating_pixel_footprints >= 0,
+                "DepthRefinementOptions", "floating_pixel_footprints",
+                "must be >= 0");
 }
 
 DepthRefinementReport& DepthRefinementReport::operator+=(

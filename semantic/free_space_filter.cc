@@ -9,30 +9,31 @@
 #include <stdexcept>
 #include <string>
 
+#include "colmap_ext/error.h"
 #include "colmap_ext/parallel.h"
 
 namespace treemorph {
 
 void FreeSpaceFilterOptions::Check() const {
-  auto require = [](bool ok, const char* field, const std::string& what) {
-    if (!ok) {
-      throw std::invalid_argument(std::string("FreeSpaceFilterOptions.") +
-                                  field + " must be " + what);
-    }
-  };
-  require(std::isfinite(margin_m) && margin_m > 0, "margin_m", "positive");
-  require(std::isfinite(margin_per_m) && margin_per_m >= 0, "margin_per_m",
-          ">= 0");
-  require(window_radius_px >= 0 && window_radius_px <= 10, "window_radius_px",
-          "in [0, 10]");
-  require(min_violations >= 1, "min_violations", ">= 1");
-  require(std::isfinite(max_violation_ratio) && max_violation_ratio >= 0,
-          "max_violation_ratio", ">= 0");
-  require(std::isfinite(min_depth_m) && min_depth_m >= 0, "min_depth_m",
-          ">= 0");
-  require(std::isfinite(max_depth_m) && max_depth_m > min_depth_m,
-          "max_depth_m", "> min_depth_m");
-  require(num_threads >= 1, "num_threads", ">= 1");
+  RequireOption(std::isfinite(margin_m) && margin_m > 0,
+                "FreeSpaceFilterOptions", "margin_m", "must be positive");
+  RequireOption(std::isfinite(margin_per_m) && margin_per_m >= 0,
+                "FreeSpaceFilterOptions", "margin_per_m", "must be >= 0");
+  RequireOption(window_radius_px >= 0 && window_radius_px <= 10,
+                "FreeSpaceFilterOptions", "window_radius_px",
+                "must be in [0, 10]");
+  RequireOption(min_violations >= 1, "FreeSpaceFilterOptions", "min_violations",
+                "must be >= 1");
+  RequireOption(std::isfinite(max_violation_ratio) && max_violation_ratio >= 0,
+                "FreeSpaceFilterOptions", "max_violation_ratio",
+                "must be >= 0");
+  RequireOption(std::isfinite(min_depth_m) && min_depth_m >= 0,
+                "FreeSpaceFilterOptions", "min_depth_m", "must be >= 0");
+  RequireOption(std::isfinite(max_depth_m) && max_depth_m > min_depth_m,
+                "FreeSpaceFilterOptions", "max_depth_m",
+                "must be > min_depth_m");
+  RequireOption(num_threads >= 1, "FreeSpaceFilterOptions", "num_threads",
+                "must be >= 1");
 }
 
 FreeSpaceFilter::FreeSpaceFilter(const std::vector<Eigen::Vector3d>& pts,

@@ -6,14 +6,10 @@
 #include <random>
 #include <stdexcept>
 
+#include "colmap_ext/error.h"
+
 namespace treemorph {
 namespace {
-
-void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok) {
-    throw std::invalid_argument("GroundPlaneOptions." + field + " " + what);
-  }
-}
 
 // Least-squares plane through points (PCA), normal on the prior's side.
 Plane FitPlane(const std::vector<Eigen::Vector3d>& pts,
@@ -46,18 +42,24 @@ const char* GroundPlaneStatusName(GroundPlaneStatus status) {
 }
 
 void GroundPlaneOptions::Check() const {
-  Require(inlier_threshold_m > 0.0, "inlier_threshold_m", "must be > 0");
-  Require(max_axis_angle_deg > 0.0 && max_axis_angle_deg < 90.0,
-          "max_axis_angle_deg", "must be in (0, 90)");
-  Require(boundary_threshold_m > 0.0, "boundary_threshold_m", "must be > 0");
-  Require(max_below_fraction >= 0.0 && max_below_fraction < 1.0,
-          "max_below_fraction", "must be in [0, 1)");
-  Require(min_inliers >= 3, "min_inliers", "must be >= 3");
-  Require(min_iterations >= 1, "min_iterations", "must be >= 1");
-  Require(max_iterations >= min_iterations, "max_iterations",
-          "must be >= min_iterations");
-  Require(confidence > 0.0 && confidence < 1.0, "confidence",
-          "must be in (0, 1)");
+  RequireOption(inlier_threshold_m > 0.0, "GroundPlaneOptions",
+                "inlier_threshold_m", "must be > 0");
+  RequireOption(max_axis_angle_deg > 0.0 && max_axis_angle_deg < 90.0,
+                "GroundPlaneOptions", "max_axis_angle_deg",
+                "must be in (0, 90)");
+  RequireOption(boundary_threshold_m > 0.0, "GroundPlaneOptions",
+                "boundary_threshold_m", "must be > 0");
+  RequireOption(max_below_fraction >= 0.0 && max_below_fraction < 1.0,
+                "GroundPlaneOptions", "max_below_fraction",
+                "must be in [0, 1)");
+  RequireOption(min_inliers >= 3, "GroundPlaneOptions", "min_inliers",
+                "must be >= 3");
+  RequireOption(min_iterations >= 1, "GroundPlaneOptions", "min_iterations",
+                "must be >= 1");
+  RequireOption(max_iterations >= min_iterations, "GroundPlaneOptions",
+                "max_iterations", "must be >= min_iterations");
+  RequireOption(confidence > 0.0 && confidence < 1.0, "GroundPlaneOptions",
+                "confidence", "must be in (0, 1)");
 }
 
 GroundPlaneResult EstimateGroundPlane(

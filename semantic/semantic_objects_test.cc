@@ -85,14 +85,11 @@ TEST(SemanticObjects, FilesWithoutPolesStillRead) {
 
 TEST(SemanticObjects, RejectsMalformedFiles) {
   const std::string good = SideSemanticsToJson(Example());
-  auto expect_rejected = [](const std::string& text, const std::string& needle) {
-    try {
-      ParseSideSemantics(text, "/x/semantics.json");
-      ADD_FAILURE() << "accepted: " << needle;
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("/x/semantics.json"), std::string::npos);
-      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
-    }
+  auto expect_rejected = [](const std::string& text,
+                            const std::string& needle) {
+    test::ExpectInputError(
+        [&] { ParseSideSemantics(text, "/x/semantics.json"); },
+        {"/x/semantics.json", needle});
   };
   expect_rejected("{", "malformed JSON");
   expect_rejected(R"({"side":"left","trunks":[],"grounds":[]})", "side");

@@ -9,10 +9,11 @@
 #include <set>
 #include <stdexcept>
 
+#include "colmap_ext/error.h"
+#include "colmap_ext/parallel.h"
 #include "colmap_ext/row_dataset.h"
 #include "semantic/annotation_propagation.h"
 #include "semantic/cylinder.h"
-#include "colmap_ext/parallel.h"
 #include "semantic/trunk_cost_functions.h"
 #include "semantic/world_boundary_cost_functions.h"
 
@@ -26,12 +27,6 @@ constexpr double kRadToDeg = 180.0 / M_PI;
 // (a boundary line fitted to a background edge, measured on the synthetic
 // rows: 4-16 px at one end in a third of the frames) lose their pull.
 constexpr double kLineLossScale = 2.0;
-
-void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok) {
-    throw std::invalid_argument("SideExtractionOptions." + field + " " + what);
-  }
-}
 
 double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   const double c = a.normalized().dot(b.normalized());
@@ -217,24 +212,31 @@ struct TrunkJobResult {
 void SideExtractionOptions::Check() const {
   trunk.Check();
   ground.Check();
-  Require(measurement_height_m > 0, "measurement_height_m", "must be > 0");
-  Require(max_neighbor_gap >= 1, "max_neighbor_gap", "must be >= 1");
-  Require(max_frame_radius_deviation > 0, "max_frame_radius_deviation",
-          "must be > 0");
-  Require(max_frame_axis_offset_m > 0, "max_frame_axis_offset_m",
-          "must be > 0");
-  Require(ground_max_axis_distance_m > 0, "ground_max_axis_distance_m",
-          "must be > 0");
-  Require(ground_noise_sigmas >= 0, "ground_noise_sigmas", "must be >= 0");
-  Require(max_ground_points_per_frame >= 100, "max_ground_points_per_frame",
-          "must be >= 100");
-  Require(max_observation_points >= 1, "max_observation_points",
-          "must be >= 1");
-  Require(num_threads >= 1, "num_threads", "must be >= 1");
+  RequireOption(measurement_height_m > 0, "SideExtractionOptions",
+                "measurement_height_m", "must be > 0");
+  RequireOption(max_neighbor_gap >= 1, "SideExtractionOptions",
+                "max_neighbor_gap", "must be >= 1");
+  RequireOption(max_frame_radius_deviation > 0, "SideExtractionOptions",
+                "max_frame_radius_deviation", "must be > 0");
+  RequireOption(max_frame_axis_offset_m > 0, "SideExtractionOptions",
+                "max_frame_axis_offset_m", "must be > 0");
+  RequireOption(ground_max_axis_distance_m > 0, "SideExtractionOptions",
+                "ground_max_axis_distance_m", "must be > 0");
+  RequireOption(ground_noise_sigmas >= 0, "SideExtractionOptions",
+                "ground_noise_sigmas", "must be >= 0");
+  RequireOption(max_ground_points_per_frame >= 100, "SideExtractionOptions",
+                "max_ground_points_per_frame", "must be >= 100");
+  RequireOption(max_observation_points >= 1, "SideExtractionOptions",
+                "max_observation_points", "must be >= 1");
+  RequireOption(num_threads >= 1, "SideExtractionOptions", "num_threads",
+                "must be >= 1");
   poles.Check();
-  Require(pole_frame_stride >= 1, "pole_frame_stride", "must be >= 1");
-  Require(pole_pixel_stride >= 1, "pole_pixel_stride", "must be >= 1");
-  Require(pole_max_points >= 1000, "pole_max_points", "must be >= 1000");
+  RequireOption(pole_frame_stride >= 1, "SideExtractionOptions",
+                "pole_frame_stride", "must be >= 1");
+  RequireOption(pole_pixel_stride >= 1, "SideExtractionOptions",
+                "pole_pixel_stride", "must be >= 1");
+  RequireOption(pole_max_points >= 1000, "SideExtractionOptions",
+                "pole_max_points", "must be >= 1000");
 }
 
 double TrunkDepthSigma(const TrunkFitOptions& options, double z_m) {

@@ -5,19 +5,13 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "colmap_ext/error.h"
 #include "semantic/cylinder.h"
 #include "semantic/cylinder_ransac.h"
 
 namespace treemorph {
 
 namespace {
-
-void Require(bool ok, const char* field, const char* what) {
-  if (!ok) {
-    throw std::invalid_argument(std::string("PoleDetectionOptions.") + field +
-                                " " + what);
-  }
-}
 
 bool Finite(double v) { return std::isfinite(v); }
 
@@ -86,40 +80,54 @@ PoleFit FitPole(const std::vector<Eigen::Vector3d>& pts, const Cylinder& init,
 }  // namespace
 
 void PoleDetectionOptions::Check() const {
-  Require(min_radius_m > 0 && Finite(min_radius_m), "min_radius_m",
-          "must be positive");
-  Require(max_radius_m > min_radius_m && Finite(max_radius_m), "max_radius_m",
-          "must exceed min_radius_m");
-  Require(corridor_half_width_m > 0 && Finite(corridor_half_width_m),
-          "corridor_half_width_m", "must be positive");
-  Require(beyond_ends_m >= 0 && Finite(beyond_ends_m), "beyond_ends_m",
-          "must be non-negative");
-  Require(max_height_m > min_height_m && Finite(min_height_m) &&
-              Finite(max_height_m),
-          "max_height_m", "must exceed min_height_m");
-  Require(trunk_clearance_m >= 0 && Finite(trunk_clearance_m),
-          "trunk_clearance_m", "must be non-negative");
-  Require(cell_m > 0 && Finite(cell_m), "cell_m", "must be positive");
-  Require(slab_m > 0 && Finite(slab_m), "slab_m", "must be positive");
-  Require(ring_m > 0 && Finite(ring_m), "ring_m", "must be positive");
-  Require(min_slab_points >= 1, "min_slab_points", "must be at least 1");
-  Require(min_length_m > slab_m && Finite(min_length_m), "min_length_m",
-          "must exceed slab_m");
-  Require(min_coverage >= 0 && min_coverage <= 1, "min_coverage",
-          "must be in [0, 1]");
-  Require(min_inlier_m > 0 && Finite(min_inlier_m), "min_inlier_m",
-          "must be positive");
-  Require(max_inlier_m >= min_inlier_m && Finite(max_inlier_m),
-          "max_inlier_m", "must be at least min_inlier_m");
-  Require(max_tilt_deg > 0 && max_tilt_deg < 90, "max_tilt_deg",
-          "must be in (0, 90)");
-  Require(min_separation_m >= 0 && Finite(min_separation_m),
-          "min_separation_m", "must be non-negative");
-  Require(max_candidates >= 1, "max_candidates", "must be at least 1");
-  Require(min_inliers >= 10, "min_inliers", "must be at least 10");
+  RequireOption(min_radius_m > 0 && Finite(min_radius_m),
+                "PoleDetectionOptions", "min_radius_m", "must be positive");
+  RequireOption(max_radius_m > min_radius_m && Finite(max_radius_m),
+                "PoleDetectionOptions", "max_radius_m",
+                "must exceed min_radius_m");
+  RequireOption(corridor_half_width_m > 0 && Finite(corridor_half_width_m),
+                "PoleDetectionOptions", "corridor_half_width_m",
+                "must be positive");
+  RequireOption(beyond_ends_m >= 0 && Finite(beyond_ends_m),
+                "PoleDetectionOptions", "beyond_ends_m",
+                "must be non-negative");
+  RequireOption(max_height_m > min_height_m && Finite(min_height_m) &&
+                    Finite(max_height_m),
+                "PoleDetectionOptions", "max_height_m",
+                "must exceed min_height_m");
+  RequireOption(trunk_clearance_m >= 0 && Finite(trunk_clearance_m),
+                "PoleDetectionOptions", "trunk_clearance_m",
+                "must be non-negative");
+  RequireOption(cell_m > 0 && Finite(cell_m), "PoleDetectionOptions", "cell_m",
+                "must be positive");
+  RequireOption(slab_m > 0 && Finite(slab_m), "PoleDetectionOptions", "slab_m",
+                "must be positive");
+  RequireOption(ring_m > 0 && Finite(ring_m), "PoleDetectionOptions", "ring_m",
+                "must be positive");
+  RequireOption(min_slab_points >= 1, "PoleDetectionOptions", "min_slab_points",
+                "must be at least 1");
+  RequireOption(min_length_m > slab_m && Finite(min_length_m),
+                "PoleDetectionOptions", "min_length_m", "must exceed slab_m");
+  RequireOption(min_coverage >= 0 && min_coverage <= 1, "PoleDetectionOptions",
+                "min_coverage", "must be in [0, 1]");
+  RequireOption(min_inlier_m > 0 && Finite(min_inlier_m),
+                "PoleDetectionOptions", "min_inlier_m", "must be positive");
+  RequireOption(max_inlier_m >= min_inlier_m && Finite(max_inlier_m),
+                "PoleDetectionOptions", "max_inlier_m",
+                "must be at least min_inlier_m");
+  RequireOption(max_tilt_deg > 0 && max_tilt_deg < 90, "PoleDetectionOptions",
+                "max_tilt_deg", "must be in (0, 90)");
+  RequireOption(min_separation_m >= 0 && Finite(min_separation_m),
+                "PoleDetectionOptions", "min_separation_m",
+                "must be non-negative");
+  RequireOption(max_candidates >= 1, "PoleDetectionOptions", "max_candidates",
+                "must be at least 1");
+  RequireOption(min_inliers >= 10, "PoleDetectionOptions", "min_inliers",
+                "must be at least 10");
   // The grid must stay small: cells per metre across the corridor.
-  Require((max_height_m - min_height_m) / slab_m <= 1000, "slab_m",
-          "gives more than 1000 height slabs");
+  RequireOption((max_height_m - min_height_m) / slab_m <= 1000,
+                "PoleDetectionOptions", "slab_m",
+                "gives more than 1000 height slabs");
 }
 
 std::vector<PoleObject> DetectTrellisPoles(

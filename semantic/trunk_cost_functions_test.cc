@@ -8,6 +8,7 @@
 #include "colmap_ext/camera_models.h"
 #include "semantic/cylinder.h"
 #include "semantic/trunk_fit.h"
+#include "tests/test_support.h"
 
 namespace treemorph {
 namespace {
@@ -86,28 +87,9 @@ void CompareJacobians(const Functor& functor, const Params& at) {
       numeric(new Functor(functor));
   Params p = at;
   const double* params[3] = {p.axis, p.offset, &p.radius};
-  double ra[kResiduals], rn[kResiduals];
-  double ja0[kResiduals * 3], ja1[kResiduals * 2], ja2[kResiduals];
-  double jn0[kResiduals * 3], jn1[kResiduals * 2], jn2[kResiduals];
-  double* ja[3] = {ja0, ja1, ja2};
-  double* jn[3] = {jn0, jn1, jn2};
-  ASSERT_TRUE(autodiff.Evaluate(params, ra, ja));
-  ASSERT_TRUE(numeric.Evaluate(params, rn, jn));
-  for (int i = 0; i < kResiduals; ++i) EXPECT_NEAR(ra[i], rn[i], 1e-12);
-  auto scale = [](const double* j, int n) {
-    double m = 1e-6;
-    for (int i = 0; i < n; ++i) m = std::max(m, std::abs(j[i]));
-    return m;
-  };
-  for (int i = 0; i < kResiduals * 3; ++i) {
-    EXPECT_NEAR(ja0[i], jn0[i], 1e-6 * scale(ja0, kResiduals * 3));
-  }
-  for (int i = 0; i < kResiduals * 2; ++i) {
-    EXPECT_NEAR(ja1[i], jn1[i], 1e-6 * scale(ja1, kResiduals * 2));
-  }
-  for (int i = 0; i < kResiduals; ++i) {
-    EXPECT_NEAR(ja2[i], jn2[i], 1e-6 * scale(ja2, kResiduals));
-  }
+  test::ExpectJacobiansMatch(
+      autodiff, numeric, params,
+      {1e-6, test::JacobianTolerance::Scale::kBlockMax, 1e-12});
 }
 
 TEST(TrunkCostFunctionsTest, AutodiffMatchesNumericJacobians) {

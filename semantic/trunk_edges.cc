@@ -8,13 +8,10 @@
 #include <set>
 #include <stdexcept>
 
+#include "colmap_ext/error.h"
+
 namespace treemorph {
 namespace {
-
-void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok)
-    throw std::invalid_argument("TrunkEdgeOptions." + field + " " + what);
-}
 
 struct EdgeSample {
   Eigen::Vector2d p;
@@ -107,18 +104,25 @@ TrunkBoundaryLine FitBoundary(const std::vector<EdgeSample>& samples,
 }  // namespace
 
 void TrunkEdgeOptions::Check() const {
-  Require(blur_sigma_px >= 0.0, "blur_sigma_px", "must be >= 0");
-  Require(canny_low >= 0.0 && canny_high >= canny_low, "canny_high",
-          "must be >= canny_low >= 0");
-  Require(search_px >= 1, "search_px", "must be >= 1");
-  Require(proximity_sigma_px > 0.0, "proximity_sigma_px", "must be > 0");
-  Require(max_gradient_angle_deg > 0.0 && max_gradient_angle_deg <= 90.0,
-          "max_gradient_angle_deg", "must be in (0, 90]");
-  Require(line_inlier_px > 0.0, "line_inlier_px", "must be > 0");
-  Require(ransac_iterations >= 1, "ransac_iterations", "must be >= 1");
-  Require(min_row_fraction > 0.0 && min_row_fraction <= 1.0, "min_row_fraction",
-          "must be in (0, 1]");
-  Require(skip_end_rows >= 0, "skip_end_rows", "must be >= 0");
+  RequireOption(blur_sigma_px >= 0.0, "TrunkEdgeOptions", "blur_sigma_px",
+                "must be >= 0");
+  RequireOption(canny_low >= 0.0 && canny_high >= canny_low, "TrunkEdgeOptions",
+                "canny_high", "must be >= canny_low >= 0");
+  RequireOption(search_px >= 1, "TrunkEdgeOptions", "search_px",
+                "must be >= 1");
+  RequireOption(proximity_sigma_px > 0.0, "TrunkEdgeOptions",
+                "proximity_sigma_px", "must be > 0");
+  RequireOption(max_gradient_angle_deg > 0.0 && max_gradient_angle_deg <= 90.0,
+                "TrunkEdgeOptions", "max_gradient_angle_deg",
+                "must be in (0, 90]");
+  RequireOption(line_inlier_px > 0.0, "TrunkEdgeOptions", "line_inlier_px",
+                "must be > 0");
+  RequireOption(ransac_iterations >= 1, "TrunkEdgeOptions", "ransac_iterations",
+                "must be >= 1");
+  RequireOption(min_row_fraction > 0.0 && min_row_fraction <= 1.0,
+                "TrunkEdgeOptions", "min_row_fraction", "must be in (0, 1]");
+  RequireOption(skip_end_rows >= 0, "TrunkEdgeOptions", "skip_end_rows",
+                "must be >= 0");
 }
 
 cv::Mat TrunkPolygonMask(const std::vector<Eigen::Vector2d>& polygon,

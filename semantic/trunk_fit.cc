@@ -8,6 +8,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "colmap_ext/error.h"
 #include "colmap_ext/labelme.h"
 #include "colmap_ext/row_dataset.h"
 #include "semantic/cylinder.h"
@@ -15,10 +16,6 @@
 
 namespace treemorph {
 namespace {
-
-void Require(bool ok, const std::string& field, const std::string& what) {
-  if (!ok) throw std::invalid_argument("TrunkFitOptions." + field + " " + what);
-}
 
 // Even-odd point-in-polygon test.
 bool InsidePolygon(const std::vector<Eigen::Vector2d>& poly,
@@ -171,25 +168,35 @@ const char* TrunkFitStatusName(TrunkFitStatus status) {
 }
 
 void TrunkFitOptions::Check() const {
-  Require(depth_sigma_at_1m_m > 0.0, "depth_sigma_at_1m_m", "must be > 0");
-  Require(min_depth_sigma_m > 0.0, "min_depth_sigma_m", "must be > 0");
-  Require(inlier_sigmas > 0.0, "inlier_sigmas", "must be > 0");
-  Require(min_depth_m > 0.0 && max_depth_m > min_depth_m, "max_depth_m",
-          "must be > min_depth_m > 0");
-  Require(normal_half_window_px >= 1, "normal_half_window_px", "must be >= 1");
-  Require(normal_max_jump_sigmas > 0.0, "normal_max_jump_sigmas",
-          "must be > 0");
-  Require(depth_effective_samples > 0.0, "depth_effective_samples",
-          "must be > 0");
-  Require(edge_sigma_px > 0.0, "edge_sigma_px", "must be > 0");
-  Require(line_max_angle_deg >= 0.0 && line_max_angle_deg < 90.0,
-          "line_max_angle_deg", "must be in [0, 90)");
-  Require(line_max_offset_px >= 0.0, "line_max_offset_px", "must be >= 0");
-  Require(ransac_line_gate_px >= 0.0, "ransac_line_gate_px", "must be >= 0");
-  Require(edge_margin_fraction >= 0.0 && edge_margin_fraction < 0.5,
-          "edge_margin_fraction", "must be in [0, 0.5)");
-  Require(min_points >= 9, "min_points", "must be >= 9");
-  Require(max_num_iterations >= 1, "max_num_iterations", "must be >= 1");
+  RequireOption(depth_sigma_at_1m_m > 0.0, "TrunkFitOptions",
+                "depth_sigma_at_1m_m", "must be > 0");
+  RequireOption(min_depth_sigma_m > 0.0, "TrunkFitOptions", "min_depth_sigma_m",
+                "must be > 0");
+  RequireOption(inlier_sigmas > 0.0, "TrunkFitOptions", "inlier_sigmas",
+                "must be > 0");
+  RequireOption(min_depth_m > 0.0 && max_depth_m > min_depth_m,
+                "TrunkFitOptions", "max_depth_m", "must be > min_depth_m > 0");
+  RequireOption(normal_half_window_px >= 1, "TrunkFitOptions",
+                "normal_half_window_px", "must be >= 1");
+  RequireOption(normal_max_jump_sigmas > 0.0, "TrunkFitOptions",
+                "normal_max_jump_sigmas", "must be > 0");
+  RequireOption(depth_effective_samples > 0.0, "TrunkFitOptions",
+                "depth_effective_samples", "must be > 0");
+  RequireOption(edge_sigma_px > 0.0, "TrunkFitOptions", "edge_sigma_px",
+                "must be > 0");
+  RequireOption(line_max_angle_deg >= 0.0 && line_max_angle_deg < 90.0,
+                "TrunkFitOptions", "line_max_angle_deg", "must be in [0, 90)");
+  RequireOption(line_max_offset_px >= 0.0, "TrunkFitOptions",
+                "line_max_offset_px", "must be >= 0");
+  RequireOption(ransac_line_gate_px >= 0.0, "TrunkFitOptions",
+                "ransac_line_gate_px", "must be >= 0");
+  RequireOption(edge_margin_fraction >= 0.0 && edge_margin_fraction < 0.5,
+                "TrunkFitOptions", "edge_margin_fraction",
+                "must be in [0, 0.5)");
+  RequireOption(min_points >= 9, "TrunkFitOptions", "min_points",
+                "must be >= 9");
+  RequireOption(max_num_iterations >= 1, "TrunkFitOptions",
+                "max_num_iterations", "must be >= 1");
   ransac.Check();
   edges.Check();
 }

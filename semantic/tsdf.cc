@@ -8,6 +8,7 @@
 #include <thread>
 #include <unordered_set>
 
+#include "colmap_ext/error.h"
 #include "colmap_ext/parallel.h"
 
 namespace treemorph {
@@ -30,25 +31,21 @@ bool IsPinholeModel(CameraModelId model) {
 }  // namespace
 
 void TsdfOptions::Check() const {
-  auto require = [](bool ok, const char* field, const std::string& what) {
-    if (!ok) {
-      throw std::invalid_argument(std::string("TsdfOptions.") + field +
-                                  " must be " + what);
-    }
-  };
-  require(std::isfinite(voxel_size_m) && voxel_size_m > 0, "voxel_size_m",
-          "positive");
-  require(std::isfinite(truncation_voxels) && truncation_voxels >= 1,
-          "truncation_voxels", ">= 1");
-  require(std::isfinite(min_depth_m) && min_depth_m > 0, "min_depth_m",
-          "positive");
-  require(std::isfinite(max_depth_m) && max_depth_m > min_depth_m,
-          "max_depth_m", "greater than min_depth_m");
-  require(std::isfinite(max_weight) && max_weight >= 1, "max_weight", ">= 1");
-  require(std::isfinite(carving_weight) && carving_weight >= 0 &&
-              carving_weight <= 1,
-          "carving_weight", "in [0, 1]");
-  require(num_threads >= 1, "num_threads", ">= 1");
+  RequireOption(std::isfinite(voxel_size_m) && voxel_size_m > 0, "TsdfOptions",
+                "voxel_size_m", "must be positive");
+  RequireOption(std::isfinite(truncation_voxels) && truncation_voxels >= 1,
+                "TsdfOptions", "truncation_voxels", "must be >= 1");
+  RequireOption(std::isfinite(min_depth_m) && min_depth_m > 0, "TsdfOptions",
+                "min_depth_m", "must be positive");
+  RequireOption(std::isfinite(max_depth_m) && max_depth_m > min_depth_m,
+                "TsdfOptions", "max_depth_m",
+                "must be greater than min_depth_m");
+  RequireOption(std::isfinite(max_weight) && max_weight >= 1, "TsdfOptions",
+                "max_weight", "must be >= 1");
+  RequireOption(std::isfinite(carving_weight) && carving_weight >= 0 &&
+                    carving_weight <= 1,
+                "TsdfOptions", "carving_weight", "must be in [0, 1]");
+  RequireOption(num_threads >= 1, "TsdfOptions", "num_threads", "must be >= 1");
 }
 
 CameraRays::CameraRays(const CameraIntrinsics& camera)

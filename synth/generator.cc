@@ -31,7 +31,6 @@ bool TreeInCapturedRange(const Scene& scene, const Tree& tree) {
   return x >= x0 - 0.3 && x <= x1 + 0.3;
 }
 
-constexpr double kPi = 3.14159265358979323846;
 using Vec3 = Eigen::Vector3d;
 using Json = nlohmann::json;
 namespace fs = std::filesystem;
@@ -260,7 +259,7 @@ Rig MakeRig(const SynthConfig& config) {
   const SensorConfig& s = config.sensor;
   Rig rig;
   const double f =
-      0.5 * c.height / std::tan(0.5 * c.vertical_fov_deg * kPi / 180);
+      0.5 * c.height / std::tan(0.5 * c.vertical_fov_deg * M_PI / 180);
   const double k = c.width / 640.0;
   rig.color.model = CameraModelId::kPinhole;
   rig.color.width = c.width;

@@ -10,7 +10,6 @@
 namespace treemorph::synth {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr float kInf = std::numeric_limits<float>::infinity();
 using Vec3f = Eigen::Vector3f;
 using Vec3 = Eigen::Vector3d;
@@ -371,10 +370,10 @@ void ClipAndProject(const Vec3f c[3], int32_t mesh, int32_t tri, double fx,
 
 Vec3f WindOffset(const SceneConfig& config, int tree, uint32_t leaf, double t) {
   const uint64_t h = Hash(0xA11CEull + static_cast<uint64_t>(tree), leaf);
-  const double f = config.wind_frequency_hz * 2 * kPi;
-  const double p1 = HashToUnit(h) * 2 * kPi;
-  const double p2 = HashToUnit(SplitMix64(h)) * 2 * kPi;
-  const double p3 = HashToUnit(SplitMix64(h + 1)) * 2 * kPi;
+  const double f = config.wind_frequency_hz * 2 * M_PI;
+  const double p1 = HashToUnit(h) * 2 * M_PI;
+  const double p2 = HashToUnit(SplitMix64(h)) * 2 * M_PI;
+  const double p3 = HashToUnit(SplitMix64(h + 1)) * 2 * M_PI;
   const double fr = 0.7 + 0.6 * HashToUnit(SplitMix64(h + 2));
   const double gust = 0.65 + 0.35 * std::sin(0.8 * t + tree * 1.7);
   const double a = config.wind_leaf_amplitude_m * gust;
@@ -407,8 +406,8 @@ float ShadowMap::Visibility(const Vec3& x) const {
 
 Lighting MakeLighting(const LightConfig& light, uint32_t seed) {
   Lighting l;
-  const double az = light.sun_azimuth_deg * kPi / 180;
-  const double el = light.sun_elevation_deg * kPi / 180;
+  const double az = light.sun_azimuth_deg * M_PI / 180;
+  const double el = light.sun_elevation_deg * M_PI / 180;
   l.to_sun = Vec3(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az),
                   std::sin(el));
   const float warm = static_cast<float>(std::max(0.0, -light.sky_hue_shift));

@@ -10,8 +10,6 @@
 namespace treemorph::synth {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
 using Vec3 = Eigen::Vector3d;
 using Vec3f = Eigen::Vector3f;
 
@@ -30,7 +28,7 @@ class Rng {
   }
   uint32_t U32() { return static_cast<uint32_t>(engine_() >> 32); }
   Vec3 UnitVector() {
-    const double z = Uniform(-1, 1), a = Uniform(0, 2 * kPi);
+    const double z = Uniform(-1, 1), a = Uniform(0, 2 * M_PI);
     const double r = std::sqrt(std::max(0.0, 1 - z * z));
     return Vec3(r * std::cos(a), r * std::sin(a), z);
   }
@@ -63,7 +61,7 @@ void FinishBounds(Mesh* m, float grow) {
 void AddTube(const std::vector<Vec3>& centers, const std::vector<double>& radii,
              int sides, bool area_equal, bool cap_top, Mesh* m) {
   const double k =
-      area_equal ? std::sqrt(2 * kPi / (sides * std::sin(2 * kPi / sides)))
+      area_equal ? std::sqrt(2 * M_PI / (sides * std::sin(2 * M_PI / sides)))
                  : 1.0;
   const int first = static_cast<int>(m->positions.size());
   Vec3 u, v;
@@ -78,7 +76,7 @@ void AddTube(const std::vector<Vec3>& centers, const std::vector<double>& radii,
       v = t.cross(u).normalized();
     }
     for (int j = 0; j < sides; ++j) {
-      const double a = 2 * kPi * j / sides;
+      const double a = 2 * M_PI * j / sides;
       const Vec3 dir = std::cos(a) * u + std::sin(a) * v;
       m->positions.push_back((centers[i] + k * radii[i] * dir).cast<float>());
       m->normals.push_back(dir.cast<float>());
@@ -112,17 +110,17 @@ double MinNormalisedRadius(const std::vector<Ellipsoid>& blobs, const Vec3& x) {
 
 GroundModel MakeGround(const SceneConfig& s, Rng* rng) {
   GroundModel g;
-  const double max_slope = std::tan(s.slope_max_deg * kPi / 180);
+  const double max_slope = std::tan(s.slope_max_deg * M_PI / 180);
   g.slope_x = rng->Uniform(-max_slope, max_slope);
   g.slope_y = rng->Uniform(-max_slope, max_slope) * 0.6;
   for (int i = 0; i < 4; ++i) {
     const double lambda = s.undulation_wavelength_m * rng->Uniform(0.6, 1.6);
-    const double dir = rng->Uniform(0, 2 * kPi);
+    const double dir = rng->Uniform(0, 2 * M_PI);
     GroundModel::Wave w;
-    w.kx = 2 * kPi / lambda * std::cos(dir);
-    w.ky = 2 * kPi / lambda * std::sin(dir);
+    w.kx = 2 * M_PI / lambda * std::cos(dir);
+    w.ky = 2 * M_PI / lambda * std::sin(dir);
     w.amplitude = s.undulation_amplitude_m * rng->Uniform(0.3, 0.6);
-    w.phase = rng->Uniform(0, 2 * kPi);
+    w.phase = rng->Uniform(0, 2 * M_PI);
     g.waves.push_back(w);
   }
   g.bump_amplitude = s.bump_amplitude_m;
@@ -142,7 +140,7 @@ double Ellipsoid::NormalisedRadius(const Vec3& x) const {
   return l.cwiseQuotient(semi_axes).norm();
 }
 
-double Ellipsoid::Volume() const { return 4.0 / 3.0 * kPi * semi_axes.prod(); }
+double Ellipsoid::Volume() const { return 4.0 / 3.0 * M_PI * semi_axes.prod(); }
 
 bool Ellipsoid::VerticalChord(double x, double y, double* z0,
                               double* z1) const {
@@ -383,7 +381,7 @@ void BuildFar(Scene* scene, Rng* rng) {
   const double r = scene->far_radius_m;
   const uint32_t s = rng->U32();
   for (int i = 0; i <= n; ++i) {
-    const double a = 2 * kPi * i / n;
+    const double a = 2 * M_PI * i / n;
     const double ca = std::cos(a), sa = std::sin(a);
     const double top =
         6 +
@@ -415,8 +413,8 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
   char id[16];
   std::snprintf(id, sizeof(id), "T-%02d", index + 1);
   t.id = id;
-  const double tilt = rng->Uniform(0, s.trunk_tilt_max_deg) * kPi / 180;
-  const double tilt_az = rng->Uniform(0, 2 * kPi);
+  const double tilt = rng->Uniform(0, s.trunk_tilt_max_deg) * M_PI / 180;
+  const double tilt_az = rng->Uniform(0, 2 * M_PI);
   t.axis = Vec3(std::sin(tilt) * std::cos(tilt_az),
                 std::sin(tilt) * std::sin(tilt_az), std::cos(tilt));
   t.axis_ground_point = Vec3(x, y, g.Height(x, y));
@@ -530,8 +528,8 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
         t.canopy_bottom_m + 0.8 * (t.leader_top_s_m - t.canopy_bottom_m));
     const Vec3 start = t.AxisPoint(sa);
     double az = rng->Uniform(0, 1) < 0.7
-                    ? (rng->Uniform(0, 1) < 0.5 ? 0 : kPi) + rng->Normal(0.5)
-                    : rng->Uniform(0, 2 * kPi);
+                    ? (rng->Uniform(0, 1) < 0.5 ? 0 : M_PI) + rng->Normal(0.5)
+                    : rng->Uniform(0, 2 * M_PI);
     const double el = rng->Uniform(0.25, 0.9);
     const Vec3 dir(std::cos(el) * std::cos(az),
                    0.6 * std::cos(el) * std::sin(az), std::sin(el));
@@ -638,7 +636,7 @@ void BuildTree(Scene* scene, int index, double x, double y, Rng* rng) {
       for (int k = 0; k < ns; ++k) {  // Fibonacci sphere
         const double z = 1 - (2 * k + 1.0) / ns;
         const double r = std::sqrt(1 - z * z);
-        const double a = k * kPi * (3 - std::sqrt(5.0));
+        const double a = k * M_PI * (3 - std::sqrt(5.0));
         const Vec3 q(r * std::cos(a), r * std::sin(a), z);
         surface.push_back(e.center + e.rotation * q.cwiseProduct(e.semi_axes));
       }
@@ -668,7 +666,7 @@ void BuildPolesAndWires(Scene* scene, const std::vector<double>& xs, Rng* rng) {
     Pole p;
     const double y = rng->Normal(0.01);
     const double lean =
-        (k == 0 ? -1 : (k + 1 == pole_x.size() ? 1 : 0)) * 4 * kPi / 180;
+        (k == 0 ? -1 : (k + 1 == pole_x.size() ? 1 : 0)) * 4 * M_PI / 180;
     const double jitter_x = rng->Normal(0.012), jitter_y = rng->Normal(0.012);
     p.axis = Vec3(std::sin(lean) + jitter_x, jitter_y, 1).normalized();
     p.radius = 0.5 * s.pole_diameter_m * rng->Uniform(0.9, 1.1);
@@ -749,10 +747,10 @@ void BuildWeeds(Scene* scene, const Eigen::AlignedBox2d& region, Rng* rng) {
             const double h =
                 s.weed_height_m * rng->Uniform(0.4, 1.4) * (0.6 + 0.8 * patch);
             const double lean = rng->Uniform(0, 0.6),
-                         az = rng->Uniform(0, 2 * kPi);
+                         az = rng->Uniform(0, 2 * M_PI);
             const Vec3 up(std::sin(lean) * std::cos(az),
                           std::sin(lean) * std::sin(az), std::cos(lean));
-            const double wa = rng->Uniform(0, 2 * kPi);
+            const double wa = rng->Uniform(0, 2 * M_PI);
             const Vec3 side = Vec3(std::cos(wa), std::sin(wa), 0) *
                               (0.5 * rng->Uniform(0.003, 0.009));
             const int first = static_cast<int>(m.positions.size());
@@ -790,7 +788,7 @@ void BuildClutter(Scene* scene, Rng* rng) {
       const int nu = 10, nv = 6;
       for (int i = 0; i <= nv; ++i) {
         for (int j = 0; j < nu; ++j) {
-          const double th = kPi * i / nv, ph = 2 * kPi * j / nu;
+          const double th = M_PI * i / nv, ph = 2 * M_PI * j / nu;
           const Vec3 d(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph),
                        std::cos(th));
           const double rr = r * (1 + 0.25 * Fbm3(static_cast<float>(d.x() * 2),
@@ -811,7 +809,7 @@ void BuildClutter(Scene* scene, Rng* rng) {
       }
     } else {  // a fallen twig
       m.material = Material::kBranch;
-      const double a = rng->Uniform(0, 2 * kPi), len = rng->Uniform(0.2, 0.5);
+      const double a = rng->Uniform(0, 2 * M_PI), len = rng->Uniform(0.2, 0.5);
       std::vector<Vec3> c;
       std::vector<double> r;
       for (int i = 0; i <= 4; ++i) {
@@ -852,7 +850,7 @@ void BuildHedges(Scene* scene, Rng* rng) {
           const double f = static_cast<double>(k) / nz;
           const double z_rel = 0.55 + f * (top - 0.55);
           const float fz = static_cast<float>(z_rel);
-          const double bulge = 0.45 * std::sin(kPi * f) *
+          const double bulge = 0.45 * std::sin(M_PI * f) *
                                (0.6 + 0.4 * Fbm3(fx * 1.5f, fz * 1.5f,
                                                  side * 7.0f, 3, seed + 2));
           const double y = side * (d - bulge * 0.6) +

@@ -8,8 +8,6 @@
 namespace treemorph::synth {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
 SynthConfig SmallConfig() {
   SynthConfig c = PresetConfig("tiny");
   c.scene.num_trees = 3;
@@ -159,7 +157,7 @@ TEST(SynthScene, TreeGroundTruthMatchesGeometry) {
     const Eigen::Vector3d d = t.base - t.axis_ground_point;
     EXPECT_LT((d - d.dot(t.axis) * t.axis).norm(), 1e-12);
     EXPECT_NEAR(t.axis.norm(), 1, 1e-12);
-    EXPECT_LE(std::acos(t.axis.z()), s.trunk_tilt_max_deg * kPi / 180 + 1e-9);
+    EXPECT_LE(std::acos(t.axis.z()), s.trunk_tilt_max_deg * M_PI / 180 + 1e-9);
     // Local plane close to the heightfield at the trunk.
     EXPECT_LT(
         std::abs(t.base.z() - scene.ground.Height(t.base.x(), t.base.y())),
@@ -184,7 +182,7 @@ TEST(SynthScene, TreeGroundTruthMatchesGeometry) {
       ++count;
     }
     ASSERT_GT(count, 0);
-    const double k = std::sqrt(2 * kPi / (48 * std::sin(2 * kPi / 48)));
+    const double k = std::sqrt(2 * M_PI / (48 * std::sin(2 * M_PI / 48)));
     EXPECT_NEAR(sum / count, k, 1e-5);
     // Height: the highest wood or leaf vertex above the local plane.
     double top = -1e9, lowest_leaf = 1e9;

@@ -114,14 +114,10 @@ TEST(SynthConfig, JsonPartialOverridesBase) {
 TEST(SynthConfig, BadJsonRejectedNamingTheFile) {
   auto expect_input_error = [](const std::string& text,
                                const std::string& what) {
-    try {
-      ParseConfigJson(text, "/tmp/bad_config.json", SynthConfig());
-      ADD_FAILURE() << "accepted " << text;
-    } catch (const InputError& e) {
-      const std::string m = e.what();
-      EXPECT_NE(m.find("/tmp/bad_config.json"), std::string::npos) << m;
-      EXPECT_NE(m.find(what), std::string::npos) << m;
-    }
+    SCOPED_TRACE(text);
+    test::ExpectInputError(
+        [&] { ParseConfigJson(text, "/tmp/bad_config.json", SynthConfig()); },
+        {"/tmp/bad_config.json", what});
   };
   expect_input_error("{", "malformed JSON");
   expect_input_error("[1]", "object");

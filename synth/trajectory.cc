@@ -9,7 +9,6 @@
 namespace treemorph::synth {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 using Vec3 = Eigen::Vector3d;
 
 // Smooth hand-held wobble: per channel a sum of three sines.
@@ -24,7 +23,7 @@ class Wobble {
                        : k == 1 ? 0.45
                                 : 1.1) *
                       (0.8 + 0.4 * u(rng));
-        phase_[c][k] = 2 * kPi * u(rng);
+        phase_[c][k] = 2 * M_PI * u(rng);
         amp_[c][k] = (k == 0 ? 0.6 : k == 1 ? 0.3 : 0.12);
       }
     }
@@ -33,7 +32,7 @@ class Wobble {
   double operator()(int c, double t) const {
     double v = 0;
     for (int k = 0; k < 3; ++k)
-      v += amp_[c][k] * std::sin(2 * kPi * freq_[c][k] * t + phase_[c][k]);
+      v += amp_[c][k] * std::sin(2 * M_PI * freq_[c][k] * t + phase_[c][k]);
     return v;
   }
 
@@ -71,14 +70,14 @@ struct PathPoint {
 CameraSample MakeSample(const Scene& scene, const Wobble& wob,
                         const PathPoint& p, double side_sign, double t) {
   const CaptureConfig& c = scene.config.capture;
-  const double a = c.wobble_angle_deg * kPi / 180, s = c.wobble_position_m;
+  const double a = c.wobble_angle_deg * M_PI / 180, s = c.wobble_position_m;
   const double x = p.x + s * wob(0, t);
   const double y = side_sign * (p.dist + s * wob(1, t));
   const double z = scene.ground.Height(x, y) + p.height + s * wob(2, t);
   CameraSample out;
   out.world_from_camera =
       LookPose(Vec3(x, y, z), p.yaw + a * wob(3, t),
-               -p.tilt_deg * kPi / 180 + a * wob(4, t), 0.7 * a * wob(5, t));
+               -p.tilt_deg * M_PI / 180 + a * wob(4, t), 0.7 * a * wob(5, t));
   out.time_s = t;
   out.pass = p.pass;
   return out;
@@ -116,7 +115,7 @@ std::vector<CameraSample> MakeSideTrajectory(const Scene& scene,
   }
   const int n_low = n - n_high - n_trans;
   const double low_tilt = c.view == "tilted" ? c.tilt_deg : 0.0;
-  const double yaw = side_sign > 0 ? -kPi / 2 : kPi / 2;
+  const double yaw = side_sign > 0 ? -M_PI / 2 : M_PI / 2;
   std::vector<CameraSample> out;
   for (int k = 0; k < n; ++k) {
     const double t = k / c.fps;
@@ -133,7 +132,7 @@ std::vector<CameraSample> MakeSideTrajectory(const Scene& scene,
     } else if (k < n_low + n_trans) {
       const double u = static_cast<double>(k - n_low + 1) / (n_trans + 1);
       const double e = Smooth(u);
-      p.x = xb + 0.05 * std::sin(kPi * u) * (xb > xa ? 1 : -1);
+      p.x = xb + 0.05 * std::sin(M_PI * u) * (xb > xa ? 1 : -1);
       p.height =
           c.camera_height_m + e * (c.high_pass_height_m - c.camera_height_m);
       p.tilt_deg = low_tilt + e * (c.high_pass_tilt_deg - low_tilt);
@@ -160,7 +159,7 @@ std::vector<CameraSample> MakeLoopTrajectory(const Scene& scene) {
   CapturedRange(scene, &xa, &xb);
   const int n = 2 * c.frames_per_side;
   const double d = c.camera_distance_m;
-  const double turn_len = kPi * d;
+  const double turn_len = M_PI * d;
   const double walk = xb - xa;
   const double total = 2 * walk + turn_len;
   const double tilt = c.view == "tilted" ? c.tilt_deg : 0.0;
@@ -175,19 +174,19 @@ std::vector<CameraSample> MakeLoopTrajectory(const Scene& scene) {
     if (sarc <= walk) {
       p.x = xa + sarc;
       p.dist = d;
-      p.yaw = -kPi / 2;
+      p.yaw = -M_PI / 2;
       p.pass = PassKind::kLow;
     } else if (sarc <= walk + turn_len) {
       // Around the row end: angle from +y (pi/2) down to -y (-pi/2), looking
       // at the turning centre (xb, 0).
-      const double phi = kPi / 2 - (sarc - walk) / d;
+      const double phi = M_PI / 2 - (sarc - walk) / d;
       const double x = xb + d * std::cos(phi), y = d * std::sin(phi);
       const double z = scene.ground.Height(x, y) + p.height;
       CameraSample s;
-      const double a = c.wobble_angle_deg * kPi / 180, w = c.wobble_position_m;
+      const double a = c.wobble_angle_deg * M_PI / 180, w = c.wobble_position_m;
       s.world_from_camera = LookPose(
           Vec3(x + w * wob(0, t), y + w * wob(1, t), z + w * wob(2, t)),
-          phi + kPi + a * wob(3, t), -tilt * kPi / 180 + a * wob(4, t),
+          phi + M_PI + a * wob(3, t), -tilt * M_PI / 180 + a * wob(4, t),
           0.7 * a * wob(5, t));
       s.time_s = t;
       s.pass = PassKind::kTurn;
@@ -196,7 +195,7 @@ std::vector<CameraSample> MakeLoopTrajectory(const Scene& scene) {
     } else {
       p.x = xb - (sarc - walk - turn_len);
       p.dist = d;
-      p.yaw = kPi / 2;
+      p.yaw = M_PI / 2;
       sign = -1;
       p.pass = PassKind::kLow;
     }

@@ -1,9 +1,13 @@
 #include "tests/test_support.h"
 
+#include <ceres/cost_function.h>
+
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -77,6 +81,69 @@ std::string ShellQuote(const std::string& s) {
     }
   }
   return out + "'";
+}
+
+namespace internal {
+
+std::string QuotedList(const std::vector<std::string>& needles) {
+  std::string s;
+  for (const std::string& n : needles) {
+    s += (s.empty() ? "\"" : ", \"") + n + "\"";
+  }
+  return s;
+}
+
+}  // namespace internal
+
+void ExpectJacobiansMatch(const ceres::CostFunction& autodiff,
+                          const ceres::CostFunction& numeric,
+                          const double* const* parameters,
+                          const JacobianTolerance& tolerance) {
+  ASSERT_EQ(autodiff.num_residuals(), numeric.num_residuals());
+  ASSERT_EQ(autodiff.parameter_block_sizes(), numeric.parameter_block_sizes());
+  const int m = autodiff.num_residuals();
+  const std::vector<int32_t>& sizes = autodiff.parameter_block_sizes();
+  const size_t num_blocks = sizes.size();
+  std::vector<double> ra(m), rn(m);
+  std::vector<std::vector<double>> ja(num_blocks), jn(num_blocks);
+  std::vector<double*> pa(num_blocks), pn(num_blocks);
+  for (size_t b = 0; b < num_blocks; ++b) {
+    ja[b].resize(m * sizes[b]);
+    jn[b].resize(m * sizes[b]);
+    pa[b] = ja[b].data();
+    pn[b] = jn[b].data();
+  }
+  ASSERT_TRUE(autodiff.Evaluate(parameters, ra.data(), pa.data()));
+  ASSERT_TRUE(numeric.Evaluate(parameters, rn.data(), pn.data()));
+  if (tolerance.residual) {
+    for (int i = 0; i < m; ++i) {
+      EXPECT_NEAR(ra[i], rn[i], *tolerance.residual) << "residual " << i;
+    }
+  }
+  using Scale = JacobianTolerance::Scale;
+  for (size_t b = 0; b < num_blocks; ++b) {
+    double block_max = 1e-6;
+    for (double a : ja[b]) block_max = std::max(block_max, std::abs(a));
+    for (size_t i = 0; i < ja[b].size(); ++i) {
+      const double a = ja[b][i], n = jn[b][i];
+      double scale = block_max;
+      switch (tolerance.scale) {
+        case Scale::kOnePlusAutodiff:
+          scale = 1 + std::abs(a);
+          break;
+        case Scale::kOnePlusNumeric:
+          scale = 1 + std::abs(n);
+          break;
+        case Scale::kAtLeastOne:
+          scale = std::max(1.0, std::abs(a));
+          break;
+        case Scale::kBlockMax:
+          break;
+      }
+      EXPECT_NEAR(a, n, tolerance.relative * scale)
+          << "block " << b << " entry " << i;
+    }
+  }
 }
 
 }  // namespace treemorph::test

@@ -10,7 +10,14 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
+
+#include "colmap_ext/error.h"
+
+namespace ceres {
+class CostFunction;
+}
 
 namespace treemorph::test {
 
@@ -69,16 +76,86 @@ CommandResult RunCommand(const std::string& command_line);
 // Quotes a string for /bin/sh.
 std::string ShellQuote(const std::string& s);
 
+namespace internal {
+
+// "\"a\", \"b\"": the needles of a failure message.
+std::string QuotedList(const std::vector<std::string>& needles);
+
+// Runs f() and expects it to throw E whose message contains every one of
+// `needles`; returns the exception, or nullopt (a test failure) when f()
+// returned. An exception of another type passes through.
+template <typename E, typename F>
+std::optional<E> ExpectThrowContaining(F&& f,
+                                       const std::vector<std::string>& needles,
+                                       const char* type_name) {
+  try {
+    f();
+  } catch (const E& e) {
+    const std::string what = e.what();
+    for (const std::string& n : needles) {
+      EXPECT_NE(what.find(n), std::string::npos)
+          << "\"" << n << "\" not in: " << what;
+    }
+    return e;
+  }
+  ADD_FAILURE() << "no " << type_name << " containing " << QuotedList(needles);
+  return std::nullopt;
+}
+
+}  // namespace internal
+
 // Expects f() to throw std::invalid_argument whose message contains `text`
 // (the Options::Check() convention: the message names the bad field).
 template <typename F>
 void ExpectInvalidArgumentNaming(F&& f, const std::string& text) {
-  try {
-    f();
-    ADD_FAILURE() << "no std::invalid_argument naming " << text;
-  } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find(text), std::string::npos) << e.what();
+  internal::ExpectThrowContaining<std::invalid_argument>(
+      std::forward<F>(f), {text}, "std::invalid_argument");
+}
+
+// Expects f() to throw InputError whose message contains every one of
+// `needles` (typically the file's name and the problem).
+template <typename F>
+void ExpectInputError(F&& f, const std::vector<std::string>& needles) {
+  internal::ExpectThrowContaining<InputError>(std::forward<F>(f), needles,
+                                              "InputError");
+}
+
+// The same, and that the error is about `path`: InputError::path() is
+// `path`, so the message starts with it.
+template <typename F>
+void ExpectInputErrorAt(const std::string& path, F&& f,
+                        const std::vector<std::string>& needles) {
+  std::vector<std::string> all = {path};
+  all.insert(all.end(), needles.begin(), needles.end());
+  const std::optional<InputError> e =
+      internal::ExpectThrowContaining<InputError>(std::forward<F>(f), all,
+                                                  "InputError");
+  if (e) {
+    EXPECT_EQ(e->path(), path) << e->what();
   }
 }
+
+// How close an autodiff Jacobian entry a must be to its central-difference
+// value n: |a - n| <= relative * (the scale below).
+struct JacobianTolerance {
+  enum class Scale {
+    kOnePlusAutodiff,  // 1 + |a|
+    kOnePlusNumeric,   // 1 + |n|
+    kAtLeastOne,       // max(1, |a|)
+    kBlockMax,         // max(1e-6, the largest |a| of a's parameter block)
+  };
+  double relative = 1e-6;
+  Scale scale = Scale::kAtLeastOne;
+  // Bound on each |residual_a - residual_n|; nullopt: not compared.
+  std::optional<double> residual = 1e-12;
+};
+
+// Evaluates `autodiff` and `numeric` (the same functor, the same residual
+// count and parameter blocks) at `parameters` and expects their residuals
+// and Jacobians to agree within `tolerance`.
+void ExpectJacobiansMatch(const ceres::CostFunction& autodiff,
+                          const ceres::CostFunction& numeric,
+                          const double* const* parameters,
+                          const JacobianTolerance& tolerance);
 
 }  // namespace treemorph::test
