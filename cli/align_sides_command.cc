@@ -66,6 +66,9 @@ int RunAlignSides(int argc, char** argv) {
                 "weight of e3 (per metre)");
     options.Add("ground_offset_weight", &o.ground_offset_weight,
                 "weight of e4 (per metre)");
+    options.Add("use_trellis_plane", &o.use_trellis_plane,
+                "the trellis wires' plane of both sides sets the relative "
+                "roll (its normal joins the final fit, weighted by its noise)");
     options.Add("use_poles", &use_poles,
                 "trellis poles of both sides (semantics.json \"poles\") join "
                 "the final fit");

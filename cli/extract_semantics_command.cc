@@ -124,6 +124,16 @@ int RunExtractSemantics(int argc, char** argv) {
     options.Add("detect_poles", &detect_poles,
                 "find trellis poles along the trunk line (for the sides' "
                 "relative tilt in align_sides)");
+    options.Add("detect_trellis_plane", &o.detect_trellis_plane,
+                "fit the vertical plane of the trellis wires (for the sides' "
+                "relative roll in align_sides)");
+    options.Add("pole_frame_stride", &o.pole_frame_stride,
+                "poles and trellis plane: every n-th registered frame's depth");
+    options.Add("pole_pixel_stride", &o.pole_pixel_stride,
+                "poles and trellis plane: every n-th pixel of it");
+    options.Add("pole_max_points", &o.pole_max_points,
+                "poles and trellis plane: at most this many depth points "
+                "(the frame stride grows on long rows)");
     options.Add("pole_min_length_m", &o.poles.min_length_m,
                 "shortest pole (inlier extent along its axis)");
     options.Add("pole_max_radius_m", &o.poles.max_radius_m,
@@ -292,6 +302,20 @@ int RunExtractSemantics(int argc, char** argv) {
                   << p.num_inliers << " points, rms " << 1000 * p.rms_m
                   << " mm" << std::endl;
       }
+    }
+
+    if (o.detect_trellis_plane) {
+      const TrellisPlane& t = r.trellis;
+      std::cout << "extract_semantics: trellis plane: ";
+      if (t.found) {
+        std::cout << t.num_wire_points << " wire points over "
+                  << t.along_span_m << " m x " << t.height_span_m
+                  << " m, rms " << 1000 * t.rms_m << " mm, tilt sigma "
+                  << 1000 * t.tilt_sigma_rad << " mrad";
+      } else {
+        std::cout << "none (" << t.message << ")";
+      }
+      std::cout << std::endl;
     }
 
     for (const std::string& p : {output_path, report_path}) {

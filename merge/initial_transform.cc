@@ -5,6 +5,7 @@
 #include <ceres/rotation.h>
 #include <ceres/solver.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
@@ -86,6 +87,9 @@ struct Correspondences {
   // Trellis poles (beyond the paper): lines like the trunks, with their own
   // weights; not in A (the paper's system) nor in the consensus.
   std::vector<LineCorrespondence> poles;
+  // The trellis plane (beyond the paper): a normal only, its own weight.
+  std::vector<PlaneCorrespondence> trellis;
+  double trellis_normal_weight = 0;
 };
 
 // Shifts every origin by the side's centroid (conditioning).
@@ -112,9 +116,11 @@ void Centre(Correspondences* c, Eigen::Vector3d* c_back,
       t.front_origin -= *c_front;
     }
   }
-  for (auto& g : c->grounds) {
-    g.back_origin -= *c_back;
-    g.front_origin -= *c_front;
+  for (auto* planes : {&c->grounds, &c->trellis}) {
+    for (auto& g : *planes) {
+      g.back_origin -= *c_back;
+      g.front_origin -= *c_front;
+    }
   }
 }
 
@@ -242,6 +248,12 @@ void BuildProblem(const Correspondences& c, const InitialTransformOptions& o,
             new TrunkCost(l, o.pole_axis_weight, o.pole_position_weight)),
         nullptr, aa, t);
   }
+  for (const auto& p : c.trellis) {
+    problem->AddResidualBlock(
+        new ceres::AutoDiffCostFunction<GroundCost, 4, 3, 3>(
+            new GroundCost(p, c.trellis_normal_weight, 0.0)),
+        nullptr, aa, t);
+  }
 }
 
 // LM over (angle-axis, t) on e1..e4 from (r0, t0).
@@ -348,6 +360,15 @@ std::vector<CorrespondenceResidual> ComputeResiduals(const Correspondences& c,
     out.push_back(res);
   }
   for (const auto& l : c.poles) line(l, "pole");  // after trunks and grounds
+  for (const auto& p : c.trellis) {
+    CorrespondenceResidual res;
+    res.tree_id = p.tree_id;
+    res.kind = "trellis";
+    res.angle_deg = AngleDeg(r * p.back_normal, p.front_normal);
+    res.distance_m =
+        std::abs(p.front_normal.dot(r * p.back_origin + t - p.front_origin));
+    out.push_back(res);
+  }
   return out;
 }
 
@@ -358,7 +379,8 @@ std::vector<LineCorrespondence> MatchPoles(
     const SideSemantics& front, const SideSemantics& back,
     const std::vector<LineCorrespondence>& trunks, const Eigen::Matrix3d& r,
     const Eigen::Vector3d& t, double max_distance_m) {
-  Eigen::Vector3d up_f = Eigen::Vector3d::Zero(), up_b = Eigen::Vector3d::Zero();
+  Eigen::Vector3d up_f = Eigen::Vector3d::Zero(),
+                  up_b = Eigen::Vector3d::Zero();
   for (const auto& l : trunks) {
     up_f += l.front_axis;
     up_b += l.back_axis;
@@ -388,8 +410,8 @@ std::vector<LineCorrespondence> MatchPoles(
     l.tree_id = best->id + "~" + b.id;
     l.front_axis = best->cylinder.axis.dot(up_f) < 0 ? -best->cylinder.axis
                                                      : best->cylinder.axis;
-    l.back_axis = b.cylinder.axis.dot(up_b) < 0 ? -b.cylinder.axis
-                                                : b.cylinder.axis;
+    l.back_axis =
+        b.cylinder.axis.dot(up_b) < 0 ? -b.cylinder.axis : b.cylinder.axis;
     l.front_origin = best->cylinder.point;
     l.back_origin = b.cylinder.point;
     out.push_back(l);
@@ -408,6 +430,8 @@ Correspondences Subset(const Correspondences& all,
     if (ground_in[i]) s.grounds.push_back(all.grounds[i]);
   }
   s.poles = all.poles;
+  s.trellis = all.trellis;
+  s.trellis_normal_weight = all.trellis_normal_weight;
   return s;
 }
 
@@ -770,6 +794,84 @@ InitialTransformResult EstimateInitialTransform(
     res = ComputeResiduals(all, fit.r, fit.t);
   }
 
+  // Step 5c (beyond the paper): the trellis plane of both sides, its normal
+  // weighted by its noise against the trunk axes'.
+  if (!options.use_trellis_plane) {
+    result.report.trellis_plane = "off";
+  } else if (!front.trellis_plane || !back.trellis_plane) {
+    result.report.trellis_plane =
+        !front.trellis_plane ? "not_found_front" : "not_found_back";
+  } else {
+    const TrellisPlaneObject& tf = *front.trellis_plane;
+    const TrellisPlaneObject& tb = *back.trellis_plane;
+    PlaneCorrespondence p;
+    p.tree_id = "plane";
+    p.front_normal = tf.plane.normal.normalized();
+    p.back_normal = tb.plane.normal.normalized();
+    if ((fit.r * p.back_normal).dot(p.front_normal) < 0) {
+      p.back_normal = -p.back_normal;
+    }
+    p.front_origin = tf.plane.point;
+    p.back_origin = tb.plane.point;
+    const double sigma = std::hypot(tf.tilt_sigma_rad, tb.tilt_sigma_rad);
+    const double sigma_axes = result.report.sigma_angle_deg / kRadToDeg;
+    result.report.trellis_sigma_rad = sigma;
+    if (sigma > 0 && sigma_axes > 0) {
+      Correspondences with = Subset(all, trunk_in, ground_in);
+      with.trellis = {p};
+      with.trellis_normal_weight =
+          options.trunk_axis_weight * sigma_axes / sigma;
+      InitialTransformReport trellis_report = result.report;
+      const Fit f = FitSubset(with, options, true, &trellis_report);
+      // The plane's weight makes the fit follow it; a wrong plane shows in
+      // the rest: every trunk, ground and pole must stay within the
+      // outlier thresholds.
+      Correspondences rest = with;
+      rest.trellis.clear();
+      bool consistent = true;
+      for (const CorrespondenceResidual& cr :
+           ComputeResiduals(rest, f.r, f.t)) {
+        if (cr.angle_deg > result.report.threshold_angle_deg ||
+            cr.distance_m > result.report.threshold_distance_m) {
+          consistent = false;
+        }
+      }
+      if (consistent) {
+        // The roll the plane added, about the row axis (the line through
+        // the front trunks).
+        Eigen::Vector3d row = Eigen::Vector3d::Zero();
+        if (with.trunks.size() >= 2) {
+          Eigen::Vector3d m = Eigen::Vector3d::Zero();
+          for (const auto& l : with.trunks) m += l.front_origin;
+          m /= static_cast<double>(with.trunks.size());
+          Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+          for (const auto& l : with.trunks) {
+            cov += (l.front_origin - m) * (l.front_origin - m).transpose();
+          }
+          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+          row = eig.eigenvectors().col(2);
+        }
+        const Eigen::AngleAxisd change(
+            Eigen::Matrix3d(f.r * fit.r.transpose()));
+        trellis_report.trellis_plane = "used";
+        trellis_report.trellis_weight = with.trellis_normal_weight;
+        trellis_report.trellis_sigma_rad = sigma;
+        trellis_report.trellis_roll_change_mrad =
+            1e3 * change.angle() * change.axis().dot(row);
+        fit = f;
+        result.report = trellis_report;
+        all.trellis = with.trellis;
+        all.trellis_normal_weight = with.trellis_normal_weight;
+        res = ComputeResiduals(all, fit.r, fit.t);
+      } else {
+        result.report.trellis_plane = "rejected";
+        result.rejected.push_back("trellis:plane");
+      }
+    } else {
+      result.report.trellis_plane = "no_noise_estimate";
+    }
+  }
+
   result.front_from_back = Rigid3d(fit.r, fit.t);
   result.report.initial_cost = fit.initial_cost;
   result.report.final_cost = fit.final_cost;
@@ -819,7 +921,13 @@ std::string InitialTransformReport::ToString() const {
     << " iterations, noise sigma " << sigma_distance_m * 1000 << " mm / "
     << sigma_angle_deg << " deg, outlier threshold "
     << threshold_distance_m * 1000 << " mm / " << threshold_angle_deg
-    << " deg, pole pairs " << num_pole_pairs_used << "/" << num_pole_pairs;
+    << " deg, pole pairs " << num_pole_pairs_used << "/" << num_pole_pairs
+    << ", trellis plane " << trellis_plane;
+  if (trellis_plane == "used") {
+    s << " (sigma " << 1e3 * trellis_sigma_rad << " mrad, weight "
+      << trellis_weight << ", roll changed by " << trellis_roll_change_mrad
+      << " mrad)";
+  }
   return s.str();
 }
 
@@ -869,6 +977,10 @@ std::string InitialTransformToJson(const InitialTransformResult& r) {
                  {"threshold_angle_deg", rep.threshold_angle_deg},
                  {"num_pole_pairs", rep.num_pole_pairs},
                  {"num_pole_pairs_used", rep.num_pole_pairs_used},
+                 {"trellis_plane", rep.trellis_plane},
+                 {"trellis_weight", rep.trellis_weight},
+                 {"trellis_sigma_rad", rep.trellis_sigma_rad},
+                 {"trellis_roll_change_mrad", rep.trellis_roll_change_mrad},
                  {"flipped", rep.flipped}};
   return j.dump(1) + "\n";
 }

@@ -93,6 +93,26 @@ struct InitialTransformOptions {
   double pole_position_weight = 1.0;
   double pole_match_distance_m = 0.5;
 
+  // The trellis plane (beyond the paper; semantic/trellis_plane.h): when
+  // both sides found the vertical plane of their wires, its normal joins
+  // the final fit (after the poles) as one more normal, weighted by its
+  // measured noise against the trunk axes' (the e1 rows' noise estimated
+  // from their residuals, sigma_angle): trunk_axis_weight x sigma_angle /
+  // sqrt(tilt_sigma_front^2 + tilt_sigma_back^2). The wires span metres of
+  // row and more than a metre of height, so the plane's tilt about the row
+  // axis sets the relative roll that the trunk bands and ground patches
+  // leave unobserved. Its offset is left to the trunks (offset weight 0).
+  // A plane that pushes any trunk, ground or pole beyond the outlier
+  // thresholds is rejected ("trellis:plane").
+  // Off by default: on the synthetic `default` rows the plane of the wires'
+  // depth points is known to only 1.1-1.9 mrad per side (their depth is
+  // smeared 14-20 mm across the row by mixed pixels), and it moved the
+  // relative roll by +3.3 mrad the wrong way on seed 2 (2.9 -> 6.3 mrad
+  // against the truth; 4.1 -> 1.4 mrad on seed 3): the smear differs with
+  // the wire's height and sides, a bias of mrad that its sigma does not
+  // cover (bench/RESULTS.md, 2026-12-22).
+  bool use_trellis_plane = false;
+
   // Robust consensus (step 2). Initial inlier thresholds of a hypothesis.
   bool robust = true;
   // Distances are generous on purpose: accumulated drift leaves cm-level
@@ -131,8 +151,8 @@ const char* InitialTransformStatusName(InitialTransformStatus s);
 // One trunk or ground correspondence and its residuals under the result.
 struct CorrespondenceResidual {
   std::string tree_id;
-  std::string kind;       // "trunk", "ground" or "pole" (tree_id "P-01~P-02":
-                          // front pole ~ back pole)
+  std::string kind;       // "trunk", "ground", "pole" (tree_id "P-01~P-02":
+                          // front pole ~ back pole) or "trellis"
   double angle_deg = 0;   // angle between R n and n' (e1 / e2)
   double distance_m = 0;  // |e3| (back axis point to front axis line) or |e4|
   bool inlier = true;
@@ -154,6 +174,11 @@ struct InitialTransformReport {
   double threshold_distance_m = 0, threshold_angle_deg = 0;
   size_t num_pole_pairs = 0;       // matched
   size_t num_pole_pairs_used = 0;  // in the final fit
+  // The trellis plane: "used", "rejected", "not_found_front", ... or "off".
+  std::string trellis_plane = "off";
+  double trellis_weight = 0;          // of its normal rows
+  double trellis_sigma_rad = 0;       // both sides' tilt sigmas combined
+  double trellis_roll_change_mrad = 0;  // about the row axis, by the plane
   std::vector<std::string> flipped;  // axes/normals whose sign was flipped
   std::string ToString() const;
 };

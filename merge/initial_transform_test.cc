@@ -473,11 +473,95 @@ TEST(InitialTransform, PolesSetTheTiltThatBiasedTrunkAxesMiss) {
   // not matched.
   Scene one = s;
   one.front.poles.pop_back();
-  one.front.poles[0].cylinder.point += 0.8 * (s.front_from_back.RotationMatrix() * row_b);
-  const InitialTransformResult r2 = EstimateInitialTransform(one.front, one.back);
+  one.front.poles[0].cylinder.point +=
+      0.8 * (s.front_from_back.RotationMatrix() * row_b);
+  const InitialTransformResult r2 =
+      EstimateInitialTransform(one.front, one.back);
   ASSERT_TRUE(r2.ok());
   EXPECT_EQ(r2.report.num_pole_pairs, 0u);
   EXPECT_NEAR(tilt_mrad(r2), tilt_mrad(r0), 1e-6);
+}
+
+TEST(InitialTransform, TrellisPlaneSetsTheRollThatBiasedTrunkAxesMiss) {
+  SceneSpec spec;
+  spec.num_trees = 6;
+  spec.vertical = true;
+  spec.seed = 23;
+  Scene s = MakeScene(spec);
+  // Trunk axes turned about the row towards each side's camera (15 mrad,
+  // opposite on the two sides), with scatter so that their noise estimate
+  // is not zero.
+  std::mt19937_64 rng(5);
+  for (SideSemantics* sem : {&s.front, &s.back}) {
+    const Eigen::Vector3d row =
+        (sem->trunks.back().cylinder.point - sem->trunks.front().cylinder.point)
+            .normalized();
+    const double sign = sem == &s.front ? 1.0 : -1.0;
+    for (auto& t : sem->trunks) {
+      t.cylinder.axis =
+          Perturb(Eigen::AngleAxisd(sign * 0.015, row) * t.cylinder.axis,
+                  0.3 * kDeg, rng);
+    }
+  }
+  // The wires' vertical plane through the trunk line, exact on both sides
+  // (each side's normal sign its own), its tilt sigma 0.5 mrad per side.
+  const Eigen::Vector3d up_b = s.back.grounds[0].plane.normal;
+  const Eigen::Vector3d row_b = (s.back.trunks.back().cylinder.point -
+                                 s.back.trunks.front().cylinder.point)
+                                    .normalized();
+  TrellisPlaneObject pb;
+  pb.plane.point = s.back.trunks[2].cylinder.point + 1.0 * up_b;
+  pb.plane.normal = up_b.cross(row_b).normalized();
+  pb.tilt_sigma_rad = pb.yaw_sigma_rad = 5e-4;
+  TrellisPlaneObject pf = pb;
+  pf.plane.point = s.front_from_back * pb.plane.point +
+                   0.5 * (s.front_from_back.RotationMatrix() * row_b);
+  pf.plane.normal = -(s.front_from_back.RotationMatrix() * pb.plane.normal);
+  s.back.trellis_plane = pb;
+  s.front.trellis_plane = pf;
+  const auto tilt_mrad = [&](const InitialTransformResult& r) {
+    return RotationErrorDeg(r.front_from_back, s.front_from_back) * kDeg * 1e3;
+  };
+  InitialTransformOptions o;
+  o.use_poles = false;
+  const InitialTransformResult r0 =
+      EstimateInitialTransform(s.front, s.back, o);
+  ASSERT_TRUE(r0.ok()) << r0.message;
+  EXPECT_EQ(r0.report.trellis_plane, "off");
+  EXPECT_GT(tilt_mrad(r0), 10.0);
+  o.use_trellis_plane = true;
+  const InitialTransformResult r1 =
+      EstimateInitialTransform(s.front, s.back, o);
+  ASSERT_TRUE(r1.ok()) << r1.message;
+  EXPECT_EQ(r1.report.trellis_plane, "used");
+  EXPECT_GT(r1.report.trellis_weight, 1.0);
+  EXPECT_NEAR(r1.report.trellis_sigma_rad, std::sqrt(2.0) * 5e-4, 1e-12);
+  // The roll is set; what is left is the trunks' pull on the pitch about
+  // the across axis, which the plane does not observe (at most a few
+  // tenths of a mrad here).
+  EXPECT_LT(tilt_mrad(r1), 1.0);
+  EXPECT_GT(std::abs(r1.report.trellis_roll_change_mrad), 10.0);
+  EXPECT_NE(InitialTransformToJson(r1).find("\"trellis_plane\": \"used\""),
+            std::string::npos);
+  // Only one side with a plane: not used, and said so.
+  Scene one = s;
+  one.back.trellis_plane.reset();
+  const InitialTransformResult r2 =
+      EstimateInitialTransform(one.front, one.back, o);
+  ASSERT_TRUE(r2.ok());
+  EXPECT_EQ(r2.report.trellis_plane, "not_found_back");
+  EXPECT_NEAR(tilt_mrad(r2), tilt_mrad(r0), 1e-6);
+  // A plane that disagrees with the rest by far more than its sigma (a
+  // wrong plane, e.g. a neighbouring row's wires turned by 0.2 rad) is
+  // rejected.
+  Scene wrong = s;
+  wrong.back.trellis_plane->plane.normal =
+      Eigen::AngleAxisd(0.2, row_b) * pb.plane.normal;
+  const InitialTransformResult r3 =
+      EstimateInitialTransform(wrong.front, wrong.back, o);
+  ASSERT_TRUE(r3.ok());
+  EXPECT_EQ(r3.report.trellis_plane, "rejected");
+  EXPECT_NEAR(tilt_mrad(r3), tilt_mrad(r0), 1e-6);
 }
 
 TEST(InitialTransform, OptionsCheckNamesTheField) {

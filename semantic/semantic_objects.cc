@@ -161,6 +161,17 @@ std::string SideSemanticsToJson(const SideSemantics& s) {
                           {"rms_m", p.rms_m},
                           {"coverage", p.coverage}});
   }
+  if (s.trellis_plane) {
+    const TrellisPlaneObject& t = *s.trellis_plane;
+    j["trellis_plane"] = {{"point", Vec(t.plane.point)},
+                          {"normal", Vec(t.plane.normal)},
+                          {"tilt_sigma_rad", t.tilt_sigma_rad},
+                          {"yaw_sigma_rad", t.yaw_sigma_rad},
+                          {"num_wire_points", t.num_wire_points},
+                          {"rms_m", t.rms_m},
+                          {"along_span_m", t.along_span_m},
+                          {"height_span_m", t.height_span_m}};
+  }
   return j.dump(1) + "\n";
 }
 
@@ -247,6 +258,25 @@ SideSemantics ParseSideSemantics(const std::string& text,
       p.coverage = Number(jp, "coverage", path, what);
       s.poles.push_back(std::move(p));
     }
+  }
+  if (j.contains("trellis_plane")) {  // absent when none was found
+    const json& jt = j.at("trellis_plane");
+    const std::string what = "trellis_plane";
+    TrellisPlaneObject t;
+    t.plane.point = ToVec(Field(jt, "point", path, what), path, what + " point");
+    t.plane.normal =
+        ToUnit(Field(jt, "normal", path, what), path, what + " normal");
+    t.tilt_sigma_rad = Number(jt, "tilt_sigma_rad", path, what);
+    t.yaw_sigma_rad = Number(jt, "yaw_sigma_rad", path, what);
+    if (!(t.tilt_sigma_rad > 0) || !(t.yaw_sigma_rad > 0)) {
+      throw InputError(path, what + " sigmas must be positive");
+    }
+    t.num_wire_points =
+        static_cast<int>(Number(jt, "num_wire_points", path, what));
+    t.rms_m = Number(jt, "rms_m", path, what);
+    t.along_span_m = Number(jt, "along_span_m", path, what);
+    t.height_span_m = Number(jt, "height_span_m", path, what);
+    s.trellis_plane = t;
   }
   return s;
 }

@@ -66,11 +66,23 @@ struct PoleObject {
   double coverage = 0;  // share of the extent's height slabs with inliers
 };
 
+// The vertical plane of the trellis wires (beyond the paper; see
+// semantic/trellis_plane.h): its tilt about the row axis observes the
+// sides' relative roll.
+struct TrellisPlaneObject {
+  Plane plane;  // normal across the row (sign arbitrary)
+  double tilt_sigma_rad = 0, yaw_sigma_rad = 0;
+  int num_wire_points = 0;
+  double rms_m = 0, along_span_m = 0, height_span_m = 0;
+};
+
 struct SideSemantics {
   std::string side;  // "front" / "back"
   std::vector<TrunkObject> trunks;
   std::vector<GroundObject> grounds;
   std::vector<PoleObject> poles;  // optional in the file ("poles")
+  // Optional in the file ("trellis_plane"): absent when no plane was found.
+  std::optional<TrellisPlaneObject> trellis_plane;
 
   const TrunkObject* FindTrunk(const std::string& tree_id) const;
   const GroundObject* FindGround(const std::string& tree_id) const;

@@ -46,6 +46,16 @@ SideSemantics Example() {
   p.rms_m = 0.004;
   p.coverage = 0.9;
   s.poles.push_back(p);
+  TrellisPlaneObject tp;
+  tp.plane.point = Eigen::Vector3d(3.1, 0.02, 1.5);
+  tp.plane.normal = Eigen::Vector3d(0.01, 1, -0.002).normalized();
+  tp.tilt_sigma_rad = 0.0012345678901;
+  tp.yaw_sigma_rad = 0.0001;
+  tp.num_wire_points = 2500;
+  tp.rms_m = 0.018;
+  tp.along_span_m = 7.7;
+  tp.height_span_m = 1.55;
+  s.trellis_plane = tp;
   return s;
 }
 
@@ -75,12 +85,18 @@ TEST(SemanticObjects, RoundTripIsExact) {
   EXPECT_TRUE(r.poles[0].cylinder.axis.isApprox(s.poles[0].cylinder.axis, 1e-15));
   EXPECT_EQ(r.poles[0].height_max, 1.75);
   EXPECT_EQ(r.poles[0].num_inliers, 9000u);
+  ASSERT_TRUE(r.trellis_plane.has_value());
+  EXPECT_TRUE(r.trellis_plane->plane.normal.isApprox(
+      s.trellis_plane->plane.normal, 1e-15));
+  EXPECT_EQ(r.trellis_plane->tilt_sigma_rad, s.trellis_plane->tilt_sigma_rad);
+  EXPECT_EQ(r.trellis_plane->num_wire_points, 2500);
 }
 
 TEST(SemanticObjects, FilesWithoutPolesStillRead) {
   const SideSemantics r = ParseSideSemantics(
       R"({"side":"front","trunks":[],"grounds":[]})", "/x/semantics.json");
   EXPECT_TRUE(r.poles.empty());
+  EXPECT_FALSE(r.trellis_plane.has_value());
 }
 
 TEST(SemanticObjects, RejectsMalformedFiles) {
@@ -109,6 +125,12 @@ TEST(SemanticObjects, RejectsMalformedFiles) {
                   "height_max");
   expect_rejected(R"({"side":"front","trunks":[],"grounds":[],"poles":{}})",
                   "poles must be an array");
+  expect_rejected(
+      R"({"side":"front","trunks":[],"grounds":[],"trellis_plane":{"point":[0,0,0],"normal":[0,1,0],"tilt_sigma_rad":0,"yaw_sigma_rad":0.001,"num_wire_points":10,"rms_m":0.01,"along_span_m":5,"height_span_m":1}})",
+      "sigmas must be positive");
+  expect_rejected(
+      R"({"side":"front","trunks":[],"grounds":[],"trellis_plane":{"point":[0,0,0],"normal":[0,2,0],"tilt_sigma_rad":0.001,"yaw_sigma_rad":0.001,"num_wire_points":10,"rms_m":0.01,"along_span_m":5,"height_span_m":1}})",
+      "unit vector");
   EXPECT_NO_THROW(ParseSideSemantics(good, "x"));
 }
 

@@ -231,6 +231,7 @@ void SideExtractionOptions::Check() const {
   RequireOption(num_threads >= 1, "SideExtractionOptions", "num_threads",
                 "must be >= 1");
   poles.Check();
+  trellis.Check();
   RequireOption(pole_frame_stride >= 1, "SideExtractionOptions",
                 "pole_frame_stride", "must be >= 1");
   RequireOption(pole_pixel_stride >= 1, "SideExtractionOptions",
@@ -807,8 +808,9 @@ SideExtractionResult ExtractSideSemantics(
     result.trees.push_back(tree);
   }
 
-  // Step 7: trellis poles.
-  if (options.detect_poles) {
+  // Steps 7 and 8: trellis poles and the wires' plane, from one sample of
+  // the side's depth points.
+  if (options.detect_poles || options.detect_trellis_plane) {
     std::vector<Eigen::Vector3d> trunk_points;
     for (const TreeExtraction& t : result.trees) {
       if (t.has_cylinder) trunk_points.push_back(t.cylinder.point);
@@ -842,9 +844,26 @@ SideExtractionResult ExtractSideSemantics(
         }
       }
     }
-    result.semantics.poles =
-        DetectTrellisPoles(pts, side_axis.normalized(), trunk_points,
-                           options.poles, &result.poles);
+    if (options.detect_poles) {
+      result.semantics.poles =
+          DetectTrellisPoles(pts, side_axis.normalized(), trunk_points,
+                             options.poles, &result.poles);
+    }
+    if (options.detect_trellis_plane && side_axis.norm() > 0) {
+      result.trellis = DetectTrellisPlane(pts, side_axis.normalized(),
+                                          trunk_points, options.trellis);
+      if (result.trellis.found) {
+        TrellisPlaneObject t;
+        t.plane = result.trellis.plane;
+        t.tilt_sigma_rad = result.trellis.tilt_sigma_rad;
+        t.yaw_sigma_rad = result.trellis.yaw_sigma_rad;
+        t.num_wire_points = result.trellis.num_wire_points;
+        t.rms_m = result.trellis.rms_m;
+        t.along_span_m = result.trellis.along_span_m;
+        t.height_span_m = result.trellis.height_span_m;
+        result.semantics.trellis_plane = t;
+      }
+    }
   }
   return result;
 }
@@ -874,6 +893,15 @@ std::string SideExtractionReportJson(const SideExtractionResult& r,
   j["missing_neighbor_masks"] = r.missing_neighbor_masks;
   j["skipped"] = Json::object();
   for (const auto& [k, v] : r.skipped) j["skipped"][k] = v;
+  j["trellis_plane"] = {{"found", r.trellis.found},
+                        {"corridor_points", r.trellis.num_corridor_points},
+                        {"wire_points", r.trellis.num_wire_points},
+                        {"along_span_m", r.trellis.along_span_m},
+                        {"height_span_m", r.trellis.height_span_m},
+                        {"rms_m", r.trellis.rms_m},
+                        {"tilt_sigma_rad", r.trellis.tilt_sigma_rad},
+                        {"yaw_sigma_rad", r.trellis.yaw_sigma_rad}};
+  if (!r.trellis.found) j["trellis_plane"]["message"] = r.trellis.message;
   j["poles"] = {{"detected", r.semantics.poles.size()},
                 {"corridor_points", r.poles.num_points},
                 {"candidates", r.poles.num_candidates},

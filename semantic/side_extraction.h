@@ -98,6 +98,7 @@
 #include "colmap_ext/labelme.h"
 #include "semantic/ground_plane.h"
 #include "semantic/semantic_objects.h"
+#include "semantic/trellis_plane.h"
 #include "semantic/trellis_pole.h"
 #include "semantic/trunk_fit.h"
 
@@ -152,6 +153,10 @@ struct SideExtractionOptions {
   int pole_frame_stride = 3;
   int pole_pixel_stride = 4;
   double pole_max_points = 4e6;  // the frame stride grows on long rows
+  // Step 8 (beyond the paper): the trellis plane of the wires, from the
+  // same depth points as step 7 (semantic/trellis_plane.h).
+  bool detect_trellis_plane = true;
+  TrellisPlaneOptions trellis;
   int num_threads = 1;
   // Throws std::invalid_argument naming the bad field.
   void Check() const;
@@ -208,6 +213,7 @@ struct SideExtractionResult {
   std::map<std::string, int> skipped;
   int missing_neighbor_masks = 0;  // sides of trunk frames without a mask
   PoleDetectionReport poles;  // step 7 (semantics.poles holds the poles)
+  TrellisPlane trellis;       // step 8 (semantics.trellis_plane when found)
 };
 
 // Runs steps 1-6. Throws std::invalid_argument for bad options or input

@@ -8,7 +8,10 @@ roll figures of bench/RESULTS.md).
 
 ROW is the row (its ground_truth.json has the true cameras), WS the
 workspace; the model is WS/merged (or --model DIR, any COLMAP model whose
-image names are "front/..." and "back/...", bin or txt). Prints and writes:
+image names are "front/..." and "back/...", bin or txt), or with
+--initial_transform the two sides' metric models (WS/front/metric,
+WS/back/metric) joined by WS/initial_transform.json (align_sides, before the
+semantic BA). Prints and writes:
 - the merged cameras' ATE after one rigid (SE(3)) alignment of all cameras
   to the truth, per side and for both, and the two sides' mean residuals,
   whose difference is how far apart the sides are ("sides apart");
@@ -123,10 +126,30 @@ def main():
     ap.add_argument("row")
     ap.add_argument("workspace")
     ap.add_argument("--model", help="COLMAP model (default WS/merged)")
+    ap.add_argument("--initial_transform", action="store_true",
+                    help="the sides' metric models joined by "
+                    "WS/initial_transform.json instead of a merged model")
     ap.add_argument("--json", help="also write the figures here")
     a = ap.parse_args()
     model = a.model or os.path.join(a.workspace, "merged")
-    est = load_model(model)
+    if a.initial_transform:
+        model = os.path.join(a.workspace, "initial_transform.json")
+        try:
+            with open(model) as f:
+                fb = json.load(f)["front_from_back"]
+        except (OSError, ValueError, KeyError) as e:
+            sys.exit("error: %s: %s" % (model, e))
+        r_fb = np.array(fb["rotation"], float)
+        t_fb = np.array(fb["translation"], float)
+        est = {}
+        for side in ("front", "back"):
+            for name, (r_wc, c) in load_model(
+                    os.path.join(a.workspace, side, "metric")).items():
+                if side == "back":
+                    r_wc, c = r_fb @ r_wc, r_fb @ c + t_fb
+                est[side + "/" + name.split("/")[-1]] = (r_wc, c)
+    else:
+        est = load_model(model)
     truth = load_truth(a.row)
     pairs = {"front": [], "back": []}
     for name, (r_wc, c) in est.items():
