@@ -661,11 +661,12 @@ def figure_alignment(alignment, path):
     ax.grid(axis="y", alpha=0.3)
     if costs:
         ax2 = fig.add_subplot(grid[0, 3])
-        ax2.plot(np.arange(1, len(costs) + 1), costs, "o-", ms=3)
+        # Ceres' iteration summaries: entry 0 is the starting point.
+        ax2.plot(np.arange(len(costs)), costs, "o-", ms=3)
         if min(costs) > 0 and max(costs) / min(costs) > 20:
             ax2.set_yscale("log")
-        ax2.set_xlabel("iteration", fontsize=9)
-        ax2.set_ylabel("cost (sum of squared residuals)", fontsize=9)
+        ax2.set_xlabel("iteration (0 = start)", fontsize=9)
+        ax2.set_ylabel("cost (half the sum of squared residuals)", fontsize=9)
         ax2.set_title("Semantic BA cost", fontsize=10)
         ax2.tick_params(labelsize=8)
         ax2.grid(alpha=0.3)
