@@ -18,6 +18,7 @@
 
 #include "colmap_ext/atomic_file.h"
 #include "colmap_ext/error.h"
+#include "colmap_ext/statistics.h"
 
 namespace treemorph {
 
@@ -349,26 +350,19 @@ std::vector<CorrespondenceResidual> ComputeResiduals(const Correspondences& c,
         l.front_axis.cross(r * l.back_origin + t - l.front_origin).norm();
     out.push_back(res);
   };
+  const auto plane = [&](const PlaneCorrespondence& p, const char* kind) {
+    CorrespondenceResidual res;
+    res.tree_id = p.tree_id;
+    res.kind = kind;
+    res.angle_deg = AngleDeg(r * p.back_normal, p.front_normal);
+    res.distance_m =
+        std::abs(p.front_normal.dot(r * p.back_origin + t - p.front_origin));
+    out.push_back(res);
+  };
   for (const auto& l : c.trunks) line(l, "trunk");
-  for (const auto& p : c.grounds) {
-    CorrespondenceResidual res;
-    res.tree_id = p.tree_id;
-    res.kind = "ground";
-    res.angle_deg = AngleDeg(r * p.back_normal, p.front_normal);
-    res.distance_m =
-        std::abs(p.front_normal.dot(r * p.back_origin + t - p.front_origin));
-    out.push_back(res);
-  }
+  for (const auto& p : c.grounds) plane(p, "ground");
   for (const auto& l : c.poles) line(l, "pole");  // after trunks and grounds
-  for (const auto& p : c.trellis) {
-    CorrespondenceResidual res;
-    res.tree_id = p.tree_id;
-    res.kind = "trellis";
-    res.angle_deg = AngleDeg(r * p.back_normal, p.front_normal);
-    res.distance_m =
-        std::abs(p.front_normal.dot(r * p.back_origin + t - p.front_origin));
-    out.push_back(res);
-  }
+  for (const auto& p : c.trellis) plane(p, "trellis");
   return out;
 }
 
@@ -444,12 +438,6 @@ Fit FitSubset(const Correspondences& subset, const InitialTransformOptions& o,
   Fit f = SolveAll(c, o, want_jacobian, report);
   f.t = cf + f.t - f.r * cb;
   return f;
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
 }
 
 void OrientSide(SideSemantics* s, const std::optional<Eigen::Vector3d>& hint,
@@ -727,7 +715,8 @@ InitialTransformResult EstimateInitialTransform(
       dists.push_back(res[k].distance_m);
       angles.push_back(res[k].angle_deg);
     }
-    const double sd = 1.4826 * Median(dists), sa = 1.4826 * Median(angles);
+    const double sd = 1.4826 * UpperMedian(dists);
+    const double sa = 1.4826 * UpperMedian(angles);
     result.report.sigma_distance_m = sd;
     result.report.sigma_angle_deg = sa;
     const double thr_d = std::max(options.min_outlier_distance_m,

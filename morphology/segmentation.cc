@@ -11,6 +11,7 @@
 #include <unordered_map>
 
 #include "colmap_ext/error.h"
+#include "colmap_ext/statistics.h"
 #include "semantic/cylinder.h"
 
 namespace treemorph {
@@ -604,12 +605,6 @@ struct WireCurve {
 };
 constexpr double kWireBin = 0.1, kWireStep = 0.02, kWirePieceGap = 0.3;
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
-
 // Wire points (index, track coordinates) -> bridged wire curves.
 std::vector<WireCurve> FitWireCurves(
     const std::vector<Eigen::Vector3d>& wire_points,  // (s, c, h)
@@ -784,7 +779,7 @@ std::vector<WireCurve> FitWireCurves(
       }
     }
     const auto tube = [&](const std::vector<double>& r) {
-      return std::clamp(options.wire_tube_sigmas * 1.4826 * Median(r),
+      return std::clamp(options.wire_tube_sigmas * 1.4826 * UpperMedian(r),
                         options.wire_tube_min_m, options.wire_tube_max_m);
     };
     curve.tube_c = tube(rc);

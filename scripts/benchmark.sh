@@ -140,6 +140,12 @@ rows = [json.loads(l) for l in open(sys.argv[1]) if l.strip()]
 for r in rows:
     r.setdefault("sfm", "fast")
     r["label"] = r["name"] + ("" if r["sfm"] == "fast" else " (%s SfM)" % r["sfm"])
+# Each row once (a row of both the accuracy and the scaling list appears
+# twice in the JSON lines).
+first = {}
+for r in rows:
+    first.setdefault(r["label"], r)
+uniq = list(first.values())
 cmd = sys.argv[3]
 out = ["Command: `%s` (2-core Debian 12 machine, no GPU). Rows are synthetic "
        "(`treemorph synth`), so every figure is against exact ground truth; "
@@ -158,10 +164,7 @@ def f(v, scale=1.0, prec=1):
 out.append("## Accuracy\n")
 out.append("| row | trees measured | diameter mean / max abs err (mm) | front only mean (mm) | back only mean (mm) | height mean / max abs err (cm) | alpha volume mean abs err (%) | hull volume mean abs err (%) | cylinder volume mean abs err (%) | run |")
 out.append("|---|---|---|---|---|---|---|---|---|---|")
-seen = set()
-for r in rows:
-    if r["label"] in seen: continue  # a row of both lists
-    seen.add(r["label"])
+for r in uniq:
     ev = r["evaluation"]
     n = s(ev, "trunk_diameter", "num_compared")
     out.append("| %s | %s/%d | %s / %s | %s | %s | %s / %s | %s | %s | %s | %s |" % (
@@ -193,9 +196,6 @@ groups = [("SfM + depth BA, front", ["reconstruct_front"]),
 paper = {"SfM + depth BA, front": "~900 (15 min)", "SfM + depth BA, back": "~900 (15 min)",
          "alignment (align_sides)": "~180 (3 min)", "semantic BA": "~480 (8 min)"}
 out.append("## Time per stage (s)\n")
-uniq = []
-for r in rows:
-    if r["label"] not in [u["label"] for u in uniq]: uniq.append(r)
 names = [r["label"] for r in uniq]
 out.append("| stage | " + " | ".join(names) + " | paper |")
 out.append("|---|" + "---|" * len(names) + "---|")

@@ -7,6 +7,7 @@
 #include <unordered_map>
 
 #include "colmap_ext/error.h"
+#include "colmap_ext/statistics.h"
 
 namespace treemorph {
 namespace {
@@ -29,13 +30,6 @@ CellKey KeyOf(const Eigen::Vector3d& p, double cell) {
   return {static_cast<int>(std::floor(p.x() / cell)),
           static_cast<int>(std::floor(p.y() / cell)),
           static_cast<int>(std::floor(p.z() / cell))};
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const size_t m = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + m, v.end());
-  return v[m];
 }
 
 double Quantile(std::vector<double> v, double q) {
@@ -195,7 +189,7 @@ TrellisPlane DetectTrellisPlane(
     return out;
   }
   // 4. across = a + b along + c height, IRLS with Huber weights.
-  const double xm = Median(alongs), zm = Median(heights);
+  const double xm = UpperMedian(alongs), zm = UpperMedian(heights);
   Eigen::Vector3d beta = Eigen::Vector3d::Zero();
   double scale = 0;
   std::vector<double> w(wires.size(), 1.0);
@@ -215,7 +209,7 @@ TrellisPlane DetectTrellisPlane(
     }
     std::vector<double> abs_res(res.size());
     for (size_t i = 0; i < res.size(); ++i) abs_res[i] = std::abs(res[i]);
-    scale = std::max(1e-4, 1.4826 * Median(abs_res));
+    scale = std::max(1e-4, 1.4826 * UpperMedian(abs_res));
     const double k = o.huber_sigmas * scale;
     for (size_t i = 0; i < res.size(); ++i) {
       w[i] = std::abs(res[i]) <= k ? 1.0 : k / std::abs(res[i]);
