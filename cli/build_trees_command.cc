@@ -354,6 +354,7 @@ std::string Mm(const std::optional<double>& v) {
 int RunBuildTrees(int argc, char** argv) {
   return RunGuarded("build_trees", [&] {
     std::string row_path, workspace, output, depth_subdir = "depth_refined";
+    std::string front_annotations_path, back_annotations_path;
     double measurement_height_m = 0.3;
     bool allow_missing_depth = false;
     TwoSidedTrunkOptions t;
@@ -367,6 +368,10 @@ int RunBuildTrees(int argc, char** argv) {
     options.AddRequired("workspace", &workspace,
                         "workspace holding merged/ (treemorph semantic_ba)");
     options.Add("output", &output, "trees.json (default WORKSPACE/trees.json)");
+    options.Add("front_annotations_path", &front_annotations_path,
+                "LabelMe folder of the front (default ROW/front/annotations)");
+    options.Add("back_annotations_path", &back_annotations_path,
+                "LabelMe folder of the back (default ROW/back/annotations)");
     options.Add("depth_subdir", &depth_subdir,
                 "refined depth folder under WORKSPACE/SIDE/ (raw when absent)");
     options.Add("measurement_height_m", &measurement_height_m,
@@ -422,6 +427,8 @@ int RunBuildTrees(int argc, char** argv) {
 
     RowLoadOptions load;
     load.allow_missing_depth = allow_missing_depth;
+    load.front_annotation_dir = front_annotations_path;
+    load.back_annotation_dir = back_annotations_path;
     const RowDataset row = RowDataset::Load(row_path, load);
     const std::string model_path = workspace + "/merged";
     const Reconstruction merged = ReadModel(model_path);

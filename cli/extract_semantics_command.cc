@@ -58,6 +58,10 @@ int RunExtractSemantics(int argc, char** argv) {
         "WORKSPACE/SIDE/semantics.json for align_sides and semantic_ba.");
     options.AddRequired("row_path", &row_path, "row dataset folder (ROW)");
     options.AddRequired("side", &side_name, "front or back");
+    std::string annotations_path;
+    options.Add("annotations_path", &annotations_path,
+                "LabelMe folder of the side (default ROW/SIDE/annotations; "
+                "the automatic path's is WS/SIDE/annotations_auto)");
     options.AddRequired("input_path", &input_path,
                         "metric COLMAP model of the side (WORKSPACE/SIDE/"
                         "metric)");
@@ -169,6 +173,11 @@ int RunExtractSemantics(int argc, char** argv) {
 
     RowLoadOptions load;
     load.allow_missing_depth = allow_missing_depth;
+    if (ParseSide(side_name) == Side::kFront) {
+      load.front_annotation_dir = annotations_path;
+    } else {
+      load.back_annotation_dir = annotations_path;
+    }
     const RowDataset row = RowDataset::Load(row_path, load);
     const Rig& rig = row.rig();
     std::string noise_source = "option";

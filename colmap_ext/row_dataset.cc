@@ -318,7 +318,13 @@ std::vector<Frame> ListFrames(const std::string& dir_in, const Rig& rig,
   const fs::path dir = fs::absolute(dir_in).lexically_normal();
   const fs::path color_dir = dir / "color";
   const fs::path depth_dir = dir / "depth";
-  const fs::path annotation_dir = dir / "annotations";
+  const fs::path annotation_dir =
+      options.annotation_dir.empty()
+          ? dir / "annotations"
+          : fs::absolute(options.annotation_dir).lexically_normal();
+  if (!options.annotation_dir.empty() && !fs::is_directory(annotation_dir)) {
+    throw InputError(annotation_dir.string(), "annotation folder does not exist");
+  }
   if (!fs::is_directory(dir)) {
     throw InputError(dir.string(), "folder does not exist");
   }
@@ -425,8 +431,12 @@ RowDataset RowDataset::Load(const std::string& row_dir,
       throw InputError(side_dir.string(),
                        "folder does not exist (a row needs front/ and back/)");
     }
+    RowLoadOptions side_options = options;
+    side_options.annotation_dir = side == Side::kFront
+                                      ? options.front_annotation_dir
+                                      : options.back_annotation_dir;
     (side == Side::kFront ? row.front_ : row.back_) =
-        ListFrames(side_dir.string(), row.rig_, options);
+        ListFrames(side_dir.string(), row.rig_, side_options);
   }
   const fs::path gt_path = root / "ground_truth.json";
   if (fs::exists(gt_path)) {

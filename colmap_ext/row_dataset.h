@@ -34,6 +34,12 @@ struct RowLoadOptions {
   // A colour frame without a depth frame (or the reverse) is an error unless
   // this is set; then the frame is used for SfM only.
   bool allow_missing_depth = false;
+  // Annotation folders other than SIDE/annotations (e.g. the automatic
+  // path's WS/SIDE/annotations_auto); empty = SIDE/annotations. ListFrames
+  // uses `annotation_dir`; RowDataset::Load sets it per side from the two
+  // per-side fields. A folder given here must exist.
+  std::string annotation_dir;
+  std::string front_annotation_dir, back_annotation_dir;
   void Check() const {}
 };
 
