@@ -52,6 +52,11 @@ int RunRefineDepth(int argc, char** argv) {
         "stems into --output_path (never into the raw depth folder).");
     options.AddRequired("row_path", &row_path, "row dataset folder (ROW)");
     options.AddRequired("side", &side_name, "front or back");
+    std::string annotations_path;
+    options.Add("annotations_path", &annotations_path,
+                "LabelMe folder whose frames --frames annotated refines "
+                "(default ROW/SIDE/annotations; the automatic path's is "
+                "WS/SIDE/annotations_auto)");
     options.AddRequired("input_path", &input_path,
                         "metric COLMAP model of the side (e.g. "
                         "WORKSPACE/SIDE/metric)");
@@ -110,6 +115,8 @@ int RunRefineDepth(int argc, char** argv) {
 
     RowLoadOptions load;
     load.allow_missing_depth = allow_missing_depth;
+    (side == Side::kFront ? load.front_annotation_dir
+                          : load.back_annotation_dir) = annotations_path;
     const RowDataset row = RowDataset::Load(row_path, load);
     const fs::path side_dir = row.SideDir(side);
     const fs::path out_dir = output_path;

@@ -114,10 +114,20 @@ DEFAULT_CONFIG = {
         "args": [],
     },
     "annotations": {
-        "_doc": "import the LabelMe annotations of each side into its COLMAP "
-                "database; trees with fewer than propagate_below annotated "
-                "trunk frames on a side get proposals (WORKSPACE/SIDE/"
-                "proposals, for review in LabelMe); 0 = never propagate",
+        "_doc": "mode 'manual': import the LabelMe annotations of each side "
+                "(ROW/SIDE/annotations) into its COLMAP database; trees with "
+                "fewer than propagate_below annotated trunk frames on a side "
+                "get proposals (WORKSPACE/SIDE/proposals, for review in "
+                "LabelMe); 0 = never propagate. mode 'auto': no hand "
+                "annotation: treemorph detect_trunks finds each side's "
+                "trunks, associate_trunks numbers the trees along the row "
+                "and draws them into WORKSPACE/SIDE/annotations_auto (open "
+                "them in LabelMe, correct, run again from "
+                "associate_trunks's successors). mode '' (default): manual "
+                "when both sides have annotation files, else auto",
+        "mode": "",
+        "detect_args": [],
+        "associate_args": [],
         "propagate_below": 2,
         "propagate_args": [],
     },
@@ -515,6 +525,19 @@ def treemorph_binary():
     return b
 
 
+def annotation_mode(row, an):
+    """'manual' or 'auto' (annotations.mode; '' = manual when both sides of
+    the row have annotation files)."""
+    mode = an.get("mode", "")
+    if mode not in ("", "auto", "manual"):
+        raise StageError("error: config.json: annotations.mode must be "
+                         "'auto', 'manual' or '' (got %r)" % (mode,))
+    if mode == "":
+        mode = ("manual" if all(side_annotated(row, s) for s in SIDES)
+                else "auto")
+    return mode
+
+
 def side_annotated(row, side):
     d = os.path.join(row, side, "annotations")
     return os.path.isdir(d) and any(n.endswith(".json") for n in os.listdir(d))
@@ -579,6 +602,38 @@ def build_stages(row, ws, cfg):
             ["reconstruct", "num_threads"], env=env,
             summary="SfM (%s path) + depth-aware BA (Eq. (2))"
                     % rc.get("sfm", "fast")))
+    an = cfg["annotations"]
+    mode = annotation_mode(row, an)
+    ann_dirs = {side: (os.path.join(ws, side, "annotations_auto")
+                       if mode == "auto"
+                       else os.path.join(row, side, "annotations"))
+                for side in SIDES}
+    if mode == "auto":
+        for side in SIDES:
+            s = os.path.join(ws, side)
+            st.append(Stage(
+                "detect_trunks_" + side,
+                [tm, "detect_trunks", "--row_path", row, "--workspace", ws,
+                 "--side", side, "--input_path", os.path.join(s, "metric"),
+                 "--depth_path", os.path.join(row, side, "depth"),
+                 "--output", os.path.join(s, "trunk_detections.json")]
+                + an["detect_args"],
+                [os.path.join(s, "metric"), os.path.join(row, side, "depth")],
+                [os.path.join(s, "trunk_detections.json")], ["annotations"],
+                summary="trunks found without annotation"))
+        st.append(Stage(
+            "associate_trunks",
+            [tm, "associate_trunks", "--row_path", row, "--workspace", ws,
+             "--depth_subdir", "",
+             "--measurement_height_m",
+             repr(cfg["extract_semantics"]["measurement_height_m"])]
+            + an["associate_args"],
+            [os.path.join(ws, side, "trunk_detections.json") for side in SIDES]
+            + [os.path.join(ws, side, "metric") for side in SIDES],
+            [os.path.join(ws, "trunk_association.json")]
+            + [ann_dirs[side] for side in SIDES],
+            ["annotations", "extract_semantics"],
+            summary="tree ids along the row, LabelMe files drawn"))
     depth_dirs = {}
     for side in SIDES:
         s = os.path.join(ws, side)
@@ -590,21 +645,22 @@ def build_stages(row, ws, cfg):
                  "--input_path", os.path.join(s, "metric"),
                  "--output_path", depth_dirs[side],
                  "--frames", cfg["refine_depth"]["frames"],
+                 "--annotations_path", ann_dirs[side],
                  "--num_threads", str(threads)]
                 + cfg["refine_depth"]["args"],
-                [os.path.join(s, "metric"), os.path.join(row, side, "depth")],
+                [os.path.join(s, "metric"), os.path.join(row, side, "depth"),
+                 ann_dirs[side]],
                 [depth_dirs[side]], ["refine_depth"],
                 summary="TSDF fusion + floating-pixel filter"))
         else:
             depth_dirs[side] = os.path.join(row, side, "depth")
-    an = cfg["annotations"]
     for side in SIDES:
         s = os.path.join(ws, side)
-        ann = os.path.join(row, side, "annotations")
+        ann = ann_dirs[side]
         argv = [tm, "import_annotations", "--database_path",
                 os.path.join(s, "database.db"), "--annotations", ann]
         outputs = []
-        below = an["propagate_below"]
+        below = an["propagate_below"] if mode == "manual" else 0
         counts = trunk_frames_per_tree(row, side)
         sparse_trees = sorted(t for t, n in counts.items() if n < below)
         if sparse_trees:
@@ -620,7 +676,10 @@ def build_stages(row, ws, cfg):
         st.append(Stage(
             "annotations_" + side, argv,
             [ann, os.path.join(s, "sparse", "0")], outputs, ["annotations"],
-            summary="LabelMe annotations into the COLMAP database"
+            summary=("LabelMe annotations into the COLMAP database"
+                     if mode == "manual" else
+                     "the detected trunks' LabelMe files into the COLMAP "
+                     "database")
                     + (" (+ proposals for %s)" % ", ".join(sparse_trees)
                        if sparse_trees else "")))
     es = cfg["extract_semantics"]
@@ -634,9 +693,9 @@ def build_stages(row, ws, cfg):
              "--output", os.path.join(s, "semantics.json"),
              "--report_path", os.path.join(s, "semantics_report.json"),
              "--measurement_height_m", repr(es["measurement_height_m"]),
+             "--annotations_path", ann_dirs[side],
              "--num_threads", str(threads)] + es["args"],
-            [os.path.join(s, "metric"), depth_dirs[side],
-             os.path.join(row, side, "annotations")],
+            [os.path.join(s, "metric"), depth_dirs[side], ann_dirs[side]],
             [os.path.join(s, "semantics.json")], ["extract_semantics"],
             summary="trunk cylinders (Eq. (4)) and local grounds"))
     st.append(Stage(
@@ -663,6 +722,8 @@ def build_stages(row, ws, cfg):
             "--output", os.path.join(ws, "fused_cloud.ply"),
             "--voxel_m", repr(cfg["fuse_cloud"]["voxel_m"])]
     build = [tm, "build_trees", "--row_path", row, "--workspace", ws,
+             "--front_annotations_path", ann_dirs["front"],
+             "--back_annotations_path", ann_dirs["back"],
              "--output", os.path.join(ws, "trees.json"),
              "--measurement_height_m", repr(es["measurement_height_m"])]
     if depth_subdir:
