@@ -53,7 +53,9 @@ int RunSynth(int argc, char** argv) {
                     "synth/README.md.");
     options.Add("output", &output,
                 "row folder to write (required unless --truth_clouds)");
-    options.Add("preset", &preset, "tiny | default | row30");
+    options.Add("preset", &preset,
+                "tiny | default | row30 | hard (stakes, poles every 3 "
+                "trees, 0.2 m weeds, one-sided coverage)");
     options.Add("config", &config_path,
                 "JSON config file (fields as written by --write_config)");
     options.Add("noise", &noise, "none | low | default | high");

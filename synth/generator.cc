@@ -22,11 +22,12 @@
 namespace treemorph::synth {
 namespace {
 
-// Inside the walked x range (with 0.3 m margin): false only for the trees a
-// region-of-interest capture leaves out (ground truth "synth.captured").
-bool TreeInCapturedRange(const Scene& scene, const Tree& tree) {
+// Inside the x range walked by one side (with 0.3 m margin): false only for
+// the trees a region-of-interest capture or that side's one-sided coverage
+// leaves out (ground truth "synth.captured_front" / "synth.captured_back").
+bool TreeCapturedOnSide(const Scene& scene, const Tree& tree, int side_sign) {
   double x0, x1;
-  CapturedRange(scene, &x0, &x1);
+  CapturedRange(scene, side_sign, &x0, &x1);
   const double x = tree.axis_ground_point.x();
   return x >= x0 - 0.3 && x <= x1 + 0.3;
 }
@@ -421,9 +422,10 @@ GenerateReport GenerateRow(
       std::map<int, LabelMeFile> files;
       for (size_t ti = 0; ti < scene.trees.size(); ++ti) {
         const Tree& tree = scene.trees[ti];
-        // Trees outside a region-of-interest capture are not annotated,
-        // even where they show at the edge of the first or last frames.
-        if (!TreeInCapturedRange(scene, tree)) continue;
+        // Trees outside a region-of-interest capture or outside this side's
+        // stretch are not annotated on this side, even where they show at
+        // the edge of its first or last frames.
+        if (!TreeCapturedOnSide(scene, tree, job.side_sign)) continue;
         std::mt19937_64 rng(Hash(side_seed, 0xA770 + ti));
         std::uniform_real_distribution<double> u(0, 1);
         std::vector<TrunkView> cand;
@@ -523,7 +525,10 @@ GenerateReport GenerateRow(
       }
       Json extra = {
           {"synth",
-           {{"captured", TreeInCapturedRange(scene, t)},
+           {{"captured", TreeCapturedOnSide(scene, t, 1) ||
+                             TreeCapturedOnSide(scene, t, -1)},
+            {"captured_front", TreeCapturedOnSide(scene, t, 1)},
+            {"captured_back", TreeCapturedOnSide(scene, t, -1)},
             {"trunk_radius_at_measurement_m",
              t.RadiusAt(t.measurement_height_m)},
             {"trunk_taper_per_m", t.taper_per_m},
@@ -547,6 +552,14 @@ GenerateReport GenerateRow(
                        {"diameter_m", 2 * p.radius},
                        {"length_m", p.length}});
     }
+    Json stakes = Json::array();
+    for (const Stake& k : scene.stakes) {
+      stakes.push_back({{"tree", scene.trees[k.tree].id},
+                        {"base", Vec(k.base)},
+                        {"top", Vec(k.Top())},
+                        {"diameter_m", 2 * k.radius},
+                        {"clearance_m", k.clearance}});
+    }
     // The thread count does not change a byte of the output: leave it out.
     Json config_json = Json::parse(ConfigToJson(config));
     config_json.erase("threads");
@@ -557,7 +570,8 @@ GenerateReport GenerateRow(
                   {"depth_noise",
                    "sigma_z = z^2 * sensor.disparity_sigma_px / (ir.fx * "
                    "stereo_baseline_m)"},
-                  {"poles", poles}}}};
+                  {"poles", poles},
+                  {"stakes", stakes}}}};
     gt.extra_json = top.dump();
     WriteGroundTruth(root + "/ground_truth.json", gt);
   });

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
 
@@ -157,6 +159,146 @@ TEST(SynthGenerator, RegionOfInterestHidesTheRowEnds) {
       EXPECT_LT(x, x_last + 0.5) << side << " " << cam.frame;
     }
   }
+}
+
+// One-sided coverage with stakes: the front leaves out the last tree, the
+// back the first; each side walks only its stretch, with frames in
+// proportion to its length; a tree outside a side's stretch has no
+// annotation on that side and "captured_<side>": false (still "captured":
+// true, the other side has it); the stakes are in the ground truth and no
+// trunk polygon is drawn where a stake stands in front of the trunk band.
+TEST(SynthGenerator, OneSidedCoverageWithStakes) {
+  test::TempDir dir("treemorph_synth_one_sided");
+  SynthConfig c = PresetConfig("tiny");
+  c.seed = 2;  // all four stakes across the row: two on each side
+  c.scene.stake_probability = 1;
+  c.capture.front_skip_end_trees = 1;
+  c.capture.back_skip_start_trees = 1;
+  GenerateRow(c, dir / "row", false);
+  const Scene scene = BuildScene(c);
+  ASSERT_EQ(scene.trees.size(), 4u);
+  ASSERT_EQ(scene.stakes.size(), 4u);
+  const RowDataset row = RowDataset::Load(dir / "row");
+  const GroundTruth& gt = *row.ground_truth();
+
+  // Frames: the full walk is from 0.5 m (tiny's start margin) before T-01 to
+  // 0.5 m after T-04; the front stops 0.3 m after T-03, the back starts
+  // 0.3 m before T-02.
+  auto x = [&](int i) { return scene.trees[i].axis_ground_point.x(); };
+  const double full = x(3) + 0.5 - (x(0) - 0.5);
+  const int n = c.capture.frames_per_side;
+  const int front_frames =
+      static_cast<int>(std::lround(n * (x(2) + 0.3 - (x(0) - 0.5)) / full));
+  const int back_frames =
+      static_cast<int>(std::lround(n * (x(3) + 0.5 - (x(1) - 0.3)) / full));
+  EXPECT_LT(front_frames, n);
+  EXPECT_EQ(static_cast<int>(row.frames(Side::kFront).size()), front_frames);
+  EXPECT_EQ(static_cast<int>(row.frames(Side::kBack).size()), back_frames);
+  for (const auto& cam : gt.cameras.at("front")) {
+    EXPECT_LT(cam.world_from_camera.translation.x(), x(2) + 0.3 + 0.05);
+    EXPECT_GT(cam.world_from_camera.translation.x(), x(0) - 0.5 - 0.05);
+  }
+  for (const auto& cam : gt.cameras.at("back")) {
+    EXPECT_GT(cam.world_from_camera.translation.x(), x(1) - 0.3 - 0.05);
+    EXPECT_LT(cam.world_from_camera.translation.x(), x(3) + 0.5 + 0.05);
+  }
+
+  // Ground truth flags.
+  std::ifstream in(dir / "row" + "/ground_truth.json");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const nlohmann::json j = nlohmann::json::parse(ss.str());
+  ASSERT_EQ(j["trees"].size(), 4u);
+  std::map<std::string, std::pair<bool, bool>> captured;
+  for (size_t i = 0; i < 4; ++i) {
+    const nlohmann::json& synth = j["trees"][i]["synth"];
+    const std::string id = j["trees"][i]["id"];
+    EXPECT_TRUE(synth["captured"].get<bool>()) << id;
+    captured[id] = {synth["captured_front"].get<bool>(),
+                    synth["captured_back"].get<bool>()};
+  }
+  EXPECT_EQ(captured["T-01"], std::make_pair(true, false));
+  EXPECT_EQ(captured["T-02"], std::make_pair(true, true));
+  EXPECT_EQ(captured["T-03"], std::make_pair(true, true));
+  EXPECT_EQ(captured["T-04"], std::make_pair(false, true));
+
+  // Stakes in the ground truth, as in the scene.
+  const nlohmann::json& stakes = j["synth"]["stakes"];
+  ASSERT_EQ(stakes.size(), scene.stakes.size());
+  for (size_t i = 0; i < stakes.size(); ++i) {
+    const Stake& k = scene.stakes[i];
+    EXPECT_EQ(stakes[i]["tree"], scene.trees[k.tree].id);
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_NEAR(stakes[i]["base"][a].get<double>(), k.base[a], 1e-9);
+      EXPECT_NEAR(stakes[i]["top"][a].get<double>(), k.Top()[a], 1e-9);
+    }
+    EXPECT_NEAR(stakes[i]["diameter_m"].get<double>(), 2 * k.radius, 1e-12);
+    EXPECT_NEAR(stakes[i]["clearance_m"].get<double>(), k.clearance, 1e-12);
+  }
+  EXPECT_EQ(j["synth"]["poles"].size(), scene.poles.size());
+
+  // Annotations per side: none for a tree that side did not capture; the
+  // others have trunk polygons, none hidden by a stake in front (which
+  // happens in other frames: the check is not empty).
+  const CameraIntrinsics& K = row.rig().color;
+  // Whether, seen from `pose`, a stake's axis at the trunk's measurement
+  // height is in front of the trunk band, between its silhouettes.
+  auto stake_in_front = [&](const Rigid3d& pose, const Tree& tree) {
+    const Eigen::Vector3d pm = tree.AxisPoint(tree.measurement_height_m);
+    Eigen::Vector3d l, r;
+    Eigen::Vector2d ul, ur, um;
+    if (!TrunkSilhouette(pose.translation, pm, tree.axis,
+                         tree.RadiusAt(tree.measurement_height_m), &l, &r) ||
+        !ProjectWorldPoint(K, pose, l, &ul) ||
+        !ProjectWorldPoint(K, pose, r, &ur) ||
+        !ProjectWorldPoint(K, pose, pm, &um) || um.x() < 0 ||
+        um.x() > K.width - 1) {
+      return false;
+    }
+    for (const Stake& k : scene.stakes) {
+      const Eigen::Vector3d ps =
+          k.base + (pm.z() - k.base.z()) / k.axis.z() * k.axis;
+      if ((ps - pose.translation).norm() >= (pm - pose.translation).norm()) {
+        continue;  // behind the trunk
+      }
+      if (!ProjectWorldPoint(K, pose, ps, &um)) continue;
+      if (um.x() > std::min(ul.x(), ur.x()) &&
+          um.x() < std::max(ul.x(), ur.x())) {
+        return true;
+      }
+    }
+    return false;
+  };
+  int hidden_views = 0;
+  for (Side side : {Side::kFront, Side::kBack}) {
+    const bool front = side == Side::kFront;
+    std::map<std::string, int> shapes;
+    const auto& frames = row.frames(side);
+    const auto& cams = gt.cameras.at(SideName(side));
+    for (size_t fi = 0; fi < frames.size(); ++fi) {
+      const Rigid3d& pose = cams[fi].world_from_camera;
+      for (const Tree& t : scene.trees) hidden_views += stake_in_front(pose, t);
+      const auto a = row.ReadAnnotation(frames[fi]);
+      if (!a) continue;
+      for (const LabelMeShape& s : a->shapes) {
+        ++shapes[s.tree_id];
+        if (s.kind != AnnotationKind::kTrunk) continue;
+        const Tree* tree = nullptr;
+        for (const Tree& t : scene.trees) {
+          if (t.id == s.tree_id) tree = &t;
+        }
+        ASSERT_NE(tree, nullptr);
+        EXPECT_FALSE(stake_in_front(pose, *tree))
+            << SideName(side) << " " << frames[fi].stem << " " << s.tree_id
+            << ": a stake stands in front of the annotated trunk band";
+      }
+    }
+    EXPECT_EQ(shapes.count(front ? "T-04" : "T-01"), 0u) << SideName(side);
+    for (const std::string id : {"T-02", "T-03", front ? "T-01" : "T-04"}) {
+      EXPECT_GE(shapes[id], 1) << SideName(side) << " " << id;
+    }
+  }
+  EXPECT_GT(hidden_views, 0);
 }
 
 TEST(SynthGenerator, BadConfigRejected) {

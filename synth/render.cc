@@ -257,6 +257,22 @@ Vec3f PoleAlbedo(const Vec3f& p, uint32_t variant) {
   return c;
 }
 
+// Dry bamboo cane: tan-yellow with fine streaks along the cane, weathered
+// grey patches and darker nodes every 0.22-0.34 m.
+Vec3f StakeAlbedo(const Vec3f& p, uint32_t variant) {
+  const float streak =
+      Fbm3(p.x() * 320.0f, p.y() * 320.0f, p.z() * 5.0f, 3, 81 + variant % 89);
+  const float weather = Fbm3(p.x() * 9.0f, p.y() * 9.0f, p.z() * 3.0f, 3, 82);
+  Vec3f c(0.50f, 0.39f, 0.17f);
+  c *= 0.85f + 0.25f * Unit(variant) + 0.22f * streak;
+  c = Mix(c, Vec3f(0.34f, 0.31f, 0.24f), Clamp01(weather * 1.4f) * 0.45f);
+  const float spacing = 0.22f + 0.12f * Unit(variant * 2654435761u);
+  const float phase = spacing * Unit(variant * 40503u + 7);
+  const float dz = std::fmod(p.z() + 10.0f + phase, spacing);
+  if (dz < 0.012f) c = Mix(c, Vec3f(0.27f, 0.19f, 0.08f), 0.75f);  // node
+  return c;
+}
+
 Vec3f HedgeAlbedo(const Vec3f& p, uint32_t variant) {
   float f1;
   uint32_t id;
@@ -647,6 +663,9 @@ RenderResult RenderFrame(const Scene& scene, const PinholeView& view,
         break;
       case Material::kFar:
         albedo = FarAlbedo(rest, far_center);
+        break;
+      case Material::kStake:
+        albedo = StakeAlbedo(rest, m.variant);
         break;
     }
     float ao = 1.0f;

@@ -713,6 +713,128 @@ void BuildPolesAndWires(Scene* scene, const std::vector<double>& xs, Rng* rng) {
   }
 }
 
+// Radius of the tree's wood (lower trunk or leader, whichever is wider) at
+// s along its axis; 0 above the leader's top.
+double WoodRadiusAt(const Tree& t, double s) {
+  if (s > t.leader_top_s_m) return 0;
+  double r = 0;
+  if (s <= t.lower_trunk_top_s_m) r = t.RadiusAt(std::max(s, -0.08));
+  if (s >= t.canopy_bottom_m) {  // the leader (as built in BuildTree)
+    const double f =
+        (s - t.canopy_bottom_m) / (t.leader_top_s_m - t.canopy_bottom_m);
+    r = std::max(
+        r, t.RadiusAt(t.lower_trunk_top_s_m) * 0.97 * (1 - f) + 0.005 * f);
+  }
+  return r;
+}
+
+// Smallest horizontal surface-to-surface gap between a stake (axis through
+// `base` along `axis`, radius `r`, vertical extent `height`) and the tree's
+// wood, sampled every centimetre of height.
+double StakeMinGap(const Tree& t, const Vec3& base, const Vec3& axis, double r,
+                   double height) {
+  double best = 1e9;
+  for (double dz = 0; dz <= height + 1e-9; dz += 0.01) {
+    const double z = base.z() + dz;
+    const Vec3 ps = base + dz / axis.z() * axis;
+    const double st = (z - t.base.z()) / t.axis.z();
+    const double rt = WoodRadiusAt(t, st);
+    if (rt <= 0) continue;
+    const Vec3 pt = t.base + st * t.axis;
+    best = std::min(best, (ps - pt).head<2>().norm() - rt - r);
+  }
+  return best;
+}
+
+// Bamboo stakes (SceneConfig::stake_*). Drawn from their own random stream
+// (one per tree), so that the rest of the scene is the same with or without
+// them; nothing is drawn when stake_probability is 0.
+void BuildStakes(Scene* scene) {
+  const SceneConfig& s = scene->config.scene;
+  if (s.stake_probability <= 0) return;
+  const GroundModel& g = scene->ground;
+  const uint64_t stream = SplitMix64(static_cast<uint64_t>(scene->config.seed) *
+                                         0x9E3779B97F4A7C15ull +
+                                     0x57A4E);
+  const Vec3 directions[4] = {Vec3::UnitX(), -Vec3::UnitX(), Vec3::UnitY(),
+                              -Vec3::UnitY()};
+  const double min_gap = 0.005;  // never closer to the wood than 5 mm
+  const double tilt_max = s.stake_tilt_max_deg * M_PI / 180;
+  for (size_t i = 0; i < scene->trees.size(); ++i) {
+    const Tree& t = scene->trees[i];
+    Rng rng(Hash(stream, i));
+    if (!(rng.Uniform(0, 1) < s.stake_probability)) continue;
+    Stake k;
+    k.tree = static_cast<int>(i);
+    k.radius =
+        0.5 * rng.Uniform(s.stake_diameter_min_m, s.stake_diameter_max_m);
+    const double height =
+        rng.Uniform(s.stake_height_min_m, s.stake_height_max_m);
+    k.clearance = rng.Uniform(s.stake_offset_min_m, s.stake_offset_max_m);
+    const int d0 = rng.Int(0, 3);
+    const uint32_t variant = rng.U32();
+    const Vec3 pm = t.AxisPoint(t.measurement_height_m);
+    // Axis through the point at distance r_t + r + clearance from the trunk
+    // axis (horizontally, at the measurement height); its base on the ground.
+    auto place = [&](const Vec3& e, double clearance, const Vec3& axis,
+                     Vec3* base) {
+      const Vec3 q =
+          pm + (t.RadiusAt(t.measurement_height_m) + k.radius + clearance) * e;
+      double u = (g.Height(q.x(), q.y()) - q.z()) / axis.z();
+      for (int it = 0; it < 12; ++it) {
+        const Vec3 p = q + u * axis;
+        u = (g.Height(p.x(), p.y()) - q.z()) / axis.z();
+      }
+      *base = q + u * axis;
+    };
+    // The drawn direction first, then the others: the first tilt (up to 40
+    // draws per direction) that keeps the stake off the wood everywhere (a
+    // trunk leaning towards the stake, the graft bulge).
+    bool placed = false;
+    double best_gap = -1e9;
+    Vec3 best_axis = Vec3::UnitZ(), best_e = directions[d0];
+    for (int dd = 0; dd < 4 && !placed; ++dd) {
+      const Vec3 e = directions[(d0 + dd) % 4];
+      for (int trial = 0; trial < 40 && !placed; ++trial) {
+        const double tilt = rng.Uniform(0, tilt_max);
+        const double az = rng.Uniform(0, 2 * M_PI);
+        const Vec3 axis(std::sin(tilt) * std::cos(az),
+                        std::sin(tilt) * std::sin(az), std::cos(tilt));
+        Vec3 base;
+        place(e, k.clearance, axis, &base);
+        const double gap = StakeMinGap(t, base, axis, k.radius, height);
+        if (gap > best_gap) {
+          best_gap = gap;
+          best_axis = axis;
+          best_e = e;
+        }
+        placed = gap >= min_gap;
+      }
+    }
+    k.axis = best_axis;
+    place(best_e, k.clearance, k.axis, &k.base);
+    // Small clearances against the graft bulge: move the stake out (the
+    // ground truth holds the clearance actually used).
+    for (int it = 0; it < 20 && !placed; ++it) {
+      k.clearance += min_gap - best_gap + 1e-4;
+      place(best_e, k.clearance, k.axis, &k.base);
+      best_gap = StakeMinGap(t, k.base, k.axis, k.radius, height);
+      placed = best_gap >= min_gap;
+    }
+    k.length = height / k.axis.z();
+    Mesh m;
+    m.material = Material::kStake;
+    m.part = Part::kStake;
+    m.variant = variant;
+    AddTube({k.base - 0.1 * k.axis, k.base, k.Top()},
+            {k.radius, k.radius, k.radius}, 16, true, true, &m);
+    FinishBounds(&m, 0.0f);
+    k.mesh = static_cast<int>(scene->meshes.size());
+    scene->meshes.push_back(std::move(m));
+    scene->stakes.push_back(k);
+  }
+}
+
 void BuildWeeds(Scene* scene, const Eigen::AlignedBox2d& region, Rng* rng) {
   const SceneConfig& s = scene->config.scene;
   const GroundModel& g = scene->ground;
@@ -908,6 +1030,7 @@ Scene BuildScene(const SynthConfig& config) {
     BuildTree(&scene, i, xs[i], y, &rng);
   }
   BuildPolesAndWires(&scene, xs, &rng);
+  BuildStakes(&scene);
   const double fx0 = std::floor(scene.x_min) - 6,
                fx1 = std::ceil(scene.x_max) + 6;
   BuildGroundMeshes(&scene, Eigen::AlignedBox2d(Eigen::Vector2d(fx0, -6),

@@ -29,6 +29,7 @@ enum class Material : uint8_t {
   kStone,
   kHedge,
   kFar,
+  kStake,  // bamboo
 };
 
 // Which part of the scene a mesh belongs to (for masks and annotations).
@@ -44,6 +45,7 @@ enum class Part : uint8_t {
   kClutter,
   kHedge,
   kFar,
+  kStake,  // a bamboo stake beside a trunk (Mesh::tree -1: not the tree)
 };
 
 struct Mesh {
@@ -138,11 +140,27 @@ struct Pole {
   double radius = 0, length = 0;
 };
 
+// A bamboo stake: a rigid straight cylinder from the ground up beside a
+// trunk (the rendered mesh is a 16-gon at the area-equal radius and reaches
+// 0.1 m below base into the ground).
+struct Stake {
+  int tree = -1;  // index into Scene::trees of the trunk it stands beside
+  Eigen::Vector3d base = Eigen::Vector3d::Zero();   // axis meets the ground
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  // unit, up
+  double radius = 0;
+  double length = 0;     // along the axis from base to the top (capped)
+  double clearance = 0;  // surface to surface, horizontal, at the trunk's
+                         // measurement height
+  Eigen::Vector3d Top() const { return base + length * axis; }
+  int mesh = -1;  // index in Scene::meshes
+};
+
 struct Scene {
   SynthConfig config;
   GroundModel ground;
   std::vector<Tree> trees;
   std::vector<Pole> poles;
+  std::vector<Stake> stakes;  // in tree order, at most one per tree
   std::vector<Mesh> meshes;
   double x_min = 0, x_max = 0;  // first / last trunk x
   double far_radius_m = 70;

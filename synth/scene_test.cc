@@ -228,5 +228,152 @@ TEST(SynthScene, SameSeedSameSceneOtherSeedOtherScene) {
   EXPECT_NE(a.trees[0].canopy_volume_m3, c.trees[0].canopy_volume_m3);
 }
 
+// The default preset's scene for seed 1 as it was before stakes and
+// one-sided coverage existed (values printed by the code of commit fdb2dfe):
+// stake_probability 0 draws nothing and adds nothing.
+TEST(SynthScene, DefaultPresetSceneIsUnchangedByTheStakeFields) {
+  const Scene scene = BuildScene(PresetConfig("default"));
+  EXPECT_TRUE(scene.stakes.empty());
+  size_t vertices = 0, triangles = 0;
+  double sum_x = 0, sum_z = 0;
+  for (const Mesh& m : scene.meshes) {
+    EXPECT_NE(m.part, Part::kStake);
+    vertices += m.positions.size();
+    triangles += m.triangles.size();
+    for (const Eigen::Vector3f& p : m.positions) {
+      sum_x += p.x();
+      sum_z += p.z();
+    }
+  }
+  EXPECT_EQ(scene.meshes.size(), 386u);
+  EXPECT_EQ(vertices, 236380u);
+  EXPECT_EQ(triangles, 317997u);
+  EXPECT_NEAR(sum_x, 831019.23793663422, 1e-6);
+  EXPECT_NEAR(sum_z, 79768.581158160538, 1e-6);
+  EXPECT_NEAR(scene.x_max, 6.9097657180235972, 1e-12);
+  ASSERT_EQ(scene.poles.size(), 3u);
+  EXPECT_NEAR(scene.poles[1].bottom.x(), 3.4608729344620732, 1e-12);
+  EXPECT_NEAR(scene.poles[1].bottom.z(), -0.3321260828187016, 1e-12);
+  ASSERT_EQ(scene.trees.size(), 8u);
+  EXPECT_NEAR(scene.trees[0].base.z(), -0.013962288064291603, 1e-12);
+  EXPECT_NEAR(scene.trees[3].DiameterAtMeasurementHeight(), 0.08216020035860197,
+              1e-12);
+  EXPECT_NEAR(scene.trees[5].height_m, 2.8801397900168078, 1e-12);
+  EXPECT_NEAR(scene.trees[6].canopy_volume_m3, 0.31517708857777899, 1e-12);
+  EXPECT_EQ(scene.trees[7].num_leaves, 1321);
+}
+
+SynthConfig StakedConfig() {
+  SynthConfig c = PresetConfig("default");
+  c.scene.stake_probability = 1;
+  return c;
+}
+
+// Stakes come from their own random stream and are added as extra meshes:
+// every other mesh and every tree number stays as without stakes.
+TEST(SynthScene, StakesLeaveTheRestOfTheSceneUnchanged) {
+  const Scene plain = BuildScene(PresetConfig("default"));
+  const Scene staked = BuildScene(StakedConfig());
+  ASSERT_EQ(staked.stakes.size(), staked.trees.size());
+  ASSERT_EQ(staked.meshes.size(), plain.meshes.size() + staked.stakes.size());
+  size_t j = 0;
+  for (size_t i = 0; i < staked.meshes.size(); ++i) {
+    if (staked.meshes[i].part == Part::kStake) continue;
+    ASSERT_LT(j, plain.meshes.size());
+    EXPECT_EQ(staked.meshes[i].positions, plain.meshes[j].positions) << i;
+    EXPECT_EQ(staked.meshes[i].triangles, plain.meshes[j].triangles) << i;
+    ++j;
+  }
+  for (size_t i = 0; i < plain.trees.size(); ++i) {
+    const Tree& a = plain.trees[i];
+    const Tree& b = staked.trees[i];
+    EXPECT_EQ(a.base, b.base);
+    EXPECT_EQ(a.axis, b.axis);
+    EXPECT_EQ(a.DiameterAtMeasurementHeight(), b.DiameterAtMeasurementHeight());
+    EXPECT_EQ(a.height_m, b.height_m);
+    EXPECT_EQ(a.canopy_volume_m3, b.canopy_volume_m3);
+    EXPECT_EQ(a.convex_hull_volume_m3, b.convex_hull_volume_m3);
+    EXPECT_EQ(a.trunk_mesh, b.trunk_mesh);
+  }
+}
+
+TEST(SynthScene, StakesStandBesideTheTrunksWithinTheConfiguredRanges) {
+  int along = 0, across = 0;
+  for (int seed : {1, 2, 3}) {
+    SynthConfig c = StakedConfig();
+    c.seed = seed;
+    const Scene scene = BuildScene(c);
+    const SceneConfig& s = scene.config.scene;
+    ASSERT_EQ(scene.stakes.size(), scene.trees.size());
+    for (size_t i = 0; i < scene.stakes.size(); ++i) {
+      const Stake& k = scene.stakes[i];
+      SCOPED_TRACE("seed " + std::to_string(seed) + " stake " +
+                   std::to_string(i));
+      ASSERT_EQ(k.tree, static_cast<int>(i));
+      const Tree& t = scene.trees[k.tree];
+      EXPECT_GE(2 * k.radius, s.stake_diameter_min_m);
+      EXPECT_LE(2 * k.radius, s.stake_diameter_max_m);
+      const double height = k.Top().z() - k.base.z();
+      EXPECT_GE(height, s.stake_height_min_m - 1e-9);
+      EXPECT_LE(height, s.stake_height_max_m + 1e-9);
+      EXPECT_NEAR(k.axis.norm(), 1, 1e-12);
+      EXPECT_LE(std::acos(k.axis.z()),
+                s.stake_tilt_max_deg * M_PI / 180 + 1e-9);
+      // From the ground up.
+      EXPECT_NEAR(k.base.z(), scene.ground.Height(k.base.x(), k.base.y()),
+                  1e-9);
+      // Clearance at the measurement height, along or across the row.
+      EXPECT_GE(k.clearance, s.stake_offset_min_m);
+      EXPECT_LE(k.clearance, s.stake_offset_max_m);
+      const Eigen::Vector3d pm = t.AxisPoint(t.measurement_height_m);
+      const Eigen::Vector3d ps =
+          k.base + (pm.z() - k.base.z()) / k.axis.z() * k.axis;
+      const Eigen::Vector2d d = (ps - pm).head<2>();
+      EXPECT_NEAR(d.norm() - t.RadiusAt(t.measurement_height_m) - k.radius,
+                  k.clearance, 1e-9);
+      EXPECT_LT(std::min(std::abs(d.x()), std::abs(d.y())), 1e-9);
+      (std::abs(d.x()) > std::abs(d.y()) ? along : across)++;
+      // The mesh: a rigid 16-gon at the area-equal radius, 0.1 m into the
+      // ground, nowhere inside the trunk.
+      ASSERT_GE(k.mesh, 0);
+      const Mesh& m = scene.meshes[k.mesh];
+      EXPECT_EQ(m.part, Part::kStake);
+      EXPECT_EQ(m.material, Material::kStake);
+      EXPECT_EQ(m.tree, -1);
+      const double area_k =
+          std::sqrt(2 * M_PI / (16 * std::sin(2 * M_PI / 16)));
+      for (const Eigen::Vector3f& p : m.positions) {
+        const Eigen::Vector3d q = p.cast<double>() - k.base;
+        const double along_axis = q.dot(k.axis);
+        EXPECT_GE(along_axis, -0.1 - 1e-5);
+        EXPECT_LE(along_axis, k.length + 1e-5);
+        const double r = (q - along_axis * k.axis).norm();
+        if (r > 1e-6) {
+          EXPECT_NEAR(r, area_k * k.radius, 1e-5);
+        }
+        const Eigen::Vector3d w = p.cast<double>() - t.base;
+        const double st = w.dot(t.axis);
+        if (st > -0.08 && st < t.lower_trunk_top_s_m) {
+          EXPECT_GT((w - st * t.axis).norm(), t.RadiusAt(st));
+        }
+      }
+    }
+  }
+  EXPECT_GT(along, 0);
+  EXPECT_GT(across, 0);
+}
+
+TEST(SynthScene, StakeProbabilityPicksSomeTrees) {
+  SynthConfig c = StakedConfig();
+  c.scene.num_trees = 20;
+  c.scene.stake_probability = 0.5;
+  const Scene scene = BuildScene(c);
+  EXPECT_GT(scene.stakes.size(), 3u);
+  EXPECT_LT(scene.stakes.size(), 17u);
+  for (size_t i = 1; i < scene.stakes.size(); ++i) {
+    EXPECT_LT(scene.stakes[i - 1].tree, scene.stakes[i].tree);
+  }
+}
+
 }  // namespace
 }  // namespace treemorph::synth

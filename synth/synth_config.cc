@@ -67,6 +67,22 @@ void SynthConfig::Check() const {
   RequireRange(s.num_wires, 0, 6, "scene.num_wires");
   RequireRange(s.wire_lowest_m, 0.2, 3.0, "scene.wire_lowest_m");
   RequireRange(s.wire_spacing_m, 0.1, 2.0, "scene.wire_spacing_m");
+  RequireRange(s.stake_probability, 0, 1, "scene.stake_probability");
+  RequireRange(s.stake_diameter_min_m, 0.005, 0.1,
+               "scene.stake_diameter_min_m");
+  RequireRange(s.stake_diameter_max_m, 0.005, 0.1,
+               "scene.stake_diameter_max_m");
+  RequireOrdered(s.stake_diameter_min_m, s.stake_diameter_max_m,
+                 "scene.stake_diameter_min_m", "scene.stake_diameter_max_m");
+  RequireRange(s.stake_height_min_m, 0.3, 4, "scene.stake_height_min_m");
+  RequireRange(s.stake_height_max_m, 0.3, 4, "scene.stake_height_max_m");
+  RequireOrdered(s.stake_height_min_m, s.stake_height_max_m,
+                 "scene.stake_height_min_m", "scene.stake_height_max_m");
+  RequireRange(s.stake_offset_min_m, 0.01, 0.5, "scene.stake_offset_min_m");
+  RequireRange(s.stake_offset_max_m, 0.01, 0.5, "scene.stake_offset_max_m");
+  RequireOrdered(s.stake_offset_min_m, s.stake_offset_max_m,
+                 "scene.stake_offset_min_m", "scene.stake_offset_max_m");
+  RequireRange(s.stake_tilt_max_deg, 0, 10, "scene.stake_tilt_max_deg");
   Require(
       s.neighbour_row_distance_m == 0 || (s.neighbour_row_distance_m >= 2.5 &&
                                           s.neighbour_row_distance_m <= 10),
@@ -145,6 +161,30 @@ void SynthConfig::Check() const {
   RequireRange(c.roi_hidden_trees, 0, 200, "capture.roi_hidden_trees");
   Require(s.num_trees - 2 * c.roi_hidden_trees >= 1, "capture.roi_hidden_trees",
           "leaves no tree in the captured region of interest");
+  RequireRange(c.front_skip_start_trees, 0, 500,
+               "capture.front_skip_start_trees");
+  RequireRange(c.front_skip_end_trees, 0, 500, "capture.front_skip_end_trees");
+  RequireRange(c.back_skip_start_trees, 0, 500,
+               "capture.back_skip_start_trees");
+  RequireRange(c.back_skip_end_trees, 0, 500, "capture.back_skip_end_trees");
+  Require(s.num_trees - 2 * c.roi_hidden_trees - c.front_skip_start_trees -
+                  c.front_skip_end_trees >=
+              1,
+          "capture.front_skip_start_trees",
+          "plus capture.front_skip_end_trees and capture.roi_hidden_trees "
+          "leave the front side no tree to capture");
+  Require(s.num_trees - 2 * c.roi_hidden_trees - c.back_skip_start_trees -
+                  c.back_skip_end_trees >=
+              1,
+          "capture.back_skip_start_trees",
+          "plus capture.back_skip_end_trees and capture.roi_hidden_trees "
+          "leave the back side no tree to capture");
+  Require(!c.loop ||
+              (c.front_skip_start_trees == 0 && c.front_skip_end_trees == 0 &&
+               c.back_skip_start_trees == 0 && c.back_skip_end_trees == 0),
+          "capture.loop",
+          "one walk around the row covers the same trees on both sides: set "
+          "the capture.*_skip_*_trees fields to 0");
   RequireRange(c.high_pass_height_m, 0.5, 5, "capture.high_pass_height_m");
   RequireRange(c.high_pass_tilt_deg, -10, 70, "capture.high_pass_tilt_deg");
   RequireRange(c.high_pass_fraction, 0.1, 0.8, "capture.high_pass_fraction");
@@ -182,7 +222,9 @@ void SynthConfig::Check() const {
   RequireRange(n.supersample, 1, 4, "sensor.supersample");
 }
 
-std::vector<std::string> PresetNames() { return {"tiny", "default", "row30"}; }
+std::vector<std::string> PresetNames() {
+  return {"tiny", "default", "row30", "hard"};
+}
 
 SynthConfig PresetConfig(const std::string& name) {
   SynthConfig c;
@@ -206,8 +248,16 @@ SynthConfig PresetConfig(const std::string& name) {
     c.capture.frames_per_side = 600;
     return c;
   }
+  if (name == "hard") {  // rows for testing automatic trunk detection
+    c.scene.stake_probability = 1.0;
+    c.scene.pole_every_trees = 3;
+    c.scene.weed_height_m = 0.20;
+    c.capture.back_skip_start_trees = 2;
+    c.capture.front_skip_end_trees = 1;
+    return c;
+  }
   throw std::invalid_argument("--preset: unknown preset \"" + name +
-                              "\" (expected tiny, default or row30)");
+                              "\" (expected tiny, default, row30 or hard)");
 }
 
 void ApplyNoiseLevel(const std::string& level, SynthConfig* config) {
@@ -283,6 +333,14 @@ std::vector<ConfigField> ConfigFields(SynthConfig* c) {
   TM_SCENE_D(wire_lowest_m);
   TM_SCENE_D(wire_spacing_m);
   TM_SCENE_D(neighbour_row_distance_m);
+  TM_SCENE_D(stake_probability);
+  TM_SCENE_D(stake_diameter_min_m);
+  TM_SCENE_D(stake_diameter_max_m);
+  TM_SCENE_D(stake_height_min_m);
+  TM_SCENE_D(stake_height_max_m);
+  TM_SCENE_D(stake_offset_min_m);
+  TM_SCENE_D(stake_offset_max_m);
+  TM_SCENE_D(stake_tilt_max_deg);
   TM_SCENE_D(slope_max_deg);
   TM_SCENE_D(undulation_amplitude_m);
   TM_SCENE_D(undulation_wavelength_m);
@@ -331,6 +389,10 @@ std::vector<ConfigField> ConfigFields(SynthConfig* c) {
   TM_CAP_D(camera_height_m);
   TM_CAP_D(start_margin_m);
   TM_CAP_I(roi_hidden_trees);
+  TM_CAP_I(front_skip_start_trees);
+  TM_CAP_I(front_skip_end_trees);
+  TM_CAP_I(back_skip_start_trees);
+  TM_CAP_I(back_skip_end_trees);
   B("capture.high_pass", "high_pass", &k.high_pass);
   TM_CAP_D(high_pass_height_m);
   TM_CAP_D(high_pass_tilt_deg);

@@ -38,6 +38,21 @@ struct SceneConfig {
   double wire_spacing_m = 0.75;
   double neighbour_row_distance_m = 3.6;  // 0 = no neighbouring rows
 
+  // Bamboo stakes tied to the trunks: with this probability a tree gets a
+  // straight rigid stake from the ground up, beside its trunk along the row
+  // (+-x) or across it (+-y), at random. 0 = no stakes (and no random draw:
+  // the scene is the same as without the stake fields).
+  double stake_probability = 0.0;
+  double stake_diameter_min_m = 0.012;
+  double stake_diameter_max_m = 0.025;
+  double stake_height_min_m = 1.2;  // top above the stake's base, vertical
+  double stake_height_max_m = 1.8;
+  // Surface-to-surface clearance between stake and trunk, horizontal, at the
+  // trunk's measurement height.
+  double stake_offset_min_m = 0.04;
+  double stake_offset_max_m = 0.10;
+  double stake_tilt_max_deg = 3.0;  // from vertical
+
   // Ground: z = slope + undulation + small bumps.
   double slope_max_deg = 4.0;  // |slope| along and across the row
   double undulation_amplitude_m = 0.05;
@@ -84,6 +99,7 @@ struct CaptureConfig {
   int height = 480;
   double vertical_fov_deg = 58.0;  // colour camera
   double fps = 5.0;                // frame rate of the written sequence
+  // Frames of a side covering the whole row (see the *_skip_* fields).
   int frames_per_side = 200;
   std::string view = "tilted";      // "horizontal" or "tilted"
   double tilt_deg = 12.0;           // downward tilt of the low pass if tilted
@@ -102,6 +118,15 @@ struct CaptureConfig {
   LightConfig front_light;
   LightConfig back_light;
   double exposure_variation = 0.06;  // relative, smooth over time
+  // One-sided coverage: a side's capture leaves out this many more trees at
+  // the row's start (the T-01 end, low x) or end (the last tree, high x),
+  // counted in tree order whichever way the side is walked. A side that
+  // skips trees walks a shorter stretch with proportionally fewer frames
+  // (frames_per_side is for the whole row), at the same speed.
+  int front_skip_start_trees = 0;
+  int front_skip_end_trees = 0;
+  int back_skip_start_trees = 0;
+  int back_skip_end_trees = 0;
 };
 
 struct SensorConfig {
@@ -132,7 +157,10 @@ struct SynthConfig {
   void Check() const;
 };
 
-// "tiny" (CI), "default" (demo) or "row30" (benchmark). Throws
+// "tiny" (CI), "default" (demo), "row30" (benchmark) or "hard" (default
+// with a bamboo stake at every trunk, a trellis pole every 3 trees, 0.2 m
+// weeds, and one-sided coverage: the back skips the first 2 trees, the
+// front the last one). Throws
 // std::invalid_argument for an unknown name.
 SynthConfig PresetConfig(const std::string& name);
 std::vector<std::string> PresetNames();

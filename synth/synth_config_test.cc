@@ -27,6 +27,89 @@ TEST(SynthConfig, PresetsPassCheck) {
   EXPECT_EQ(PresetConfig("row30").scene.num_trees, 30);
   EXPECT_TRUE(PresetConfig("default").capture.high_pass);
   EXPECT_TRUE(PresetConfig("row30").capture.high_pass);
+  // No stakes and both sides covering the whole row unless asked for.
+  for (const char* name : {"tiny", "default", "row30"}) {
+    const SynthConfig c = PresetConfig(name);
+    EXPECT_EQ(c.scene.stake_probability, 0) << name;
+    EXPECT_EQ(
+        c.capture.front_skip_start_trees + c.capture.front_skip_end_trees +
+            c.capture.back_skip_start_trees + c.capture.back_skip_end_trees,
+        0)
+        << name;
+  }
+}
+
+// "hard" = "default" plus stakes, poles every 3 trees, 0.2 m weeds and
+// one-sided coverage; every other field is the default's.
+TEST(SynthConfig, HardPresetIsTheDefaultWithTheHardConditions) {
+  SynthConfig hard = PresetConfig("hard");
+  EXPECT_EQ(hard.preset, "hard");
+  EXPECT_EQ(hard.scene.stake_probability, 1.0);
+  EXPECT_EQ(hard.scene.pole_every_trees, 3);
+  EXPECT_EQ(hard.scene.weed_height_m, 0.20);
+  EXPECT_EQ(hard.capture.back_skip_start_trees, 2);
+  EXPECT_EQ(hard.capture.front_skip_end_trees, 1);
+  EXPECT_EQ(hard.capture.front_skip_start_trees, 0);
+  EXPECT_EQ(hard.capture.back_skip_end_trees, 0);
+  EXPECT_EQ(hard.capture.frames_per_side,
+            PresetConfig("default").capture.frames_per_side);
+  SynthConfig d = PresetConfig("default");
+  d.preset = "hard";
+  d.scene.stake_probability = 1.0;
+  d.scene.pole_every_trees = 3;
+  d.scene.weed_height_m = 0.20;
+  d.capture.back_skip_start_trees = 2;
+  d.capture.front_skip_end_trees = 1;
+  EXPECT_EQ(ConfigToJson(hard), ConfigToJson(d));
+  // Stake ranges of bamboo stakes.
+  EXPECT_EQ(hard.scene.stake_diameter_min_m, 0.012);
+  EXPECT_EQ(hard.scene.stake_diameter_max_m, 0.025);
+  EXPECT_EQ(hard.scene.stake_height_min_m, 1.2);
+  EXPECT_EQ(hard.scene.stake_height_max_m, 1.8);
+  EXPECT_EQ(hard.scene.stake_offset_min_m, 0.04);
+  EXPECT_EQ(hard.scene.stake_offset_max_m, 0.10);
+  EXPECT_EQ(hard.scene.stake_tilt_max_deg, 3.0);
+}
+
+TEST(SynthConfig, BadStakeAndCoverageValuesRejectedNamingTheField) {
+  SynthConfig c;
+  c.scene.stake_probability = 1.5;
+  ExpectRejected(c, "scene.stake_probability");
+  c = SynthConfig();
+  c.scene.stake_diameter_min_m = 0.03;
+  c.scene.stake_diameter_max_m = 0.02;
+  ExpectRejected(c, "scene.stake_diameter_min_m");
+  c = SynthConfig();
+  c.scene.stake_height_max_m = 9;
+  ExpectRejected(c, "scene.stake_height_max_m");
+  c = SynthConfig();
+  c.scene.stake_offset_min_m = 0;
+  ExpectRejected(c, "scene.stake_offset_min_m");
+  c = SynthConfig();
+  c.scene.stake_tilt_max_deg = -1;
+  ExpectRejected(c, "scene.stake_tilt_max_deg");
+  c = SynthConfig();
+  c.capture.back_skip_end_trees = -1;
+  ExpectRejected(c, "capture.back_skip_end_trees");
+  c = SynthConfig();  // 8 trees: 7 + 1 leave the front nothing
+  c.capture.front_skip_start_trees = 7;
+  c.capture.front_skip_end_trees = 1;
+  ExpectRejected(c, "capture.front_skip_start_trees");
+  c = SynthConfig();  // 2 x 2 ROI + 3 + 1
+  c.capture.roi_hidden_trees = 2;
+  c.capture.back_skip_start_trees = 3;
+  c.capture.back_skip_end_trees = 1;
+  ExpectRejected(c, "capture.back_skip_start_trees");
+  c = SynthConfig();
+  c.capture.roi_hidden_trees = 2;
+  c.capture.back_skip_start_trees = 3;  // leaves T-06
+  EXPECT_NO_THROW(c.Check());
+  c = SynthConfig();
+  c.capture.high_pass = false;
+  c.capture.loop = true;
+  EXPECT_NO_THROW(c.Check());
+  c.capture.back_skip_start_trees = 1;  // a loop covers the same trees
+  ExpectRejected(c, "capture.loop");
 }
 
 TEST(SynthConfig, UnknownNamesRejected) {
@@ -148,6 +231,14 @@ TEST(SynthConfig, EveryFieldHasAUniqueFlag) {
   EXPECT_TRUE(flags.count("height"));
   EXPECT_TRUE(flags.count("fps"));
   EXPECT_TRUE(flags.count("seed"));
+  for (const char* flag :
+       {"stake_probability", "stake_diameter_min_m", "stake_diameter_max_m",
+        "stake_height_min_m", "stake_height_max_m", "stake_offset_min_m",
+        "stake_offset_max_m", "stake_tilt_max_deg", "front_skip_start_trees",
+        "front_skip_end_trees", "back_skip_start_trees",
+        "back_skip_end_trees"}) {
+    EXPECT_TRUE(flags.count(flag)) << flag;
+  }
 }
 
 }  // namespace

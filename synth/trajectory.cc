@@ -83,17 +83,42 @@ CameraSample MakeSample(const Scene& scene, const Wobble& wob,
   return out;
 }
 
-}  // namespace
-
-void CapturedRange(const Scene& scene, double* x0, double* x1) {
+// Range from the first to the last captured tree when `skip_start` and
+// `skip_end` trees are left out beyond the ROI.
+void RangeSkipping(const Scene& scene, int skip_start, int skip_end, double* x0,
+                   double* x1) {
   const CaptureConfig& c = scene.config.capture;
   const int roi = c.roi_hidden_trees;
   const int n = static_cast<int>(scene.trees.size());
-  const double a = scene.trees[roi].axis_ground_point.x();
-  const double b = scene.trees[n - 1 - roi].axis_ground_point.x();
-  const double margin = roi > 0 ? 0.3 : c.start_margin_m;
-  *x0 = a - margin;
-  *x1 = b + margin;
+  const double a = scene.trees[roi + skip_start].axis_ground_point.x();
+  const double b = scene.trees[n - 1 - roi - skip_end].axis_ground_point.x();
+  *x0 = a - (roi > 0 || skip_start > 0 ? 0.3 : c.start_margin_m);
+  *x1 = b + (roi > 0 || skip_end > 0 ? 0.3 : c.start_margin_m);
+}
+
+void SideSkips(const CaptureConfig& c, int side_sign, int* start, int* end) {
+  *start = side_sign > 0 ? c.front_skip_start_trees : c.back_skip_start_trees;
+  *end = side_sign > 0 ? c.front_skip_end_trees : c.back_skip_end_trees;
+}
+
+}  // namespace
+
+void CapturedRange(const Scene& scene, int side_sign, double* x0, double* x1) {
+  int start, end;
+  SideSkips(scene.config.capture, side_sign, &start, &end);
+  RangeSkipping(scene, start, end, x0, x1);
+}
+
+int SideFrameCount(const Scene& scene, int side_sign) {
+  const CaptureConfig& c = scene.config.capture;
+  int start, end;
+  SideSkips(c, side_sign, &start, &end);
+  if (start == 0 && end == 0) return c.frames_per_side;
+  double a, b, full_a, full_b;
+  RangeSkipping(scene, start, end, &a, &b);
+  RangeSkipping(scene, 0, 0, &full_a, &full_b);
+  return std::max(4, static_cast<int>(std::lround(c.frames_per_side * (b - a) /
+                                                  (full_b - full_a))));
 }
 
 std::vector<CameraSample> MakeSideTrajectory(const Scene& scene,
@@ -102,10 +127,10 @@ std::vector<CameraSample> MakeSideTrajectory(const Scene& scene,
   const Wobble wob(
       Hash(static_cast<uint64_t>(scene.config.seed), 0x7A11 + side_sign));
   double xa, xb;
-  CapturedRange(scene, &xa, &xb);
+  CapturedRange(scene, side_sign, &xa, &xb);
   if (side_sign < 0)
     std::swap(xa, xb);  // the back side is walked the other way
-  const int n = c.frames_per_side;
+  const int n = SideFrameCount(scene, side_sign);
   int n_high = 0, n_trans = 0;
   if (c.high_pass) {
     n_high =
@@ -156,7 +181,7 @@ std::vector<CameraSample> MakeLoopTrajectory(const Scene& scene) {
   const CaptureConfig& c = scene.config.capture;
   const Wobble wob(Hash(static_cast<uint64_t>(scene.config.seed), 0x100F));
   double xa, xb;
-  CapturedRange(scene, &xa, &xb);
+  CapturedRange(scene, 1, &xa, &xb);  // the same for both (no skips in a loop)
   const int n = 2 * c.frames_per_side;
   const double d = c.camera_distance_m;
   const double turn_len = M_PI * d;

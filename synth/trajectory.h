@@ -27,13 +27,24 @@ struct CameraSample {
   PassKind pass = PassKind::kLow;
 };
 
-// side_sign: +1 front, -1 back. Returns frames_per_side samples.
+// side_sign: +1 front, -1 back. Returns SideFrameCount(scene, side_sign)
+// samples.
 std::vector<CameraSample> MakeSideTrajectory(const Scene& scene, int side_sign);
 // Loop: 2 * frames_per_side samples, front walk, turn around the row end,
 // back walk.
 std::vector<CameraSample> MakeLoopTrajectory(const Scene& scene);
 
-// x range of the captured region (trees outside it are never seen).
-void CapturedRange(const Scene& scene, double* x0, double* x1);
+// x range walked by one side (side_sign +1 front, -1 back): from the first
+// to the last tree that side captures (CaptureConfig::roi_hidden_trees and
+// that side's *_skip_*_trees left out), plus start_margin_m beyond a row end
+// and 0.3 m beyond a tree that is followed by trees left out. Trees outside
+// it are not captured by that side (they may show at the edges of its first
+// or last frames). Without one-sided coverage both sides walk the same range.
+void CapturedRange(const Scene& scene, int side_sign, double* x0, double* x1);
+
+// Frames of one side's walk: frames_per_side for a side covering the same
+// range as without one-sided coverage, otherwise in proportion to its walked
+// length (the same walking speed), at least 4.
+int SideFrameCount(const Scene& scene, int side_sign);
 
 }  // namespace treemorph::synth
