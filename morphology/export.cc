@@ -50,7 +50,7 @@ std::string MeasurementsCsv(const std::vector<TreeMeasurement>& trees) {
          "status,canopy_width_along_m,canopy_width_across_m,"
          "canopy_base_height_m,observed_canopy_share,top_observed,"
          "trunk_diameter_front_m,trunk_diameter_back_m,num_points,"
-         "num_canopy_points\n";
+         "num_canopy_points,along_row_m\n";
   for (const TreeMeasurement& t : trees) {
     out << CsvText(t.tree_id) << ',' << Cell(t.trunk_diameter_m) << ','
         << Cell(t.tree_height_m) << ',' << Cell(t.canopy_volume_alpha_m3) << ','
@@ -62,7 +62,7 @@ std::string MeasurementsCsv(const std::vector<TreeMeasurement>& trees) {
         << (t.top_observed ? (*t.top_observed ? "1" : "0") : "") << ','
         << Cell(t.trunk_diameter_front_m) << ','
         << Cell(t.trunk_diameter_back_m) << ',' << t.num_points << ','
-        << t.num_canopy_points << '\n';
+        << t.num_canopy_points << ',' << Cell(t.along_row_m) << '\n';
   }
   return out.str();
 }
@@ -91,6 +91,7 @@ std::string MeasurementsJson(const RowMeasurement& row) {
     j["canopy_width_across_m"] = Opt(t.canopy_width_across_m);
     j["canopy_base_height_m"] = Opt(t.canopy_base_height_m);
     j["observed_canopy_share"] = Opt(t.observed_canopy_share);
+    j["along_row_m"] = Opt(t.along_row_m);
     j["top_observed"] = t.top_observed ? Json(*t.top_observed) : Json(nullptr);
     j["trunk_diameter_front_m"] = Opt(t.trunk_diameter_front_m);
     j["trunk_diameter_back_m"] = Opt(t.trunk_diameter_back_m);

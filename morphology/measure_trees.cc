@@ -358,6 +358,34 @@ RowMeasurement MeasureTrees(const PointCloud& cloud,
     m.num_small_component_points = segment.num_small_component_points;
     row.trees.push_back(std::move(m));
   }
+  // Along the row: the bases on the row direction, from the first id's end.
+  {
+    std::vector<size_t> with_base;
+    for (size_t i = 0; i < row.trees.size(); ++i) {
+      if (row.trees[i].base.allFinite() && row.trees[i].along.norm() > 0.5) {
+        with_base.push_back(i);
+      }
+    }
+    if (!with_base.empty()) {
+      const Eigen::Vector3d d = row.trees[with_base.front()].along.normalized();
+      auto by_id = with_base;
+      std::sort(by_id.begin(), by_id.end(), [&](size_t a, size_t b) {
+        return row.trees[a].tree_id < row.trees[b].tree_id;
+      });
+      const double sign =
+          d.dot(row.trees[by_id.back()].base - row.trees[by_id.front()].base) <
+                  0
+              ? -1.0
+              : 1.0;
+      double lo = std::numeric_limits<double>::infinity();
+      for (size_t i : with_base) {
+        lo = std::min(lo, sign * d.dot(row.trees[i].base));
+      }
+      for (size_t i : with_base) {
+        row.trees[i].along_row_m = sign * d.dot(row.trees[i].base) - lo;
+      }
+    }
+  }
   return row;
 }
 

@@ -117,6 +117,10 @@ struct TreeMeasurement {
   std::optional<bool> top_observed;
   std::optional<double> trunk_diameter_front_m;
   std::optional<double> trunk_diameter_back_m;
+  // Distance of the trunk base along the row from the first trunk (m), the
+  // row oriented from the first tree id to the last: how a user matches
+  // trees numbered by a detector to a field map.
+  std::optional<double> along_row_m;
   // The back side's height above the front's, along the ground normal, as
   // side_registration estimated it (ground: where the trunk axis meets the
   // back's ground minus where it meets the front's; crown: CrownSideOffset),

@@ -1,5 +1,7 @@
 #include "semantic/trunk_proposals.h"
 
+#include "colmap_ext/row_dataset.h"
+
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <array>
@@ -174,6 +176,7 @@ bool GroundRectangle(const CameraIntrinsics& camera, const Vec3& centre,
                      const Rigid3d& cam_from_world, const cv::Mat& depth,
                      const Tree& t, const TrunkProposalOptions& options,
                      Vec2* lo, Vec2* hi) {
+  const Rigid3d world_from_cam = cam_from_world.Inverse();
   Vec3 ey = centre - t.base;
   ey -= ey.dot(t.normal) * t.normal;
   if (!(ey.norm() > 1e-6)) return false;  // camera straight above the base
@@ -199,8 +202,20 @@ bool GroundRectangle(const CameraIntrinsics& camera, const Vec3& centre,
       const int py = static_cast<int>(std::lround(uv.y()));
       if (px < 0 || py < 0 || px >= depth.cols || py >= depth.rows) continue;
       ++in_image;
+      // Seen: the measured surface along the pixel's ray lies near the
+      // local ground plane (soil, weeds, the trunk's foot), not a hole and
+      // not an occluder far above it. A height test, not a depth test: at
+      // the grazing angles the ground is seen at, a few cm of undulation
+      // are many cm of depth.
       const float zm = depth.at<float>(py, px);
-      if (zm > 0 && std::abs(zm - z) <= options.depth_tolerance_m) ++visible;
+      if (!(zm > 0)) continue;
+      const Vec3 x = world_from_cam * BackProjectDepthPixel(
+                                          camera, Vec2(px, py), zm);
+      const double h = t.normal.dot(x - t.base);
+      if (h >= -options.ground_height_tolerance_m &&
+          h <= options.ground_max_height_m) {
+        ++visible;
+      }
     }
   }
   const Vec2 l = box.min().cwiseMax(Vec2(0, 0));
@@ -438,6 +453,11 @@ void TrunkProposalOptions::Check() const {
   RequireOption(
       min_ground_visible_fraction >= 0 && min_ground_visible_fraction <= 1,
       kName, "min_ground_visible_fraction", "must be in [0, 1]");
+  RequireOption(ground_height_tolerance_m >= 0 &&
+                    std::isfinite(ground_height_tolerance_m),
+                kName, "ground_height_tolerance_m", "must be >= 0");
+  RequireOption(ground_max_height_m > 0 && std::isfinite(ground_max_height_m),
+                kName, "ground_max_height_m", "must be positive");
   RequireOption(ground_frames_per_tree >= 0, kName, "ground_frames_per_tree",
                 "must be non-negative");
   RequireOption(min_ground_frame_separation >= 1, kName,

@@ -135,6 +135,12 @@ struct TrunkProposalOptions {
   int ground_grid = 9;
   double min_ground_box_px = 20.0;
   double min_ground_visible_fraction = 0.5;
+  // A ground sample is seen when the measured surface on its ray stands
+  // within [-ground_height_tolerance_m, ground_max_height_m] of the local
+  // ground plane through the base: the plane misses the soil's undulation
+  // and slope by a few cm over the patch, weeds stand up to ~0.2 m.
+  double ground_height_tolerance_m = 0.1;
+  double ground_max_height_m = 0.25;
   int ground_frames_per_tree = 2;  // 0 = no ground shapes
   int min_ground_frame_separation = 3;
 

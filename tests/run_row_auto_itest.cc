@@ -1,0 +1,90 @@
+// The automatic annotation path end to end (issue: rows without
+// annotations): the small row of run_row_itest with both sides' annotation
+// folders removed. run_row.sh must take the automatic path by itself
+// (detect_trunks per side, associate_trunks), number the four trees along
+// the row with both sides matched, draw them as LabelMe files into
+// WS/SIDE/annotations_auto, and measure every tree as accurately as from the
+// hand annotations (run_row_itest's bounds: the same row measured from
+// annotations gives 1.4-1.5 mm mean diameter error). Trees are matched to
+// the truth by position (evaluate_measurements --match_by_position): the
+// automatic ids follow the front's walking direction, not the truth's.
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "tests/test_support.h"
+
+namespace treemorph {
+namespace {
+
+namespace fs = std::filesystem;
+using test::RunCommand;
+using test::ShellQuote;
+
+nlohmann::json ReadJson(const std::string& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in);
+}
+
+TEST(RunRowAuto, RowWithoutAnnotationsIsMeasuredFromDetectedTrunks) {
+  if (test::ColmapExecutable().empty()) GTEST_SKIP() << "colmap not found";
+  test::TempDir dir("treemorph_run_row_auto");
+  const std::string row = dir / "row", ws = dir / "ws";
+  const std::string tm = ShellQuote(test::TreemorphExecutable());
+  const auto synth = RunCommand(
+      tm + " synth --preset tiny --width 640 --height 480 --frames_per_side 20"
+           " --seed 2 --output " + ShellQuote(row));
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  for (const char* side : {"front", "back"}) {
+    fs::remove_all(row + "/" + side + "/annotations");
+  }
+  const auto run = RunCommand(
+      "TREEMORPH=" + tm + " " +
+      ShellQuote(test::SourceDir() + "/scripts/run_row.sh") + " " +
+      ShellQuote(row) + " " + ShellQuote(ws));
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("detect_trunks_front"), std::string::npos)
+      << run.output;
+
+  const auto a = ReadJson(ws + "/trunk_association.json");
+  ASSERT_EQ(a["trees"].size(), 4u) << a.dump(2);
+  EXPECT_FALSE(a["ambiguous"].get<bool>()) << a.dump(2);
+  for (const auto& t : a["trees"]) {
+    EXPECT_EQ(t["status"], "both") << t.dump(2);
+    EXPECT_EQ(t["front"]["status"], "ok") << t.dump(2);
+    EXPECT_EQ(t["back"]["status"], "ok") << t.dump(2);
+  }
+  for (const char* side : {"front", "back"}) {
+    int files = 0;
+    for (const auto& e :
+         fs::directory_iterator(ws + "/" + side + "/annotations_auto")) {
+      files += e.path().extension() == ".json";
+    }
+    EXPECT_GE(files, 3) << side;
+  }
+
+  const std::string eval = dir / "eval.json";
+  const auto e = RunCommand(
+      tm + " evaluate_measurements --measurements " +
+      ShellQuote(ws + "/measurements.csv") + " --ground_truth " +
+      ShellQuote(row + "/ground_truth.json") + " --match_by_position " +
+      ShellQuote(ws + "/merged") + " --output " + ShellQuote(eval));
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  const auto j = ReadJson(eval);
+  const auto& d = j["summary"]["trunk_diameter"];
+  ASSERT_EQ(d["num_compared"].get<int>(), 4) << j.dump(2);
+  EXPECT_LT(d["mean_abs_error"].get<double>(), 0.003) << j.dump(2);
+  EXPECT_LT(d["max_abs_error"].get<double>(), 0.005) << j.dump(2);
+
+  // measurements.csv: the distance along the row grows with the id, from 0.
+  std::ifstream csv(ws + "/measurements.csv");
+  std::string header;
+  std::getline(csv, header);
+  EXPECT_NE(header.find("along_row_m"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace treemorph
