@@ -17,6 +17,7 @@
 #include "colmap_ext/error.h"
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
+#include "semantic/depth_refinement.h"
 #include "semantic/frame_poses.h"
 #include "semantic/trunk_detection.h"
 
@@ -55,6 +56,10 @@ int RunDetectTrunks(int argc, char** argv) {
     options.Add("corridor_half_width_m", &o.corridor_half_width_m,
                 "stems farther than this from the row line are dropped");
     options.Add("pixel_stride", &o.pixel_stride, "depth pixels sampled");
+    double sigma_disparity_px = 0.1;  // as extract_semantics
+    options.Add("sigma_disparity_px", &sigma_disparity_px,
+                "disparity noise of the depth camera (with rig.json's "
+                "stereo_baseline_m: the depth noise a stem's fit is held to)");
     options.Add("max_points", &o.max_points, "depth points read at most");
     if (!options.Parse(argc, argv)) return 0;
     const auto t0 = std::chrono::steady_clock::now();
@@ -71,6 +76,10 @@ int RunDetectTrunks(int argc, char** argv) {
     load.allow_missing_depth = true;
     const RowDataset row = RowDataset::Load(row_path, load);
     const Rig& rig = row.rig();
+    if (rig.stereo_baseline_m && *rig.stereo_baseline_m > 0) {
+      o.depth_sigma_at_1m_m =
+          DepthNoiseModel::FromRig(rig, sigma_disparity_px).SigmaZ(1.0);
+    }
     RequireInput(fs::is_directory(input_path), input_path,
                  "metric model not found (run reconstruct_" +
                      std::string(SideName(side)) + " first)");
@@ -119,6 +128,12 @@ int RunDetectTrunks(int argc, char** argv) {
       std::cout << ", " << n << " " << why;
     }
     std::cout << ") in " << secs << " s";
+    if (d.report.num_post_test_undetermined > 0) {
+      std::cout << "; warning: " << d.report.num_post_test_undetermined
+                << " stem(s) not seen up to " << o.post_min_top_m
+                << " m above the ground: posts among them cannot be told "
+                   "from trunks (record a raised pass)";
+    }
     if (!d.report.message.empty()) std::cout << "; " << d.report.message;
     std::cout << "\n";
     for (const DetectedStem& s : d.stems) {

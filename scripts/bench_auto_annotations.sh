@@ -16,7 +16,8 @@
 # --match_by_position; the table goes to bench/auto_annotations.md
 # (OUT=... to write elsewhere). RERUN_MANUAL=1 (the default) first re-runs
 # the annotated workspace from refine_depth_front with the same binary, so
-# that both columns come from the same code.
+# that both columns come from the same code. TABLE_ONLY=1 only writes the
+# table from the evaluations already in WORK/eval.
 set -euo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 WORK=${1:?usage: bench_auto_annotations.sh WORK [ROW_NAME ...]}
@@ -29,6 +30,7 @@ PY=/usr/bin/python3
 mkdir -p "$WORK/rows" "$WORK/ws" "$WORK/eval"
 export TREEMORPH=$TM GLOG_logtostderr=1
 for n in "${NAMES[@]}"; do
+  [ "${TABLE_ONLY:-0}" = 1 ] && break
   row=$WORK/rows/$n; ws=$WORK/ws/$n
   if [ ! -f "$row/rig.json" ]; then
     preset=${n%-s*}; seed=${n##*-s}

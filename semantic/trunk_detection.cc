@@ -242,7 +242,7 @@ struct StemFit {
 };
 
 StemFit FitStem(const std::vector<Eigen::Vector3d>& pts, const RowFrame& f,
-                const TrunkDetectionOptions& o) {
+                const TrunkDetectionOptions& o, double range_m) {
   StemFit out;
   std::vector<Eigen::Vector2d> sc;
   Eigen::Vector3d mean = Eigen::Vector3d::Zero();
@@ -315,7 +315,9 @@ StemFit FitStem(const std::vector<Eigen::Vector3d>& pts, const RowFrame& f,
   } else if (std::acos(std::min(1.0, cur.axis.dot(f.u))) >
              o.max_tilt_deg * M_PI / 180) {
     out.reason = "tilted";
-  } else if (out.rms > o.max_rms_m) {
+  } else if (out.rms >
+             std::max(o.max_rms_m, o.max_rms_sigmas * o.depth_sigma_at_1m_m *
+                                       range_m * range_m)) {
     out.reason = "not_a_cylinder";
   } else if (n < o.min_stem_points) {
     out.reason = "few_points";
@@ -359,8 +361,9 @@ PostTestResult PostTest(const std::vector<Eigen::Vector3d>& loc,
   ro.max_num_iterations = 50;
   CylinderRefineReport rep;
   const Cylinder tall = RefineCylinder(pts, cyl, ro, &rep);
+  const double lo = o.post_test_bottom_m;
   const int n = static_cast<int>(
-      std::round((o.post_test_top_m - o.band_top_m) / o.post_slab_m));
+      std::round((o.post_test_top_m - lo) / o.post_slab_m));
   std::vector<std::vector<double>> dist(n);
   std::vector<double> band_d;
   for (size_t i = 0; i < pts.size(); ++i) {
@@ -370,8 +373,9 @@ PostTestResult PostTest(const std::vector<Eigen::Vector3d>& loc,
       band_d.push_back(d);
       continue;
     }
+    if (hrel[i] < lo) continue;
     const int k = std::min(
-        n - 1, static_cast<int>((hrel[i] - o.band_top_m) / o.post_slab_m));
+        n - 1, static_cast<int>((hrel[i] - lo) / o.post_slab_m));
     dist[k].push_back(d);
   }
   auto robust_sigma = [](const std::vector<double>& v) {
@@ -387,16 +391,24 @@ PostTestResult PostTest(const std::vector<Eigen::Vector3d>& loc,
   // more than the band's (the same surface at the same range), not the
   // diffuse spread of a thin leader and its twigs.
   std::vector<double> hs, rs;
+  int observed = 0;
   for (int k = 0; k < n; ++k) {
     if (static_cast<int>(dist[k].size()) < o.post_min_slab_points) continue;
+    ++observed;
+    out.observed_top_m = lo + (k + 1) * o.post_slab_m;
     if (robust_sigma(dist[k]) > o.post_max_spread_ratio * out.band_sigma_m) {
       continue;
     }
-    hs.push_back(o.band_top_m + (k + 0.5) * o.post_slab_m);
+    hs.push_back(lo + (k + 0.5) * o.post_slab_m);
     rs.push_back(tall.radius + UpperMedian(dist[k]));
   }
+  out.num_observed_slabs = observed;
   out.num_slabs = n;
-  out.support = n > 0 ? static_cast<double>(hs.size()) / n : 0;
+  // Slabs the cameras did not see above the band (a low pass sees a post
+  // up to ~1.3 m) are neither for nor against.
+  out.support = observed >= o.post_min_observed_slabs
+                    ? static_cast<double>(hs.size()) / observed
+                    : 0;
   if (hs.size() >= 3) {
     double mh = 0, mr = 0;
     for (size_t i = 0; i < hs.size(); ++i) {
@@ -413,7 +425,9 @@ PostTestResult PostTest(const std::vector<Eigen::Vector3d>& loc,
     const double slope = shh > 0 ? shr / shh : 0;
     out.taper_per_m = -slope / world_cyl.radius;
   }
-  out.is_post = rep.converged && out.support >= o.post_min_support &&
+  out.determined = out.observed_top_m >= o.post_min_top_m;
+  out.is_post = rep.converged && out.determined &&
+                out.support >= o.post_min_support &&
                 out.taper_per_m < o.max_post_taper_per_m;
   return out;
 }
@@ -467,18 +481,32 @@ void TrunkDetectionOptions::Check() const {
                 "must be in (0, 90)");
   RequireOption(max_rms_m > 0 && Finite(max_rms_m), n, "max_rms_m",
                 "must be positive");
+  RequireOption(depth_sigma_at_1m_m >= 0 && Finite(depth_sigma_at_1m_m), n,
+                "depth_sigma_at_1m_m", "must be >= 0");
+  RequireOption(max_rms_sigmas > 0 && Finite(max_rms_sigmas), n,
+                "max_rms_sigmas", "must be positive");
   RequireOption(min_stem_points >= 10, n, "min_stem_points", "must be >= 10");
   RequireOption(corridor_half_width_m > 0 && Finite(corridor_half_width_m), n,
                 "corridor_half_width_m", "must be positive");
-  RequireOption(post_test_top_m > band_top_m + post_slab_m &&
+  RequireOption(post_test_bottom_m >= band_top_m &&
+                    Finite(post_test_bottom_m),
+                n, "post_test_bottom_m", "must be >= band_top_m");
+  RequireOption(post_test_top_m > post_test_bottom_m + post_slab_m &&
                     Finite(post_test_top_m),
-                n, "post_test_top_m", "must exceed band_top_m + post_slab_m");
+                n, "post_test_top_m",
+                "must exceed post_test_bottom_m + post_slab_m");
   RequireOption(post_slab_m > 0 && Finite(post_slab_m), n, "post_slab_m",
                 "must be positive");
   RequireOption(post_max_spread_ratio >= 1 && Finite(post_max_spread_ratio),
                 n, "post_max_spread_ratio", "must be >= 1");
   RequireOption(post_min_slab_points >= 1, n, "post_min_slab_points",
                 "must be >= 1");
+  RequireOption(post_min_observed_slabs >= 2, n, "post_min_observed_slabs",
+                "must be >= 2");
+  RequireOption(post_min_top_m > post_test_bottom_m &&
+                    post_min_top_m <= post_test_top_m,
+                n, "post_min_top_m",
+                "must be in (post_test_bottom_m, post_test_top_m]");
   RequireOption(post_min_support > 0 && post_min_support <= 1, n,
                 "post_min_support", "must be in (0, 1]");
   RequireOption(max_post_taper_per_m > 0 && Finite(max_post_taper_per_m), n,
@@ -639,7 +667,14 @@ std::vector<DetectedStem> DetectTrunksInPoints(
       ++rep.rejected["few_points"];
       continue;
     }
-    StemFit fit = FitStem(pts, f, o);
+    // The range the stem was seen from: across the row from the cameras'
+    // line, and down from their mean height to the band.
+    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+    for (const auto& x : pts) centroid += x;
+    centroid /= static_cast<double>(pts.size());
+    const Eigen::Vector3d lc = f.Local(centroid);
+    const double range = std::hypot(lc.y(), lc.z());
+    StemFit fit = FitStem(pts, f, o, range);
     if (!fit.ok) {
       ++rep.rejected[fit.reason];
       continue;
@@ -732,6 +767,7 @@ std::vector<DetectedStem> DetectTrunksInPoints(
     s.along_row_m = lb.x();
     s.across_row_m = lb.y() - (a + b * lb.x());
     s.post_test = PostTest(loc, f, gf, s.cylinder, o);
+    if (!s.post_test.determined) ++rep.num_post_test_undetermined;
     if (s.post_test.is_post) {
       s.kind = StemKind::kPost;
       ++rep.num_poles;
@@ -809,6 +845,7 @@ std::string TrunkDetectionsToJson(const SideTrunkDetections& d) {
                  {"candidates", r.num_candidates},
                  {"rejected", r.rejected},
                  {"poles", r.num_poles},
+                 {"post_test_undetermined", r.num_post_test_undetermined},
                  {"row_line_offset_m", r.row_line_offset_m},
                  {"row_line_slope", r.row_line_slope},
                  {"message", r.message}};
@@ -827,7 +864,10 @@ std::string TrunkDetectionsToJson(const SideTrunkDetections& d) {
     o["post_test"] = {{"support", s.post_test.support},
                       {"taper_per_m", s.post_test.taper_per_m},
                       {"band_sigma_m", s.post_test.band_sigma_m},
-                      {"slabs", s.post_test.num_slabs}};
+                      {"slabs", s.post_test.num_slabs},
+                      {"observed_slabs", s.post_test.num_observed_slabs},
+                      {"observed_top_m", s.post_test.observed_top_m},
+                      {"determined", s.post_test.determined}};
     j["stems"].push_back(o);
   }
   return j.dump(1) + "\n";

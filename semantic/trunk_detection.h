@@ -52,6 +52,10 @@
 //     band's: the same rigid surface at the same range, not the diffuse
 //     spread of a thin leader, its twigs and leaves (measured on `default`:
 //     posts 3-6 mm in every slab up to 2.2 m, trunks 6-20 mm above 1 m).
+//     The share counts the slabs the cameras saw: a low pass sees a post
+//     only up to ~1.3 m. Limitation: a trunk whose canopy base is above
+//     the highest point seen is taken as a post; a stem not seen up to
+//     post_min_top_m is a trunk (a low capture cannot tell posts apart).
 // Stems are sorted along d. Each carries why it was kept; the report
 // counts every rejection by reason.
 
@@ -95,20 +99,43 @@ struct TrunkDetectionOptions {
   double min_radius_m = 0.015;
   double max_radius_m = 0.15;
   double max_tilt_deg = 15.0;
+  // A stem's RMS distance must be at most max(max_rms_m, max_rms_sigmas x
+  // the depth noise at the range it was seen from): sigma(z) =
+  // depth_sigma_at_1m_m z^2 (stereo: z^2 sigma_d / (f b); the CLI takes it
+  // from rig.json). 1.6 sigmas: a cylinder's residuals are the depth noise
+  // (measured 1.0-1.2 sigma on the rendered rows) plus the fit's share of
+  // the flying pixels at its limbs.
   double max_rms_m = 0.006;
+  double depth_sigma_at_1m_m = 0.0023;  // D435 at 0.08 px disparity noise
+  double max_rms_sigmas = 1.6;
   int min_stem_points = 100;
   // Row line.
   double corridor_half_width_m = 0.3;
   // Posts: a stem is a post when the same cylinder, refitted over
   // [band_bottom_m, post_test_top_m], holds points in at least
-  // post_min_support of the slabs above the band and does not taper: timber,
+  // post_min_support of the slabs tested above the canopy base and does not
+  // taper: timber,
   // concrete and steel posts keep their width (< 2 % per metre), tree trunks
   // narrow by 10-25 % per metre and branch into the canopy.
+  // The slabs tested: above the canopy base of trained fruit trees (0.5-1.2
+  // m), where a trunk has become a thin leader among branches and leaves
+  // while a post is still the same surface; up to post_test_top_m.
+  double post_test_bottom_m = 1.2;
   double post_test_top_m = 2.2;
   double post_slab_m = 0.1;
   double post_max_spread_ratio = 1.5;
   int post_min_slab_points = 10;
-  double post_min_support = 0.8;
+  double post_min_support = 0.8;  // of the slabs observed above the band
+  // At least this many of the tested slabs must be seen; a stem seen less
+  // is a trunk.
+  int post_min_observed_slabs = 4;
+  // A post is declared only when the cameras saw the stem up to this height
+  // above the ground: trained fruit trees branch below it (canopy bases
+  // 0.5-1.2 m), so a trunk seen only as high as its clean lower part and
+  // thick leader looks like a post. A low capture that never sees this high
+  // (no raised pass) cannot tell posts from trunks: every stem is a trunk
+  // and the report counts them (post_test_undetermined).
+  double post_min_top_m = 1.6;
   double max_post_taper_per_m = 0.07;
   // Throws std::invalid_argument naming the bad field.
   void Check() const;
@@ -124,10 +151,13 @@ const char* StemKindName(StemKind kind);  // "trunk" / "post"
 
 struct PostTestResult {
   bool is_post = false;
-  double support = 0;      // share of the slabs above the band with points
+  double support = 0;      // share of the observed tested slabs that are a surface
   double taper_per_m = 0;  // relative radius decrease per metre
   double band_sigma_m = 0; // robust spread of the band's points
-  int num_slabs = 0;       // slabs above the band tested
+  int num_slabs = 0;       // slabs tested (post_test_bottom_m..post_test_top_m)
+  int num_observed_slabs = 0;  // ... holding post_min_slab_points points
+  double observed_top_m = 0;   // top of the highest observed slab
+  bool determined = false;     // observed_top_m >= post_min_top_m
 };
 
 struct DetectedStem {
@@ -156,6 +186,7 @@ struct TrunkDetectionReport {
   int num_candidates = 0;        // linked stems tried
   std::map<std::string, int> rejected;  // by reason
   int num_poles = 0;  // stems that are posts
+  int num_post_test_undetermined = 0;  // stems not seen up to post_min_top_m
   std::string message;  // why nothing was found, empty otherwise
 };
 
