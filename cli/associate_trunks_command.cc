@@ -217,10 +217,19 @@ int RunAssociateTrunks(int argc, char** argv) {
         if (frames[i].depth_path.empty()) return cv::Mat();
         return row.ReadDepthMetres(frames[i]);
       };
-      const TrunkProposalResult r =
+      TrunkProposalResult r =
           ProposeTrunkAnnotations(rig.color, pf, load_depth, trunks, po);
-      const ProposalWriteReport w = WriteProposalFiles(
-          (side_ws / "annotations_auto").string(), pf, r);
+      // imagePath relative to the annotation folder, so that LabelMe opens
+      // the row's own colour frame.
+      const fs::path ann_dir = side_ws / "annotations_auto";
+      for (auto& [i, file] : r.files) {
+        std::error_code ec;
+        const fs::path rel = fs::relative(
+            frames[i].color_path, fs::absolute(ann_dir).lexically_normal(), ec);
+        if (!ec && !rel.empty()) file.image_path = rel.generic_string();
+      }
+      const ProposalWriteReport w =
+          WriteProposalFiles(ann_dir.string(), pf, r);
       for (const auto& tr : r.trees) {
         Json sj = {{"status", tr.status},
                    {"trunk_frames", tr.trunk_stems},

@@ -453,6 +453,76 @@ def figure_alpha_curves(trees, details, gt, path):
     save_figure(fig, path)
 
 
+def detected_trunk_thumbnails(workspace):
+    """(tree id, side, image crop, polygon in crop pixels) of every tree of
+    WORKSPACE/trunk_association.json (the automatic path), from the first
+    trunk frame drawn for it on each side (WORKSPACE/SIDE/annotations_auto,
+    its imagePath naming the colour frame)."""
+    import matplotlib.pyplot as plt
+    path = os.path.join(workspace, "trunk_association.json")
+    assoc = read_json(path)
+    out = []
+    for t in assoc.get("trees", []):
+        for side in ("front", "back"):
+            frames = t.get(side, {}).get("trunk_frames", [])
+            if not frames:
+                out.append((t["id"], side, None, None))
+                continue
+            ann = os.path.join(workspace, side, "annotations_auto",
+                               frames[0] + ".json")
+            try:
+                a = read_json(ann)
+                shape = next(sh for sh in a["shapes"]
+                             if sh["label"] == "trunk:" + t["id"])
+                image = plt.imread(os.path.join(os.path.dirname(ann),
+                                                a["imagePath"]))
+            except (InputError, StopIteration, OSError, KeyError, ValueError):
+                out.append((t["id"], side, None, None))
+                continue
+            poly = np.array(shape["points"], dtype=float)
+            c = poly.mean(axis=0)
+            half = max(40.0, 1.5 * (poly[:, 0].max() - poly[:, 0].min()))
+            x0 = int(max(0, c[0] - half))
+            x1 = int(min(image.shape[1], c[0] + half))
+            y0 = int(max(0, c[1] - 2 * half))
+            y1 = int(min(image.shape[0], c[1] + 2 * half))
+            out.append((t["id"], side, image[y0:y1, x0:x1],
+                        poly - np.array([x0, y0])))
+    return out
+
+
+def figure_detected_trunks(thumbs, path):
+    ids = []
+    for tid, _, _, _ in thumbs:
+        if tid not in ids:
+            ids.append(tid)
+    per_row = min(10, len(ids))
+    blocks = (len(ids) + per_row - 1) // per_row
+    fig = new_figure(1.1 * per_row, 2.6 * blocks)
+    for k, tid in enumerate(ids):
+        for r, side in enumerate(("front", "back")):
+            ax = fig.add_subplot(2 * blocks, per_row,
+                                 (2 * (k // per_row) + r) * per_row +
+                                 k % per_row + 1)
+            ax.set_xticks([])
+            ax.set_yticks([])
+            hit = [x for x in thumbs if x[0] == tid and x[1] == side]
+            if hit and hit[0][2] is not None:
+                _, _, crop, poly = hit[0]
+                ax.imshow(crop)
+                ring = np.vstack([poly, poly[:1]])
+                ax.plot(ring[:, 0], ring[:, 1], color="#ff3030", lw=1)
+            else:
+                ax.text(0.5, 0.5, "not seen", ha="center", va="center",
+                        fontsize=7, transform=ax.transAxes)
+            if r == 0:
+                ax.set_title(tid, fontsize=8)
+            if k % per_row == 0:
+                ax.set_ylabel(side, fontsize=8)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def convex_hull_2d(p):
     """Andrew's monotone chain; p: (n, 2). Returns the hull, closed."""
     pts = sorted(set(map(tuple, np.round(p, 6))))
@@ -1212,6 +1282,21 @@ def build_report(args, tmp_dir, files_name):
         body = not_available("measurements.json with the "
                              "volume_vs_alpha_radius curves is missing")
     parts.append(section("Canopy volume vs alpha radius", body, "alpha"))
+
+    if args.workspace and os.path.exists(
+            os.path.join(args.workspace, "trunk_association.json")):
+        thumbs = detected_trunk_thumbnails(args.workspace)
+        if thumbs:
+            figure_detected_trunks(thumbs,
+                                   os.path.join(fig_dir, "detected_trunks.png"))
+            body = (img(files_name, "detected_trunks.png",
+                        "each tree's detected trunk on a frame of each side") +
+                    "<p class=note>No annotation files: the trunks were found "
+                    "by treemorph detect_trunks and matched along the row by "
+                    "associate_trunks (red: the drawn trunk band). Correct "
+                    "them in LabelMe in WORKSPACE/SIDE/annotations_auto and "
+                    "run again.</p>")
+            parts.append(section("Detected trunks", body, "detected"))
 
     if alignment is not None and alignment["trees"]:
         figure_alignment(alignment, os.path.join(fig_dir, "alignment.png"))

@@ -767,6 +767,7 @@ def build_stages(row, ws, cfg):
             [os.path.join(results, "measurements.csv"),
              os.path.join(results, "measurements.json"),
              os.path.join(ws, "alignment.json"), gt,
+             os.path.join(ws, "trunk_association.json"),
              os.path.join(HERE, "make_report.py")],
             [os.path.join(results, "report.html")], ["report"],
             summary="report.html"))

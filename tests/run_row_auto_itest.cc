@@ -94,3 +94,73 @@ TEST(RunRowAuto, RowWithoutAnnotationsIsMeasuredFromDetectedTrunks) {
 
 }  // namespace
 }  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// Bad input of the automatic path: a clear error naming the file and the
+// stage's missing input, nothing written half.
+TEST(RunRowAuto, MissingModelAndOneSidedDetectionsAreClearErrors) {
+  test::TempDir dir("treemorph_auto_bad");
+  const std::string row = dir / "row", ws = dir / "ws";
+  const std::string tm = ShellQuote(test::TreemorphExecutable());
+  const auto synth = RunCommand(tm + " synth --preset tiny --seed 3"
+                                     " --frames_per_side 4 --output " +
+                                ShellQuote(row));
+  ASSERT_EQ(synth.exit_code, 0) << synth.output;
+  // No metric model: detect_trunks names it and the stage to run first.
+  const auto det = RunCommand(tm + " detect_trunks --row_path " +
+                              ShellQuote(row) + " --workspace " +
+                              ShellQuote(ws) + " --side front");
+  EXPECT_EQ(det.exit_code, 1) << det.output;
+  EXPECT_NE(det.output.find(ws + "/front/metric"), std::string::npos)
+      << det.output;
+  EXPECT_NE(det.output.find("reconstruct_front"), std::string::npos);
+  EXPECT_FALSE(fs::exists(ws + "/front/trunk_detections.json"));
+  // No detections: associate_trunks names the file.
+  const auto none = RunCommand(tm + " associate_trunks --row_path " +
+                               ShellQuote(row) + " --workspace " +
+                               ShellQuote(ws));
+  EXPECT_EQ(none.exit_code, 1) << none.output;
+  EXPECT_NE(none.output.find("front/trunk_detections.json"), std::string::npos)
+      << none.output;
+  // A back side that saw only posts: no association, nothing written.
+  fs::create_directories(ws + "/front");
+  fs::create_directories(ws + "/back");
+  auto write = [](const std::string& path, const std::string& kinds) {
+    std::ofstream f(path);
+    f << "{\"side\": \"x\", \"up\": [0, 0, 1], \"row_direction\": [1, 0, 0],"
+         " \"origin\": [0, 0, 0], \"stems\": [";
+    for (size_t i = 0; i < kinds.size(); ++i) {
+      f << (i ? "," : "") << "{\"kind\": \""
+        << (kinds[i] == 'p' ? "post" : "trunk") << "\", \"base\": [" << i
+        << ", 0, 0], \"axis\": [0, 0, 1], \"radius_m\": 0.03,"
+           " \"ground_normal\": [0, 0, 1], \"along_row_m\": "
+        << i << ", \"across_row_m\": 0}";
+    }
+    f << "]}";
+  };
+  write(ws + "/front/trunk_detections.json", "ptttp");
+  write(ws + "/back/trunk_detections.json", "pp");
+  const auto posts = RunCommand(tm + " associate_trunks --row_path " +
+                                ShellQuote(row) + " --workspace " +
+                                ShellQuote(ws));
+  EXPECT_EQ(posts.exit_code, 1) << posts.output;
+  EXPECT_NE(posts.output.find("0 trunks"), std::string::npos) << posts.output;
+  EXPECT_FALSE(fs::exists(ws + "/trunk_association.json"));
+  EXPECT_FALSE(fs::exists(ws + "/front/annotations_auto"));
+  // A malformed detections file is named with the field.
+  {
+    std::ofstream f(ws + "/back/trunk_detections.json");
+    f << "{\"side\": \"back\", \"stems\": 3}";
+  }
+  const auto bad = RunCommand(tm + " associate_trunks --row_path " +
+                              ShellQuote(row) + " --workspace " +
+                              ShellQuote(ws));
+  EXPECT_EQ(bad.exit_code, 1) << bad.output;
+  EXPECT_NE(bad.output.find("back/trunk_detections.json"), std::string::npos)
+      << bad.output;
+}
+
+}  // namespace
+}  // namespace treemorph
