@@ -123,8 +123,12 @@ DEFAULT_CONFIG = {
                 "trunks, associate_trunks numbers the trees along the row "
                 "and draws them into WORKSPACE/SIDE/annotations_auto (open "
                 "them in LabelMe, correct, run again from "
-                "associate_trunks's successors). mode '' (default): manual "
-                "when both sides have annotation files, else auto",
+                "associate_trunks's successors). mode 'both': manual, and "
+                "the detections cross-check the hand annotations "
+                "(WORKSPACE/annotation_check.json: ids on different trunks, "
+                "trees annotated on one side only, trunks nobody annotated). "
+                "mode '' (default): manual when both sides have annotation "
+                "files, else auto",
         "mode": "",
         "detect_args": [],
         "associate_args": [],
@@ -529,9 +533,9 @@ def annotation_mode(row, an):
     """'manual' or 'auto' (annotations.mode; '' = manual when both sides of
     the row have annotation files)."""
     mode = an.get("mode", "")
-    if mode not in ("", "auto", "manual"):
+    if mode not in ("", "auto", "manual", "both"):
         raise StageError("error: config.json: annotations.mode must be "
-                         "'auto', 'manual' or '' (got %r)" % (mode,))
+                         "'auto', 'manual', 'both' or '' (got %r)" % (mode,))
     if mode == "":
         mode = ("manual" if all(side_annotated(row, s) for s in SIDES)
                 else "auto")
@@ -608,7 +612,7 @@ def build_stages(row, ws, cfg):
                        if mode == "auto"
                        else os.path.join(row, side, "annotations"))
                 for side in SIDES}
-    if mode == "auto":
+    if mode in ("auto", "both"):
         for side in SIDES:
             s = os.path.join(ws, side)
             st.append(Stage(
@@ -621,6 +625,7 @@ def build_stages(row, ws, cfg):
                 [os.path.join(s, "metric"), os.path.join(row, side, "depth")],
                 [os.path.join(s, "trunk_detections.json")], ["annotations"],
                 summary="trunks found without annotation"))
+    if mode == "auto":
         st.append(Stage(
             "associate_trunks",
             [tm, "associate_trunks", "--row_path", row, "--workspace", ws,
@@ -698,6 +703,14 @@ def build_stages(row, ws, cfg):
             [os.path.join(s, "metric"), depth_dirs[side], ann_dirs[side]],
             [os.path.join(s, "semantics.json")], ["extract_semantics"],
             summary="trunk cylinders (Eq. (4)) and local grounds"))
+    if mode == "both":
+        st.append(Stage(
+            "check_annotations",
+            [tm, "check_annotations", "--workspace", ws],
+            [os.path.join(ws, side, n) for side in SIDES
+             for n in ("semantics.json", "trunk_detections.json")],
+            [os.path.join(ws, "annotation_check.json")], ["annotations"],
+            summary="hand annotations cross-checked by the detections"))
     st.append(Stage(
         "align_sides",
         [tm, "align_sides",
