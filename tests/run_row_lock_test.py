@@ -135,6 +135,11 @@ class RunRowLockTest(unittest.TestCase):
                 with open(os.path.join(self.row, side, sub, "000000.png"),
                           "w") as f:
                     f.write("png\n")
+            # An annotated row (the stages of the hand-annotation path).
+            os.makedirs(os.path.join(self.row, side, "annotations"))
+            with open(os.path.join(self.row, side, "annotations",
+                                   "000000.json"), "w") as f:
+                f.write("{}\n")
             # Stand-ins for the side's COLMAP models (adopted below).
             for sub in ("sparse/0", "metric"):
                 os.makedirs(os.path.join(self.ws, side, sub))
