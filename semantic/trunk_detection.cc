@@ -426,9 +426,8 @@ PostTestResult PostTest(const std::vector<Eigen::Vector3d>& loc,
     out.taper_per_m = -slope / world_cyl.radius;
   }
   out.determined = out.observed_top_m >= o.post_min_top_m;
-  out.is_post = rep.converged && out.determined &&
-                out.support >= o.post_min_support &&
-                out.taper_per_m < o.max_post_taper_per_m;
+  out.is_post =
+      rep.converged && out.determined && out.support >= o.post_min_support;
   return out;
 }
 
@@ -509,8 +508,6 @@ void TrunkDetectionOptions::Check() const {
                 "must be in (post_test_bottom_m, post_test_top_m]");
   RequireOption(post_min_support > 0 && post_min_support <= 1, n,
                 "post_min_support", "must be in (0, 1]");
-  RequireOption(max_post_taper_per_m > 0 && Finite(max_post_taper_per_m), n,
-                "max_post_taper_per_m", "must be positive");
 }
 
 std::vector<DetectedStem> DetectTrunksInPoints(

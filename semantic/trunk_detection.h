@@ -112,11 +112,10 @@ struct TrunkDetectionOptions {
   // Row line.
   double corridor_half_width_m = 0.3;
   // Posts: a stem is a post when the same cylinder, refitted over
-  // [band_bottom_m, post_test_top_m], holds points in at least
-  // post_min_support of the slabs tested above the canopy base and does not
-  // taper: timber,
-  // concrete and steel posts keep their width (< 2 % per metre), tree trunks
-  // narrow by 10-25 % per metre and branch into the canopy.
+  // [band_bottom_m, post_test_top_m], is a surface in at least
+  // post_min_support of the slabs tested above the canopy base. (The
+  // radius' taper over those slabs is reported, not used: a post leaning
+  // off the refitted axis showed 11 % per metre on `default-s3`.)
   // The slabs tested: above the canopy base of trained fruit trees (0.5-1.2
   // m), where a trunk has become a thin leader among branches and leaves
   // while a post is still the same surface; up to post_test_top_m.
@@ -136,7 +135,6 @@ struct TrunkDetectionOptions {
   // (no raised pass) cannot tell posts from trunks: every stem is a trunk
   // and the report counts them (post_test_undetermined).
   double post_min_top_m = 1.6;
-  double max_post_taper_per_m = 0.07;
   // Throws std::invalid_argument naming the bad field.
   void Check() const;
 };
