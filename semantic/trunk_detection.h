@@ -44,9 +44,10 @@
 //     corridor_half_width_m); stems beyond the corridor (the neighbouring
 //     rows seen through gaps) are dropped.
 //  7. Posts: the stem's cylinder is refitted on the points near its surface
-//     from the band's bottom up to post_test_top_m; a post is straight and
-//     untapered far above the canopy base (support in most slabs above the
-//     band, a radius that does not shrink), a trunk narrows and branches.
+//     from the band's bottom up to post_test_top_m; a post is the same
+//     straight surface far above the canopy base (support in most of the
+//     slabs of [post_test_bottom_m, post_test_top_m]), a trunk becomes a
+//     thin leader among branches.
 //     A slab supports the post when the robust spread of its points'
 //     distances to the surface is at most post_max_spread_ratio times the
 //     band's: the same rigid surface at the same range, not the diffuse
