@@ -84,46 +84,8 @@ int RunAssociateTrunks(int argc, char** argv) {
       }
     }
     TrunkAssociation a = AssociateTrunks(objs[0], objs[1], ao);
-    // A trunk seen on one side only where the other side found a post is
-    // that post, told apart on one side only (a side whose poses drifted
-    // smears a post's surface above the band: bench/auto_annotations.md,
-    // row30's back): it is dropped, and reported.
-    std::vector<std::string> dropped;
-    if (a.ok) {
-      auto to_front = [&](double s_back) {
-        return s_back + a.shift_m +
-               a.scale_error * (s_back - a.shift_reference_m);
-      };
-      std::vector<AssociatedTree> kept;
-      for (const AssociatedTree& t : a.trees) {
-        bool post = false;
-        if (t.status != "both") {
-          const bool front = t.front_index >= 0;
-          const double s = front ? objs[0][t.front_index].position_m
-                                 : to_front(objs[1][t.back_index].position_m);
-          for (const RowObject& o : objs[front ? 1 : 0]) {
-            if (!o.is_post) continue;
-            const double so = front ? to_front(o.position_m) : o.position_m;
-            post = post || std::abs(so - s) < ao.position_gate_m;
-          }
-        }
-        if (post) {
-          dropped.push_back(t.id);
-        } else {
-          kept.push_back(t);
-        }
-      }
-      if (!dropped.empty()) {
-        // Number the remaining trees again, in order along the row.
-        const int width = kept.size() > 99 ? 3 : 2;
-        for (size_t i = 0; i < kept.size(); ++i) {
-          char id[16];
-          std::snprintf(id, sizeof(id), "T-%0*zu", width, i + 1);
-          kept[i].id = id;
-        }
-        a.trees = kept;
-      }
-    }
+    const std::vector<std::string> dropped =
+        DropOneSidedTrunksAtPosts(objs[0], objs[1], ao, &a);
     std::cout << "associate_trunks: " << a.status_message << std::endl;
     if (!a.ok) {
       throw InputError((ws / "front" / "trunk_detections.json").string(),

@@ -532,4 +532,44 @@ TrunkAssociation AssociateTrunks(const std::vector<RowObject>& front,
   return out;
 }
 
+std::vector<std::string> DropOneSidedTrunksAtPosts(
+    const std::vector<RowObject>& front, const std::vector<RowObject>& back,
+    const TrunkAssociationOptions& options, TrunkAssociation* a) {
+  std::vector<std::string> dropped;
+  if (!a->ok) return dropped;
+  auto to_front = [&](double s_back) {
+    return s_back + a->shift_m +
+           a->scale_error * (s_back - a->shift_reference_m);
+  };
+  std::vector<AssociatedTree> kept;
+  for (const AssociatedTree& t : a->trees) {
+    bool post = false;
+    if (t.status != "both") {
+      const bool on_front = t.front_index >= 0;
+      const double s = on_front ? front.at(t.front_index).position_m
+                                : to_front(back.at(t.back_index).position_m);
+      for (const RowObject& o : on_front ? back : front) {
+        if (!o.is_post) continue;
+        const double so = on_front ? to_front(o.position_m) : o.position_m;
+        post = post || std::abs(so - s) < options.position_gate_m;
+      }
+    }
+    if (post) {
+      dropped.push_back(t.id);
+    } else {
+      kept.push_back(t);
+    }
+  }
+  if (!dropped.empty()) {
+    const int width = kept.size() > 99 ? 3 : 2;
+    for (size_t i = 0; i < kept.size(); ++i) {
+      char id[16];
+      std::snprintf(id, sizeof(id), "T-%0*d", width, static_cast<int>(i + 1));
+      kept[i].id = id;
+    }
+    a->trees = kept;
+  }
+  return dropped;
+}
+
 }  // namespace treemorph

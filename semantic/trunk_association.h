@@ -171,4 +171,14 @@ TrunkAssociation AssociateTrunks(const std::vector<RowObject>& front,
                                  const std::vector<RowObject>& back,
                                  const TrunkAssociationOptions& options = {});
 
+// A trunk seen on one side only where the other side found a post is that
+// post, told apart on one side only (a side whose poses drifted smears a
+// post's surface above the band: bench/RESULTS.md, issue 22): such trees
+// are removed from `association` (within options.position_gate_m, through
+// the association's shift and scale) and the others numbered again in
+// order. Returns the ids removed (as they were before renumbering).
+std::vector<std::string> DropOneSidedTrunksAtPosts(
+    const std::vector<RowObject>& front, const std::vector<RowObject>& back,
+    const TrunkAssociationOptions& options, TrunkAssociation* association);
+
 }  // namespace treemorph

@@ -565,3 +565,37 @@ TEST(TrunkAssociationTest, ManyTreesGetThreeDigitIds) {
 
 }  // namespace
 }  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// A post that one side took for a trunk: the other side's post at the same
+// place removes it from the trees, and the rest are numbered again.
+TEST(TrunkAssociation, OneSidedTrunkAtTheOtherSidesPostIsDropped) {
+  std::vector<RowObject> front, back;
+  const double xs[] = {0.0, 0.9, 2.1, 2.6, 3.1, 4.3, 5.0, 6.2};
+  const double rs[] = {0.03, 0.025, 0.04, 0.05, 0.022, 0.035, 0.03, 0.028};
+  for (int i = 0; i < 8; ++i) {
+    const bool post = i == 3;
+    front.push_back({xs[i], rs[i], post, 1.0});
+    // The back sees the post as a trunk; its positions are shifted by 1.5.
+    back.push_back({xs[i] - 1.5, rs[i], false, 1.0});
+  }
+  TrunkAssociationOptions o;
+  TrunkAssociation a = AssociateTrunks(front, back, o);
+  ASSERT_TRUE(a.ok) << a.status_message;
+  const size_t before = a.trees.size();
+  const std::vector<std::string> dropped =
+      DropOneSidedTrunksAtPosts(front, back, o, &a);
+  ASSERT_EQ(dropped.size(), 1u);
+  EXPECT_EQ(a.trees.size(), before - 1);
+  for (size_t i = 0; i < a.trees.size(); ++i) {
+    EXPECT_EQ(a.trees[i].status, "both") << a.trees[i].id;
+    char id[8];
+    std::snprintf(id, sizeof(id), "T-%02d", static_cast<int>(i + 1));
+    EXPECT_EQ(a.trees[i].id, id);
+  }
+}
+
+}  // namespace
+}  // namespace treemorph
