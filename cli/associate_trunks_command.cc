@@ -80,6 +80,11 @@ int RunAssociateTrunks(int argc, char** argv) {
         o.position_m = k == 0 ? s.along_row_m : -s.along_row_m;
         o.radius_m = s.cylinder.radius;
         o.is_post = s.kind == StemKind::kPost;
+        // How clearly a post or a trunk (for a kind the sides disagree on).
+        o.post_margin = s.post_test.determined
+                            ? s.post_test.support -
+                                  TrunkDetectionOptions().post_min_support
+                            : 0.0;
         objs[k].push_back(o);
       }
     }

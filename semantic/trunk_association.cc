@@ -332,6 +332,10 @@ double Sigmoid(double x) { return 1 / (1 + std::exp(-x)); }
 }  // namespace
 
 void TrunkAssociationOptions::Check() const {
+  if (!(clear_post_margin >= 0) || !std::isfinite(clear_post_margin)) {
+    throw std::invalid_argument(
+        "TrunkAssociationOptions.clear_post_margin must be >= 0");
+  }
   const char* n = "TrunkAssociationOptions";
   RequireOption(Finite(position_sigma_m) && position_sigma_m > 0, n,
                 "position_sigma_m", "must be positive");
@@ -542,16 +546,46 @@ std::vector<std::string> DropOneSidedTrunksAtPosts(
            a->scale_error * (s_back - a->shift_reference_m);
   };
   std::vector<AssociatedTree> kept;
+  std::vector<char> claimed[2] = {std::vector<char>(front.size(), 0),
+                                  std::vector<char>(back.size(), 0)};
   for (const AssociatedTree& t : a->trees) {
+    if (t.front_index >= 0) claimed[0][t.front_index] = 1;
+    if (t.back_index >= 0) claimed[1][t.back_index] = 1;
+  }
+  for (AssociatedTree t : a->trees) {
     bool post = false;
     if (t.status != "both") {
       const bool on_front = t.front_index >= 0;
-      const double s = on_front ? front.at(t.front_index).position_m
-                                : to_front(back.at(t.back_index).position_m);
-      for (const RowObject& o : on_front ? back : front) {
-        if (!o.is_post) continue;
-        const double so = on_front ? to_front(o.position_m) : o.position_m;
-        post = post || std::abs(so - s) < options.position_gate_m;
+      const RowObject& mine =
+          on_front ? front.at(t.front_index) : back.at(t.back_index);
+      const double s = on_front ? mine.position_m : to_front(mine.position_m);
+      const std::vector<RowObject>& other = on_front ? back : front;
+      int best = -1;
+      double best_d = options.position_gate_m;
+      for (size_t j = 0; j < other.size(); ++j) {
+        if (!other[j].is_post || claimed[on_front ? 1 : 0][j]) continue;
+        const double so =
+            on_front ? to_front(other[j].position_m) : other[j].position_m;
+        if (std::abs(so - s) < best_d) {
+          best_d = std::abs(so - s);
+          best = static_cast<int>(j);
+        }
+      }
+      if (best >= 0) {
+        // A drifted side smears a post's surface (a post looks like a
+        // trunk) far more easily than it makes a trunk's leader a clean
+        // surface: a clear post call wins outright.
+        if (other[best].post_margin >= options.clear_post_margin ||
+            std::abs(other[best].post_margin) >= std::abs(mine.post_margin)) {
+          post = true;
+        } else {
+          // The trunk wins: the other side's "post" is this tree's trunk.
+          (on_front ? t.back_index : t.front_index) = best;
+          claimed[on_front ? 1 : 0][best] = 1;
+          t.status = "both";
+          t.residual_m = on_front ? s - to_front(other[best].position_m)
+                                  : other[best].position_m - s;
+        }
       }
     }
     if (post) {
@@ -560,6 +594,7 @@ std::vector<std::string> DropOneSidedTrunksAtPosts(
       kept.push_back(t);
     }
   }
+  a->trees = kept;
   if (!dropped.empty()) {
     const int width = kept.size() > 99 ? 3 : 2;
     for (size_t i = 0; i < kept.size(); ++i) {

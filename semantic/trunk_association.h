@@ -80,6 +80,10 @@ struct RowObject {
   double radius_m = 0;    // >= 0; one side sees half a trunk
   bool is_post = false;   // a trellis post (a landmark, not a tree)
   double confidence = 1;  // of the detection, in [0, 1]
+  // How clearly the object is a post (> 0) or a trunk (< 0), e.g. its post
+  // test's support minus the threshold; 0 when unknown. Used only by
+  // DropOneSidedTrunksAtPosts to settle a kind the two sides disagree on.
+  double post_margin = 0;
 };
 
 struct TrunkAssociationOptions {
@@ -120,6 +124,10 @@ struct TrunkAssociationOptions {
   // ambiguous when the best hypothesis beats the best alternative by less
   // than this log-likelihood ratio (nats; log(100): odds of 100 to 1).
   double min_log_margin = 4.605170185988091;
+  // DropOneSidedTrunksAtPosts: a post call at least this clear (post_margin)
+  // wins a kind conflict outright; 0.1 = 9 of the post test's 10 slabs a
+  // surface (chosen on row30's drifted back side, in-sample).
+  double clear_post_margin = 0.1;
   // Throws std::invalid_argument naming the bad field.
   void Check() const;
 };
@@ -171,12 +179,16 @@ TrunkAssociation AssociateTrunks(const std::vector<RowObject>& front,
                                  const std::vector<RowObject>& back,
                                  const TrunkAssociationOptions& options = {});
 
-// A trunk seen on one side only where the other side found a post is that
-// post, told apart on one side only (a side whose poses drifted smears a
-// post's surface above the band: bench/RESULTS.md, issue 22): such trees
-// are removed from `association` (within options.position_gate_m, through
-// the association's shift and scale) and the others numbered again in
-// order. Returns the ids removed (as they were before renumbering).
+// The two sides disagree on a kind: a trunk seen on one side only stands
+// (within options.position_gate_m, through the association's shift and
+// scale) where the other side found a post (a side whose poses drifted
+// smears a post's surface above the band, or makes a trunk look like one:
+// bench/RESULTS.md, issue 22). A post at least clear_post_margin clear, or
+// else the side whose post_margin is larger in magnitude, wins: a post
+// removes the tree; a trunk makes the tree "both",
+// with the other side's object as its trunk there. The trees are then
+// numbered again in order. Returns the ids removed (as they were before
+// renumbering).
 std::vector<std::string> DropOneSidedTrunksAtPosts(
     const std::vector<RowObject>& front, const std::vector<RowObject>& back,
     const TrunkAssociationOptions& options, TrunkAssociation* association);

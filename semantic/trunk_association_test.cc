@@ -595,6 +595,18 @@ TEST(TrunkAssociation, OneSidedTrunkAtTheOtherSidesPostIsDropped) {
     std::snprintf(id, sizeof(id), "T-%02d", static_cast<int>(i + 1));
     EXPECT_EQ(a.trees[i].id, id);
   }
+  // The back's trunk is the clearer: the front's "post" is a trunk, and the
+  // tree is seen from both sides.
+  front[3].post_margin = 0.05;
+  back[3].post_margin = -0.4;
+  a = AssociateTrunks(front, back, o);
+  EXPECT_TRUE(DropOneSidedTrunksAtPosts(front, back, o, &a).empty());
+  ASSERT_EQ(a.trees.size(), before);
+  for (const AssociatedTree& t : a.trees) {
+    EXPECT_EQ(t.status, "both") << t.id;
+  }
+  EXPECT_EQ(a.trees[3].front_index, 3);
+  EXPECT_EQ(a.trees[3].back_index, 3);
 }
 
 }  // namespace

@@ -918,6 +918,15 @@ SideTrunkDetections ReadTrunkDetections(const std::string& path) {
     s.across_row_m = json_util::Number(
         json_util::Member(o, "across_row_m", path, where), path,
         where + ".across_row_m");
+    if (o.contains("post_test") && o["post_test"].is_object()) {
+      const auto& pt = o["post_test"];
+      if (pt.contains("support") && pt["support"].is_number()) {
+        s.post_test.support = pt["support"].get<double>();
+      }
+      if (pt.contains("determined") && pt["determined"].is_boolean()) {
+        s.post_test.determined = pt["determined"].get<bool>();
+      }
+    }
     d.stems.push_back(s);
   }
   return d;
