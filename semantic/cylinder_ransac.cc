@@ -1,5 +1,7 @@
 #include "semantic/cylinder_ransac.h"
 
+#include "colmap_ext/statistics.h"
+
 #include <ceres/ceres.h>
 #include <ceres/sphere_manifold.h>
 
@@ -299,6 +301,40 @@ std::vector<Eigen::Vector3d> EstimateNormalsPca(
     normals[i] = eig.eigenvectors().col(0).normalized();
   }
   return normals;
+}
+
+GatedRefineResult RefineCylinderGated(const std::vector<Eigen::Vector3d>& pts,
+                                      const Cylinder& initial,
+                                      const GatedRefineOptions& o) {
+  GatedRefineResult out;
+  Cylinder cur = initial;
+  double gate = o.max_gate_m;
+  for (int round = 0; round < o.rounds; ++round) {
+    CylinderRefineOptions ro;
+    ro.loss_scale_m = gate / 2;
+    ro.max_distance_m = gate;
+    ro.min_radius_m = o.min_radius_m;
+    ro.max_radius_m = o.max_radius_m;
+    ro.max_num_iterations = o.max_num_iterations;
+    CylinderRefineReport rep;
+    const Cylinder next = RefineCylinder(pts, cur, ro, &rep);
+    if (rep.num_points < o.min_points || !rep.converged) return out;
+    cur = next;
+    std::vector<double> r;
+    for (const auto& x : pts) {
+      const double d = cur.SignedDistance(x);
+      if (std::abs(d) <= o.max_gate_m) r.push_back(d);
+    }
+    if (r.size() < 3) return out;
+    const double med = UpperMedian(r);
+    for (double& v : r) v = std::abs(v - med);
+    gate = std::clamp(3.0 * 1.4826 * UpperMedian(r), o.min_gate_m,
+                      o.max_gate_m);
+  }
+  out.cylinder = cur;
+  out.gate_m = gate;
+  out.ok = true;
+  return out;
 }
 
 }  // namespace treemorph

@@ -92,6 +92,31 @@ Cylinder RefineCylinder(const std::vector<Eigen::Vector3d>& points,
                         const CylinderRefineOptions& options,
                         CylinderRefineReport* report = nullptr);
 
+// Rounds of RefineCylinder with a gate that follows the residuals: each
+// round fits the points within the current gate (Huber at half of it),
+// then the next gate is 3 robust sigmas (1.4826 x the median absolute
+// deviation about the upper median) of the distances within max_gate_m,
+// clamped to [min_gate_m, max_gate_m]; the first round uses max_gate_m.
+// Fails (ok = false) when a round fits fewer than min_points or does not
+// converge, or fewer than 3 points lie within max_gate_m.
+struct GatedRefineOptions {
+  double min_radius_m = 0.015;
+  double max_radius_m = 0.15;
+  double min_gate_m = 0.004;
+  double max_gate_m = 0.02;
+  int min_points = 10;
+  int rounds = 3;
+  int max_num_iterations = 50;
+};
+struct GatedRefineResult {
+  bool ok = false;
+  Cylinder cylinder;
+  double gate_m = 0;  // the gate after the last round
+};
+GatedRefineResult RefineCylinderGated(const std::vector<Eigen::Vector3d>& points,
+                                      const Cylinder& initial,
+                                      const GatedRefineOptions& options);
+
 // Unit normals of an unorganised point cloud by PCA of the neighbours within
 // `radius_m` (a hash grid; zero vector where fewer than `min_neighbors`).
 // Orientation is arbitrary (the two-point solver does not need it).

@@ -41,39 +41,21 @@ struct PoleFit {
   bool ok = false;
 };
 
-// Step 3: three rounds of RefineCylinder (the orthogonal distances, Huber
-// at half the gate) on the points within the gate of the current surface.
+// Step 3: three rounds of RefineCylinder with the residuals' gate
+// (RefineCylinderGated), between min_inlier_m and max_inlier_m.
 PoleFit FitPole(const std::vector<Eigen::Vector3d>& pts, const Cylinder& init,
                 const PoleDetectionOptions& o) {
+  GatedRefineOptions g;
+  g.min_radius_m = o.min_radius_m;
+  g.max_radius_m = o.max_radius_m;
+  g.min_gate_m = o.min_inlier_m;
+  g.max_gate_m = o.max_inlier_m;
+  g.min_points = o.min_inliers;
+  const GatedRefineResult r = RefineCylinderGated(pts, init, g);
   PoleFit out;
-  Cylinder cur = init;
-  double gate = o.max_inlier_m;
-  for (int round = 0; round < 3; ++round) {
-    CylinderRefineOptions ro;
-    ro.loss_scale_m = gate / 2;
-    ro.max_distance_m = gate;
-    ro.min_radius_m = o.min_radius_m;
-    ro.max_radius_m = o.max_radius_m;
-    ro.max_num_iterations = 50;
-    CylinderRefineReport rep;
-    const Cylinder next = RefineCylinder(pts, cur, ro, &rep);
-    if (rep.num_points < o.min_inliers || !rep.converged) return out;
-    cur = next;
-    // The next gate: 3 robust sigmas of the residuals near the surface.
-    std::vector<double> r;
-    for (const auto& x : pts) {
-      const double d = cur.SignedDistance(x);
-      if (std::abs(d) <= o.max_inlier_m) r.push_back(d);
-    }
-    if (r.size() < 3) return out;
-    const double med = Quantile(r, 0.5);
-    for (double& v : r) v = std::abs(v - med);
-    gate = std::clamp(3.0 * 1.4826 * Quantile(r, 0.5), o.min_inlier_m,
-                      o.max_inlier_m);
-  }
-  out.cylinder = cur;
-  out.gate = gate;
-  out.ok = true;
+  out.cylinder = r.cylinder;
+  out.gate = r.gate_m;
+  out.ok = r.ok;
   return out;
 }
 

@@ -265,35 +265,19 @@ StemFit FitStem(const std::vector<Eigen::Vector3d>& pts, const RowFrame& f,
   cur.axis = f.u;
   cur.point = f.World(c2.x(), c2.y(), f.Local(mean).z());
   cur.radius = r0;
-  double gate = 0.02;
-  for (int round = 0; round < 3; ++round) {
-    CylinderRefineOptions ro;
-    ro.loss_scale_m = gate / 2;
-    ro.max_distance_m = gate;
-    ro.min_radius_m = o.min_radius_m;
-    ro.max_radius_m = o.max_radius_m;
-    ro.max_num_iterations = 50;
-    CylinderRefineReport rep;
-    const Cylinder next = RefineCylinder(pts, cur, ro, &rep);
-    if (rep.num_points < o.min_stem_points / 2 || !rep.converged) {
-      out.reason = "refine_failed";
-      return out;
-    }
-    cur = next;
-    std::vector<double> r;
-    for (const auto& x : pts) {
-      const double d = cur.SignedDistance(x);
-      if (std::abs(d) <= 0.02) r.push_back(d);
-    }
-    if (r.size() < 3) {
-      out.reason = "refine_failed";
-      return out;
-    }
-    const double med = UpperMedian(r);
-    for (double& v : r) v = std::abs(v - med);
-    gate = std::clamp(3.0 * 1.4826 * UpperMedian(r), 0.004, 0.02);
-    out.num_points = static_cast<int>(r.size());
+  GatedRefineOptions g;
+  g.min_radius_m = o.min_radius_m;
+  g.max_radius_m = o.max_radius_m;
+  g.min_gate_m = 0.004;
+  g.max_gate_m = 0.02;
+  g.min_points = o.min_stem_points / 2;
+  const GatedRefineResult refined = RefineCylinderGated(pts, cur, g);
+  if (!refined.ok) {
+    out.reason = "refine_failed";
+    return out;
   }
+  cur = refined.cylinder;
+  const double gate = refined.gate_m;
   double ss = 0;
   int n = 0;
   for (const auto& x : pts) {
