@@ -21,15 +21,6 @@
 namespace treemorph::cli {
 namespace {
 
-SideSemantics ReadSide(const std::string& path, const std::string& expected) {
-  SideSemantics s = ReadSideSemantics(path);
-  if (s.side != expected) {
-    throw InputError(
-        path, "holds side \"" + s.side + "\", expected \"" + expected + "\"");
-  }
-  return s;
-}
-
 int RunAlignSides(int argc, char** argv) {
   return RunGuarded("align_sides", [&] {
     std::string front_path, back_path, output_path;
@@ -85,8 +76,8 @@ int RunAlignSides(int argc, char** argv) {
     o.seed = static_cast<uint64_t>(seed);
     o.Check();
 
-    const SideSemantics front = ReadSide(front_path, "front");
-    const SideSemantics back = ReadSide(back_path, "back");
+    const SideSemantics front = ReadSideSemantics(front_path, "front");
+    const SideSemantics back = ReadSideSemantics(back_path, "back");
     const InitialTransformResult r = EstimateInitialTransform(front, back, o);
     WriteStringAtomically(output_path, InitialTransformToJson(r));
     std::cout << "align_sides: " << r.report.ToString() << std::endl;

@@ -26,7 +26,7 @@
 #include "colmap_ext/json_util.h"
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
-#include "semantic/frame_poses.h"
+#include "colmap_ext/row_model.h"
 #include "semantic/trunk_association.h"
 #include "semantic/trunk_detection.h"
 #include "semantic/trunk_proposals.h"

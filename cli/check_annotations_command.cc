@@ -57,7 +57,7 @@ int RunCheckAnnotations(int argc, char** argv) {
       in.detections[k] = ReadTrunkDetections(
           (ws / side / "trunk_detections.json").string());
       const SideSemantics sem =
-          ReadSideSemantics((ws / side / "semantics.json").string());
+          ReadSideSemantics((ws / side / "semantics.json").string(), side);
       for (const TrunkObject& t : sem.trunks) {
         if (t.status == "ok") in.annotated[k][t.tree_id] = t.cylinder.point;
       }

@@ -15,6 +15,7 @@
 #include "colmap_ext/error.h"
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
+#include "colmap_ext/row_model.h"
 
 namespace treemorph::cli {
 namespace {
@@ -147,20 +148,8 @@ int RunDepthBa(int argc, char** argv) {
     // the model's image names do not change in it.
     const nlohmann::json sfm_paths =
         SfmPathReport(sfm, sfm_report_path, rec, row.frames(side).size());
-    std::map<std::string, const Frame*> frames;
-    for (const Frame& f : row.frames(side)) {
-      frames[fs::path(f.color_path).filename().string()] = &f;
-    }
     size_t unknown = 0;
-    const DepthProvider depth = [&](const ModelImage& image) -> cv::Mat {
-      const auto it = frames.find(fs::path(image.name).filename().string());
-      if (it == frames.end()) {
-        ++unknown;
-        return cv::Mat();
-      }
-      if (it->second->depth_path.empty()) return cv::Mat();
-      return row.ReadDepthMetres(*it->second);
-    };
+    const DepthProvider depth = RowDepthProvider(row, side, &unknown);
     std::cout << "depth_ba: " << rec.images.size() << " images, "
               << rec.points3D.size() << " points" << std::endl;
     DepthObservationStats stats;

@@ -18,7 +18,7 @@
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
 #include "semantic/depth_refinement.h"
-#include "semantic/frame_poses.h"
+#include "colmap_ext/row_model.h"
 #include "semantic/trunk_detection.h"
 
 namespace treemorph::cli {

@@ -26,7 +26,7 @@
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
 #include "semantic/annotation_propagation.h"
-#include "semantic/frame_poses.h"
+#include "colmap_ext/row_model.h"
 
 namespace treemorph::cli {
 namespace {

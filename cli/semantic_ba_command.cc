@@ -38,6 +38,7 @@
 #include "colmap_ext/error.h"
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
+#include "colmap_ext/row_model.h"
 #include "merge/alignment_metrics.h"
 #include "merge/initial_transform.h"
 #include "merge/merge_reconstructions.h"
@@ -49,32 +50,11 @@ namespace {
 
 namespace fs = std::filesystem;
 
-SideSemantics ReadSide(const std::string& path, const std::string& expected) {
-  SideSemantics s = ReadSideSemantics(path);
-  if (s.side != expected) {
-    throw InputError(
-        path, "holds side \"" + s.side + "\", expected \"" + expected + "\"");
-  }
-  return s;
-}
-
 std::vector<DepthObservation> SideDepth(const RowDataset& row, Side side,
                                         const Reconstruction& rec,
                                         const std::string& model_path) {
-  std::map<std::string, const Frame*> frames;
-  for (const Frame& f : row.frames(side)) {
-    frames[fs::path(f.color_path).filename().string()] = &f;
-  }
   size_t unknown = 0;
-  const DepthProvider depth = [&](const ModelImage& image) -> cv::Mat {
-    const auto it = frames.find(fs::path(image.name).filename().string());
-    if (it == frames.end()) {
-      ++unknown;
-      return cv::Mat();
-    }
-    if (it->second->depth_path.empty()) return cv::Mat();
-    return row.ReadDepthMetres(*it->second);
-  };
+  const DepthProvider depth = RowDepthProvider(row, side, &unknown);
   DepthObservationStats stats;
   std::vector<DepthObservation> obs = CollectDepthObservations(
       rec, row.rig(), depth, DepthObservationOptions(), &stats);
@@ -187,8 +167,8 @@ int RunSemanticBa(int argc, char** argv) {
     const std::string back_model = workspace + "/back/metric";
     in.front = ReadModel(front_model);
     in.back = ReadModel(back_model);
-    in.front_semantics = ReadSide(workspace + "/front/semantics.json", "front");
-    in.back_semantics = ReadSide(workspace + "/back/semantics.json", "back");
+    in.front_semantics = ReadSideSemantics(workspace + "/front/semantics.json", "front");
+    in.back_semantics = ReadSideSemantics(workspace + "/back/semantics.json", "back");
     const InitialTransformFile initial = ReadInitialTransform(initial_path);
     in.front_from_back = initial.front_from_back;
     in.excluded = initial.rejected;

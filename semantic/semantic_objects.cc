@@ -285,6 +285,16 @@ SideSemantics ReadSideSemantics(const std::string& path) {
   return ParseSideSemantics(ReadFileToString(path), path);
 }
 
+SideSemantics ReadSideSemantics(const std::string& path,
+                                const std::string& expected_side) {
+  SideSemantics s = ReadSideSemantics(path);
+  if (s.side != expected_side) {
+    throw InputError(path, "holds side \"" + s.side + "\", expected \"" +
+                               expected_side + "\"");
+  }
+  return s;
+}
+
 void WriteSideSemantics(const std::string& path, const SideSemantics& s) {
   WriteStringAtomically(path, SideSemanticsToJson(s));
 }

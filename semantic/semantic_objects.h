@@ -89,6 +89,10 @@ struct SideSemantics {
 };
 
 SideSemantics ReadSideSemantics(const std::string& path);
+// As above; a file of another side than `expected_side` ("front", "back")
+// is an InputError naming the path and both sides.
+SideSemantics ReadSideSemantics(const std::string& path,
+                                 const std::string& expected_side);
 void WriteSideSemantics(const std::string& path, const SideSemantics& s);
 SideSemantics ParseSideSemantics(const std::string& json_text,
                                  const std::string& path);

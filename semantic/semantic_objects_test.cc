@@ -92,6 +92,15 @@ TEST(SemanticObjects, RoundTripIsExact) {
   EXPECT_EQ(r.trellis_plane->num_wire_points, 2500);
 }
 
+TEST(SemanticObjects, ReadingAnotherSidesFileIsAnInputError) {
+  test::TempDir dir;
+  const std::string path = dir / "semantics.json";
+  WriteSideSemantics(path, Example());  // the back side
+  EXPECT_EQ(ReadSideSemantics(path, "back").trunks.size(), 1u);
+  test::ExpectInputErrorAt(path, [&] { ReadSideSemantics(path, "front"); },
+                           {"holds side \"back\"", "expected \"front\""});
+}
+
 TEST(SemanticObjects, FilesWithoutPolesStillRead) {
   const SideSemantics r = ParseSideSemantics(
       R"({"side":"front","trunks":[],"grounds":[]})", "/x/semantics.json");

@@ -1,14 +1,52 @@
-#include "cli/merged_side.h"
+#include "colmap_ext/row_model.h"
 
 #include <algorithm>
 #include <map>
+#include <unordered_map>
 #include <utility>
 
 #include "colmap_ext/error.h"
 
-namespace treemorph::cli {
+namespace treemorph {
 
 namespace fs = std::filesystem;
+
+std::vector<std::optional<Rigid3d>> FramePosesFromModel(
+    const std::vector<Frame>& frames, const Reconstruction& model,
+    const std::string& model_path) {
+  std::unordered_map<std::string, const ModelImage*> by_stem;
+  for (const ModelImage& image : model.images) {
+    const std::string stem = fs::path(image.name).stem().string();
+    if (!by_stem.emplace(stem, &image).second) {
+      throw InputError(model_path, "two images share the file stem \"" + stem +
+                                       "\" (" + by_stem[stem]->name + ", " +
+                                       image.name + ")");
+    }
+  }
+  std::vector<std::optional<Rigid3d>> poses(frames.size());
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const auto it = by_stem.find(frames[i].stem);
+    if (it != by_stem.end()) poses[i] = it->second->cam_from_world.Inverse();
+  }
+  return poses;
+}
+
+DepthProvider RowDepthProvider(const RowDataset& row, Side side,
+                               size_t* num_unknown) {
+  auto frames = std::make_shared<std::map<std::string, const Frame*>>();
+  for (const Frame& f : row.frames(side)) {
+    (*frames)[fs::path(f.color_path).filename().string()] = &f;
+  }
+  return [&row, frames, num_unknown](const ModelImage& image) -> cv::Mat {
+    const auto it = frames->find(fs::path(image.name).filename().string());
+    if (it == frames->end()) {
+      if (num_unknown) ++*num_unknown;
+      return cv::Mat();
+    }
+    if (it->second->depth_path.empty()) return cv::Mat();
+    return row.ReadDepthMetres(*it->second);
+  };
+}
 
 cv::Mat MergedSide::Depth(size_t i, size_t* raw_fallback) const {
   const Frame& frame = *frames[i];
@@ -56,4 +94,4 @@ MergedSide LoadMergedSide(const RowDataset& row, Side side,
   return s;
 }
 
-}  // namespace treemorph::cli
+}  // namespace treemorph
