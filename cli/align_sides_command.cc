@@ -25,8 +25,6 @@ int RunAlignSides(int argc, char** argv) {
   return RunGuarded("align_sides", [&] {
     std::string front_path, back_path, output_path;
     InitialTransformOptions o;
-    bool robust = o.robust;
-    bool use_poles = o.use_poles;
     int seed = static_cast<int>(o.seed);
     Options options("align_sides",
                     "Initial transformation front_from_back from the trunks "
@@ -38,7 +36,7 @@ int RunAlignSides(int argc, char** argv) {
                         "WORKSPACE/back/semantics.json");
     options.AddRequired("output", &output_path,
                         "output JSON (e.g. WORKSPACE/initial_transform.json)");
-    options.Add("robust", &robust,
+    options.Add("robust", &o.robust,
                 "consensus over minimal sets; reject wrong correspondences");
     options.Add("inlier_distance_m", &o.inlier_distance_m,
                 "consensus inlier threshold, axis distance / plane offset (m)");
@@ -60,7 +58,7 @@ int RunAlignSides(int argc, char** argv) {
     options.Add("use_trellis_plane", &o.use_trellis_plane,
                 "the trellis wires' plane of both sides sets the relative "
                 "roll (its normal joins the final fit, weighted by its noise)");
-    options.Add("use_poles", &use_poles,
+    options.Add("use_poles", &o.use_poles,
                 "trellis poles of both sides (semantics.json \"poles\") join "
                 "the final fit");
     options.Add("pole_axis_weight", &o.pole_axis_weight,
@@ -71,8 +69,6 @@ int RunAlignSides(int argc, char** argv) {
                 "largest distance of matched poles under the trunks' fit");
     options.Add("seed", &seed, "seed of the sampled hypotheses");
     if (!options.Parse(argc, argv)) return 0;
-    o.robust = robust;
-    o.use_poles = use_poles;
     o.seed = static_cast<uint64_t>(seed);
     o.Check();
 

@@ -25,8 +25,6 @@ int RunBenchMerge(int argc, char** argv) {
     o.scene.surface_points_per_frame = 1000;
     int seed = 1, drift_seed = 1;
     std::string output;
-    bool drift = o.drift, presolve = o.presolve_sides, icp = o.run_icp;
-    bool d0 = o.run_without_prealignment;
     Options options("bench_merge",
                     "Merge benchmark on a synthetic two-sided row: initial "
                     "transformation, + ICP, + semantic BA; prints JSON.");
@@ -34,22 +32,22 @@ int RunBenchMerge(int argc, char** argv) {
     options.Add("seed", &seed, "scene seed");
     options.Add("surface_points_per_frame", &o.scene.surface_points_per_frame,
                 "dense surface samples per frame (ICP clouds)");
-    options.Add("drift", &drift, "inject drift into the back side");
+    options.Add("drift", &o.drift, "inject drift into the back side");
     options.Add("drift_yaw_deg_per_10m", &o.drift_options.yaw_deg_per_10m,
                 "injected heading drift (deg per 10 m)");
     options.Add("drift_walk_sigma_m_per_sqrt_m",
                 &o.drift_options.walk_sigma_m_per_sqrt_m,
                 "injected translation random walk (m per sqrt(m))");
     options.Add("drift_seed", &drift_seed, "seed of the random walk");
-    options.Add("presolve_sides", &presolve,
+    options.Add("presolve_sides", &o.presolve_sides,
                 "adjust each side alone (Eq. (2)) before merging");
-    options.Add("icp", &icp, "run variant (b)");
+    options.Add("icp", &o.run_icp, "run variant (b)");
     options.Add("icp_max_correspondence_distance_m",
                 &o.icp.max_correspondence_distance_m,
                 "ICP correspondence cut-off (m)");
     options.Add("icp_voxel_size_m", &o.icp.voxel_size_m,
                 "voxel grid of the ICP clouds (m)");
-    options.Add("without_prealignment", &d0,
+    options.Add("without_prealignment", &o.run_without_prealignment,
                 "also run variant (d0): Eq. (9) without pre-alignment");
     options.Add("max_num_iterations", &o.semantic_ba.max_num_iterations,
                 "semantic BA: LM iterations of the Eq. (9) solve");
@@ -68,10 +66,6 @@ int RunBenchMerge(int argc, char** argv) {
     }
     o.scene.seed = static_cast<uint64_t>(seed);
     o.drift_options.seed = static_cast<uint64_t>(drift_seed);
-    o.drift = drift;
-    o.presolve_sides = presolve;
-    o.run_icp = icp;
-    o.run_without_prealignment = d0;
     const MergeBenchmarkResult r = RunMergeBenchmark(o);
     const std::string json = MergeBenchmarkToJson(o, r);
     if (!output.empty()) WriteStringAtomically(output, json);

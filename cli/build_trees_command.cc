@@ -46,7 +46,7 @@ int RunBuildTrees(int argc, char** argv) {
   return RunGuarded("build_trees", [&] {
     std::string row_path, workspace, output, depth_subdir = "depth_refined";
     std::string front_annotations_path, back_annotations_path;
-    bool allow_missing_depth = false;
+    RowLoadOptions load;
     BuildTreesOptions bo;
     TwoSidedTrunkOptions& t = bo.trunk;
     Options options("build_trees",
@@ -54,7 +54,7 @@ int RunBuildTrees(int argc, char** argv) {
                     "sides' cylinders, plus each side alone) and local "
                     "grounds in the merged frame -> trees.json for "
                     "measure_trees.");
-    options.AddRequired("row_path", &row_path, "row dataset (rig.json, sides)");
+    options.AddRowOptions(&row_path, &load);
     options.AddRequired("workspace", &workspace,
                         "workspace holding merged/ (treemorph semantic_ba)");
     options.Add("output", &output, "trees.json (default WORKSPACE/trees.json)");
@@ -93,15 +93,11 @@ int RunBuildTrees(int argc, char** argv) {
     options.Add("edge_sigma_px", &t.edge_sigma_px, "boundary line noise (px)");
     options.Add("depth_effective_samples", &t.depth_effective_samples,
                 "effective independent depth measurements per side");
-    options.Add("allow_missing_depth", &allow_missing_depth,
-                "accept frames without depth");
     if (!options.Parse(argc, argv)) return 0;
     bo.Check();
     if (output.empty()) output = workspace + "/trees.json";
     const auto t0 = std::chrono::steady_clock::now();
 
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     load.front_annotation_dir = front_annotations_path;
     load.back_annotation_dir = back_annotations_path;
     const RowDataset row = RowDataset::Load(row_path, load);

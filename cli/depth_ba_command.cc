@@ -63,7 +63,7 @@ nlohmann::json SfmPathReport(const std::string& sfm,
 int RunDepthBa(int argc, char** argv) {
   std::string row_path, side_name, input_path, output_path, report_path;
   std::string output_type = "BIN";
-  bool allow_missing_depth = false;
+  RowLoadOptions load;
   bool skip_ba = false;
   std::string scale_method = "robust";
   std::string sfm = "stock", sfm_report_path;
@@ -75,14 +75,12 @@ int RunDepthBa(int argc, char** argv) {
                   "depth-aware bundle adjustment of Eq. (2): reprojection "
                   "error E_o plus the depth term E_i in the rig's IR camera, "
                   "each under a Huber loss.");
-  options.AddRequired("row_path", &row_path, "row dataset folder (rig.json, front/, back/)");
+  options.AddRowOptions(&row_path, &load);
   options.AddRequired("side", &side_name, "front or back");
   options.AddRequired("input_path", &input_path, "stock COLMAP model of that side (bin or txt)");
   options.AddRequired("output_path", &output_path, "folder for the metric model");
   options.Add("output_type", &output_type, "BIN or TXT");
   options.Add("report_path", &report_path, "optional JSON report");
-  options.Add("allow_missing_depth", &allow_missing_depth,
-              "frames without a depth file are used for reprojection only");
   options.Add("scale_method", &scale_method,
               "median (median depth ratio only) or robust (median, then a "
               "Huber fit of the back-projected keypoints)");
@@ -135,8 +133,6 @@ int RunDepthBa(int argc, char** argv) {
       throw std::invalid_argument("--output_type must be BIN or TXT");
     }
     const Side side = ParseSide(side_name);
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     const RowDataset row = RowDataset::Load(row_path, load);
     Reconstruction rec = ReadModel(input_path);
     if (rec.images.size() < 3) {

@@ -40,14 +40,7 @@ int RunExtractSemantics(int argc, char** argv) {
     std::string row_path, side_name, input_path, output_path, depth_path,
         report_path, ground_region = "shape";
     SideExtractionOptions o;
-    bool use_edges = o.trunk.use_2d_constraints;
-    bool ground_prior = o.use_ground_prior;
-    bool neighbor_masks = o.use_neighbor_masks;
-    bool foreground_gate = o.foreground_gate;
-    bool joint_refit = o.joint_refit;
-    bool ground_prior_from_frame = o.ground_prior_from_frame;
-    bool allow_missing_depth = false;
-    bool detect_poles = o.detect_poles;
+    RowLoadOptions load;
     double depth_sigma_at_1m_m = 0.0;
     double sigma_disparity_px = 0.1;
     int seed = static_cast<int>(o.trunk.ransac.seed);
@@ -56,7 +49,7 @@ int RunExtractSemantics(int argc, char** argv) {
         "Trunk cylinders (Eq. (4)) and local ground planes (modified RANSAC) "
         "of one side from its annotations, metric poses and depth; writes "
         "WORKSPACE/SIDE/semantics.json for align_sides and semantic_ba.");
-    options.AddRequired("row_path", &row_path, "row dataset folder (ROW)");
+    options.AddRowOptions(&row_path, &load);
     options.AddRequired("side", &side_name, "front or back");
     std::string annotations_path;
     options.Add("annotations_path", &annotations_path,
@@ -74,15 +67,15 @@ int RunExtractSemantics(int argc, char** argv) {
                 "report JSON (per frame and tree; optional)");
     options.Add("measurement_height_m", &o.measurement_height_m,
                 "trunk point: this far along the axis above the local ground");
-    options.Add("use_edges", &use_edges,
+    options.Add("use_edges", &o.trunk.use_2d_constraints,
                 "2D boundary-line constraints of Eq. (4) (0: depth only)");
-    options.Add("ground_prior", &ground_prior,
+    options.Add("ground_prior", &o.use_ground_prior,
                 "modified RANSAC with the trunk-axis prior (0: plain RANSAC)");
     options.Add("ground_region", &ground_region,
                 "shape (inside the ground shape) or frame (whole frame)");
-    options.Add("neighbor_masks", &neighbor_masks,
+    options.Add("neighbor_masks", &o.use_neighbor_masks,
                 "mask trunk points with the polygons of frames c-1 / c+1");
-    options.Add("foreground_gate", &foreground_gate,
+    options.Add("foreground_gate", &o.foreground_gate,
                 "drop polygon depth pixels far behind the trunk's front");
     options.Add("normal_half_window_px", &o.trunk.normal_half_window_px,
                 "half window of the depth normal fit (px)");
@@ -105,9 +98,9 @@ int RunExtractSemantics(int argc, char** argv) {
                 "trunk radius lower limit");
     options.Add("max_radius_m", &o.trunk.ransac.max_radius_m,
                 "trunk radius upper limit");
-    options.Add("joint_refit", &joint_refit,
+    options.Add("joint_refit", &o.joint_refit,
                 "one Eq. (4) refit over all kept frames of a tree (0: median)");
-    options.Add("ground_prior_from_frame", &ground_prior_from_frame,
+    options.Add("ground_prior_from_frame", &o.ground_prior_from_frame,
                 "ground prior: nearest frame fit's axis (default: tree axis)");
     options.Add("max_frame_radius_deviation", &o.max_frame_radius_deviation,
                 "combination: relative radius deviation from the median");
@@ -125,7 +118,7 @@ int RunExtractSemantics(int argc, char** argv) {
                 "ground thresholds at least this x depth noise");
     options.Add("max_observation_points", &o.max_observation_points,
                 "annotated depth points kept per frame and object");
-    options.Add("detect_poles", &detect_poles,
+    options.Add("detect_poles", &o.detect_poles,
                 "find trellis poles along the trunk line (for the sides' "
                 "relative tilt in align_sides)");
     options.Add("detect_trellis_plane", &o.detect_trellis_plane,
@@ -144,17 +137,8 @@ int RunExtractSemantics(int argc, char** argv) {
                 "largest pole radius");
     options.Add("seed", &seed, "RANSAC seed");
     options.Add("num_threads", &o.num_threads, "worker threads (frames)");
-    options.Add("allow_missing_depth", &allow_missing_depth,
-                "accept colour frames without depth");
     if (!options.Parse(argc, argv)) return 0;
     const Side side = ParseSide(side_name);
-    o.trunk.use_2d_constraints = use_edges;
-    o.use_ground_prior = ground_prior;
-    o.use_neighbor_masks = neighbor_masks;
-    o.foreground_gate = foreground_gate;
-    o.joint_refit = joint_refit;
-    o.detect_poles = detect_poles;
-    o.ground_prior_from_frame = ground_prior_from_frame;
     o.trunk.ransac.seed = static_cast<unsigned int>(seed);
     o.ground.seed = static_cast<unsigned int>(seed) + 2;
     if (ground_region == "shape") {
@@ -171,8 +155,6 @@ int RunExtractSemantics(int argc, char** argv) {
       throw std::invalid_argument("--depth_sigma_at_1m_m must be >= 0");
     }
 
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     if (ParseSide(side_name) == Side::kFront) {
       load.front_annotation_dir = annotations_path;
     } else {
@@ -255,8 +237,8 @@ int RunExtractSemantics(int argc, char** argv) {
               << (depth_path.empty() ? "raw" : depth_path) << "; depth noise "
               << o.trunk.depth_sigma_at_1m_m * 1000 << " mm at 1 m ("
               << noise_source << "); 2D constraints "
-              << (use_edges ? "on" : "off") << ", ground "
-              << (ground_prior ? "modified" : "plain") << " RANSAC"
+              << (o.trunk.use_2d_constraints ? "on" : "off") << ", ground "
+              << (o.use_ground_prior ? "modified" : "plain") << " RANSAC"
               << std::endl;
     const SideExtractionResult r = ExtractSideSemantics(in, o);
 

@@ -34,7 +34,7 @@ namespace {
 int RunFuseCloud(int argc, char** argv) {
   return RunGuarded("fuse_cloud", [&] {
     std::string row_path, workspace, output, depth_subdir = "depth_refined";
-    bool allow_missing_depth = false;
+    RowLoadOptions load;
     FuseCloudOptions fo;
     Options options("fuse_cloud",
                     "Back-projects every registered frame's depth (refined "
@@ -43,7 +43,7 @@ int RunFuseCloud(int argc, char** argv) {
                     "points that the cameras see through (free-space "
                     "violations); writes a PLY for measure_trees "
                     "--points_path.");
-    options.AddRequired("row_path", &row_path, "row dataset (rig.json, sides)");
+    options.AddRowOptions(&row_path, &load);
     options.AddRequired("workspace", &workspace,
                         "workspace holding merged/ (treemorph semantic_ba)");
     options.Add("output", &output, "PLY (default WORKSPACE/merged_cloud.ply)");
@@ -57,8 +57,6 @@ int RunFuseCloud(int argc, char** argv) {
                 "nearer depth pixels are skipped");
     options.Add("max_depth_m", &fo.max_depth_m,
                 "farther depth pixels are skipped");
-    options.Add("allow_missing_depth", &allow_missing_depth,
-                "accept frames without depth (they are skipped)");
     options.Add("free_space_filter", &fo.free_space_filter,
                 "remove points that the frames of either side see through "
                 "(semantic/free_space_filter.h)");
@@ -75,8 +73,6 @@ int RunFuseCloud(int argc, char** argv) {
     if (output.empty()) output = workspace + "/merged_cloud.ply";
     const auto t0 = std::chrono::steady_clock::now();
 
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     const RowDataset row = RowDataset::Load(row_path, load);
     const std::string model_path = workspace + "/merged";
     const Reconstruction model = ReadModel(model_path);

@@ -27,25 +27,20 @@ namespace fs = std::filesystem;
 int RunGtModel(int argc, char** argv) {
   return RunGuarded("gt_model", [&] {
     std::string row_path, side_name, output_path, output_type = "BIN";
-    bool allow_missing_depth = true;
+    RowLoadOptions load;
+    load.allow_missing_depth = true;
     Options options("gt_model",
                     "Writes a COLMAP model of one side's ground-truth camera "
                     "poses with the rig's colour intrinsics (no points).");
-    options.AddRequired("row_path", &row_path,
-                        "row dataset with "
-                        "ground_truth.json");
+    options.AddRowOptions(&row_path, &load);
     options.AddRequired("side", &side_name, "front or back");
     options.AddRequired("output", &output_path, "model folder to write");
     options.Add("output_type", &output_type, "BIN or TXT");
-    options.Add("allow_missing_depth", &allow_missing_depth,
-                "accept colour frames without depth");
     if (!options.Parse(argc, argv)) return 0;
     const Side side = ParseSide(side_name);
     if (output_type != "BIN" && output_type != "TXT") {
       throw std::invalid_argument("--output_type must be BIN or TXT");
     }
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     const RowDataset row = RowDataset::Load(row_path, load);
     const std::string gt_path = row.root() + "/ground_truth.json";
     if (!row.ground_truth()) {

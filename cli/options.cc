@@ -114,6 +114,15 @@ void Options::Add(const std::string& name, bool* value,
   AddEntry(std::move(e));
 }
 
+void Options::AddRowOptions(std::string* row_path, RowLoadOptions* load) {
+  AddRequired("row_path", row_path,
+              "row dataset folder (rig.json, front/, back/; "
+              "docs/row-format.md)");
+  Add("allow_missing_depth", &load->allow_missing_depth,
+      "accept colour frames without depth (used for SfM only, skipped "
+      "where depth is needed)");
+}
+
 bool Options::Parse(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     std::string arg = argv[i];

@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "colmap_ext/row_dataset.h"
+
 namespace treemorph::cli {
 
 class Options {
@@ -24,6 +26,11 @@ class Options {
   void Add(const std::string& name, double* value, const std::string& help);
   void Add(const std::string& name, int* value, const std::string& help);
   void Add(const std::string& name, bool* value, const std::string& help);
+
+  // The options of every command that reads a row dataset (as COLMAP's
+  // AddDatabaseOptions): --row_path (required) and --allow_missing_depth
+  // (default: load->allow_missing_depth as given).
+  void AddRowOptions(std::string* row_path, RowLoadOptions* load);
 
   // Parses argv[1..argc). Returns false when --help was asked for (the help
   // has been printed). Throws std::invalid_argument on bad options.

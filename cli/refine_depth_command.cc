@@ -41,7 +41,7 @@ int RunRefineDepth(int argc, char** argv) {
     DepthRefinementOptions o;
     double sigma_disparity_px = 0.1;
     double relative_sigma = 0.01;
-    bool allow_missing_depth = false;
+    RowLoadOptions load;
     std::string frames_mode = "all";
     int annotated_neighbors = 0;
     Options options(
@@ -50,7 +50,7 @@ int RunRefineDepth(int argc, char** argv) {
         "frames (metric poses), removal of raw pixels far from the fused "
         "depth, and of floating pixels. Writes 16-bit PNGs with the same "
         "stems into --output_path (never into the raw depth folder).");
-    options.AddRequired("row_path", &row_path, "row dataset folder (ROW)");
+    options.AddRowOptions(&row_path, &load);
     options.AddRequired("side", &side_name, "front or back");
     std::string annotations_path;
     options.Add("annotations_path", &annotations_path,
@@ -101,8 +101,6 @@ int RunRefineDepth(int argc, char** argv) {
                 "refined (0: the trunk fit uses the annotated frame's depth "
                 "and only the neighbours' polygons)");
     options.Add("num_threads", &o.tsdf.num_threads, "worker threads");
-    options.Add("allow_missing_depth", &allow_missing_depth,
-                "accept colour frames without depth (they are skipped)");
     if (!options.Parse(argc, argv)) return 0;
     o.Check();
     if (frames_mode != "all" && frames_mode != "annotated") {
@@ -113,8 +111,6 @@ int RunRefineDepth(int argc, char** argv) {
     }
     const Side side = ParseSide(side_name);
 
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     (side == Side::kFront ? load.front_annotation_dir
                           : load.back_annotation_dir) = annotations_path;
     const RowDataset row = RowDataset::Load(row_path, load);

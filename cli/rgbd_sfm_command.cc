@@ -28,7 +28,7 @@ constexpr int kExitNotUsable = 3;
 
 int RunRgbdSfmCommand(int argc, char** argv) {
   std::string row_path, side_name, database_path, output_path, report_path;
-  bool allow_missing_depth = false;
+  RowLoadOptions load;
   RgbdSfmOptions o;
   Options options(
       "rgbd_sfm",
@@ -40,15 +40,13 @@ int RunRgbdSfmCommand(int argc, char** argv) {
       "model without points to OUTPUT_PATH, for colmap point_triangulator. "
       "Exit code 3 when fewer than --min_placed_fraction of the frames could "
       "be placed (the caller falls back to stock SfM).");
-  options.AddRequired("row_path", &row_path, "row dataset folder");
+  options.AddRowOptions(&row_path, &load);
   options.AddRequired("side", &side_name, "front or back");
   options.AddRequired("database_path", &database_path,
                       "the side's COLMAP database with SIFT features");
   options.AddRequired("output_path", &output_path,
                       "folder for the posed model (COLMAP TXT, no points)");
   options.Add("report_path", &report_path, "optional JSON report");
-  options.Add("allow_missing_depth", &allow_missing_depth,
-              "frames without a depth file are placed from their neighbours' depth");
   options.Add("num_threads", &o.num_threads, "threads for the pair matching");
   options.Add("track_radius_px", &o.odometry.track_radius_px,
               "odometry: search radius around the constant-velocity prediction");
@@ -117,8 +115,6 @@ int RunRgbdSfmCommand(int argc, char** argv) {
     o.odometry.matching.ratio_margin_px = o.matching.ratio_margin_px;
     o.Check();
     const Side side = ParseSide(side_name);
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     const RowDataset row = RowDataset::Load(row_path, load);
     std::map<std::string, const Frame*> by_name;
     for (const Frame& f : row.frames(side)) {

@@ -72,13 +72,12 @@ std::vector<DepthObservation> SideDepth(const RowDataset& row, Side side,
 int RunSemanticBa(int argc, char** argv) {
   return RunGuarded("semantic_ba", [&] {
     std::string row_path, workspace, initial_path, output_type = "BIN";
-    bool allow_missing_depth = false;
+    RowLoadOptions load;
     SemanticBundleAdjustmentOptions o;
-    bool use_depth = o.use_depth, use_semantics = o.use_semantics;
     Options options("semantic_ba",
                     "Semantic bundle adjustment of both sides (Eq. (9)): "
                     "writes WORKSPACE/merged/ and WORKSPACE/alignment.json.");
-    options.AddRequired("row_path", &row_path, "row dataset (rig.json, sides)");
+    options.AddRowOptions(&row_path, &load);
     options.AddRequired("workspace", &workspace, "workspace of the row");
     options.Add("initial_transform", &initial_path,
                 "initial transformation JSON (default "
@@ -107,8 +106,8 @@ int RunSemanticBa(int argc, char** argv) {
                 "independent ones (0, the default: Eq. (9) as printed; "
                 "negative: the estimate from the trunk residuals, which "
                 "alignment.json reports either way)");
-    options.Add("use_depth", &use_depth, "include the E_i terms");
-    options.Add("use_semantics", &use_semantics,
+    options.Add("use_depth", &o.use_depth, "include the E_i terms");
+    options.Add("use_semantics", &o.use_semantics,
                 "include the semantic terms (0: Eq. (2) only)");
     options.Add("max_points_per_observation", &o.max_points_per_observation,
                 "annotated depth points used per frame and object");
@@ -141,12 +140,8 @@ int RunSemanticBa(int argc, char** argv) {
     options.Add("prealignment", &o.prealignment,
                 "run the pre-alignment stage (trunk axis terms) before Eq. (9)");
     options.Add("num_threads", &o.num_threads, "Ceres threads");
-    options.Add("allow_missing_depth", &allow_missing_depth,
-                "accept frames without depth");
     options.Add("output_type", &output_type, "BIN or TXT");
     if (!options.Parse(argc, argv)) return 0;
-    o.use_depth = use_depth;
-    o.use_semantics = use_semantics;
     o.Check();
     if (output_type != "BIN" && output_type != "TXT") {
       throw std::invalid_argument("--output_type must be BIN or TXT");
@@ -159,8 +154,6 @@ int RunSemanticBa(int argc, char** argv) {
       return std::chrono::duration<double>(Clock::now() - t).count();
     };
     const auto t_read = Clock::now();
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     const RowDataset row = RowDataset::Load(row_path, load);
     SemanticBundleAdjustmentInput in;
     const std::string front_model = workspace + "/front/metric";

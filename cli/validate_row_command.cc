@@ -60,19 +60,14 @@ SideSummary CheckSide(const RowDataset& row, Side side) {
 
 int RunValidateRow(int argc, char** argv) {
   std::string row_path;
-  bool allow_missing_depth = false;
+  RowLoadOptions load;
   Options options("validate_row",
                   "Checks a row dataset against the dataset contract (rig, "
                   "frame pairing, every depth frame's size and bit depth, "
                   "every annotation, ground_truth.json) and prints a summary.");
-  options.AddRequired("row_path", &row_path,
-                      "row folder (rig.json, front/, back/)");
-  options.Add("allow_missing_depth", &allow_missing_depth,
-              "accept colour frames without depth (used for SfM only)");
+  options.AddRowOptions(&row_path, &load);
   return RunGuarded("validate_row", [&]() -> int {
     if (!options.Parse(argc, argv)) return 0;
-    RowLoadOptions load;
-    load.allow_missing_depth = allow_missing_depth;
     load.Check();
     const RowDataset row = RowDataset::Load(row_path, load);
     const Rig& rig = row.rig();

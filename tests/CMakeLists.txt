@@ -30,3 +30,9 @@ set_tests_properties(run_row_lock_test PROPERTIES LABELS integration TIMEOUT 300
 add_test(NAME side_offsets_test
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/side_offsets_test.py)
 set_tests_properties(side_offsets_test PROPERTIES LABELS unit TIMEOUT 60)
+
+# scripts/pipeline.py: the stage list against the README's table and the
+# Snakefile, the configuration checks (Python, no build needed; a second).
+add_test(NAME pipeline_test
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/pipeline_test.py)
+set_tests_properties(pipeline_test PROPERTIES LABELS unit TIMEOUT 60)
