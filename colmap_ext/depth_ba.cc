@@ -14,21 +14,11 @@
 #include "colmap_ext/depth_ba_cost_functions.h"
 #include "colmap_ext/pixel_convention.h"
 #include "colmap_ext/row_dataset.h"
+#include "colmap_ext/statistics.h"
 
 namespace treemorph {
 
 namespace {
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + mid, v.end());
-  double m = v[mid];
-  if (v.size() % 2 == 0) {
-    m = 0.5 * (m + *std::max_element(v.begin(), v.begin() + mid));
-  }
-  return m;
-}
 
 struct ImageParams {
   double qvec[4];

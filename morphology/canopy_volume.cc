@@ -1,5 +1,7 @@
 #include "morphology/canopy_volume.h"
 
+#include "colmap_ext/statistics.h"
+
 #include <algorithm>
 #include <cmath>
 #include <map>
@@ -10,21 +12,11 @@
 namespace treemorph {
 namespace {
 
-// Value at percentile q (0..100) of sorted values (linear interpolation).
-double Percentile(const std::vector<double>& sorted, double q) {
-  if (sorted.empty()) return 0.0;
-  const double pos = q / 100.0 * (sorted.size() - 1);
-  const size_t i = static_cast<size_t>(std::floor(pos));
-  if (i + 1 >= sorted.size()) return sorted.back();
-  const double f = pos - i;
-  return sorted[i] * (1 - f) + sorted[i + 1] * f;
-}
-
 double Extent(std::vector<double> values, double lower_percentile) {
   if (values.empty()) return 0.0;
   std::sort(values.begin(), values.end());
-  return Percentile(values, 100.0 - lower_percentile) -
-         Percentile(values, lower_percentile);
+  return InterpolatedQuantile(values, 1.0 - lower_percentile / 100.0) -
+         InterpolatedQuantile(values, lower_percentile / 100.0);
 }
 
 // Unit horizontal direction across the row: up x along, normalised.

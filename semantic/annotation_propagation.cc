@@ -7,16 +7,10 @@
 #include <opencv2/imgproc.hpp>
 
 #include "colmap_ext/error.h"
+#include "colmap_ext/statistics.h"
 
 namespace treemorph {
 namespace {
-
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = static_cast<size_t>(std::lround(q * (v.size() - 1)));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
-}
 
 std::vector<cv::Point> ToCvPolygon(const std::vector<Eigen::Vector2d>& poly) {
   // fillPoly with 8 fractional bits: pixel centres at integer coordinates,
@@ -142,7 +136,7 @@ std::vector<Eigen::Vector3d> TrunkPointsFromPolygon(
   }
   std::vector<Eigen::Vector3d> points;
   if (depths.empty()) return points;
-  const double median = Quantile(depths, 0.5);
+  const double median = UpperMedian(depths);
   for (int v = 0; v < depth_m.rows; v += options.point_stride) {
     for (int u = 0; u < depth_m.cols; u += options.point_stride) {
       const float z = depth_m.at<float>(v, u);
@@ -197,7 +191,7 @@ bool ProposeTrunkRegion(const CameraIntrinsics& camera,
   p.tree_id = tree_id;
   p.polygon = polygon;
   p.num_projected_points = static_cast<int>(projected.size());
-  p.projected_depth_m = Quantile(projected_depths, 0.5);
+  p.projected_depth_m = UpperMedian(projected_depths);
   const double spread = 0.5 * (Quantile(projected_depths, 0.95) -
                                Quantile(projected_depths, 0.05));
   const double tolerance = spread + options.on_trunk_tolerance_m;
@@ -215,7 +209,7 @@ bool ProposeTrunkRegion(const CameraIntrinsics& camera,
       if (std::abs(z - p.projected_depth_m) <= tolerance) ++p.num_on_trunk;
     }
   }
-  p.median_depth_m = Quantile(depths, 0.5);
+  p.median_depth_m = UpperMedian(depths);
   p.off_trunk_fraction =
       p.num_valid_pixels > 0
           ? 1.0 - static_cast<double>(p.num_on_trunk) / p.num_valid_pixels

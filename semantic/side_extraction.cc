@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 #include "colmap_ext/error.h"
+#include "colmap_ext/statistics.h"
 #include "colmap_ext/parallel.h"
 #include "colmap_ext/row_dataset.h"
 #include "semantic/annotation_propagation.h"
@@ -37,13 +38,6 @@ double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
 double LineAngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
   const double c = std::abs(a.normalized().dot(b.normalized()));
   return std::acos(std::min(1.0, c)) * kRadToDeg;
-}
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
 template <typename T>

@@ -32,14 +32,6 @@ CellKey KeyOf(const Eigen::Vector3d& p, double cell) {
           static_cast<int>(std::floor(p.z() / cell))};
 }
 
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  const size_t k = static_cast<size_t>(std::clamp(q, 0.0, 1.0) *
-                                       static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
-}
-
 }  // namespace
 
 void TrellisPlaneOptions::Check() const {

@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "colmap_ext/error.h"
+#include "colmap_ext/statistics.h"
 #include "semantic/cylinder.h"
 #include "semantic/cylinder_ransac.h"
 
@@ -14,13 +15,6 @@ namespace treemorph {
 namespace {
 
 bool Finite(double v) { return std::isfinite(v); }
-
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * v.size()));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
-}
 
 // Coordinates of the search: s along the row, c across it, h along up.
 struct RowFrame {

@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "colmap_ext/error.h"
+#include "colmap_ext/statistics.h"
 
 namespace treemorph {
 
@@ -53,11 +54,6 @@ std::vector<Obj> Prepare(const std::vector<RowObject>& in, const char* side,
   std::stable_sort(out.begin(), out.end(),
                    [](const Obj& a, const Obj& b) { return a.s < b.s; });
   return out;
-}
-
-double Median(std::vector<double> v) {
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
 }
 
 // Variance of v after dropping the values outside [lo, hi] (-1 with fewer
@@ -105,7 +101,7 @@ Regularity EstimateRegularity(const std::vector<Obj>& F,
     // Gaps: those within a factor 1.5 of the median (a missed object makes
     // a double gap), at least 3.
     if (gaps.size() >= 3) {
-      const double m = Median(gaps);
+      const double m = UpperMedian(gaps);
       const double var = ClippedVariance(gaps, 0.5 * m, 1.5 * m, 3);
       if (var > 0)
         reg.jitter_var[kind] =
@@ -113,10 +109,10 @@ Regularity EstimateRegularity(const std::vector<Obj>& F,
     }
     // Radii: within 3 robust sigmas of the median, at least 4.
     if (radii.size() >= 4) {
-      const double m = Median(radii);
+      const double m = UpperMedian(radii);
       std::vector<double> dev;
       for (double r : radii) dev.push_back(std::abs(r - m));
-      const double mad = 1.4826 * Median(dev);
+      const double mad = 1.4826 * UpperMedian(dev);
       const double var =
           ClippedVariance(radii, m - 3 * mad - 1e-12, m + 3 * mad + 1e-12, 4);
       if (var > 0)

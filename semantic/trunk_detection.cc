@@ -18,14 +18,6 @@ namespace {
 
 bool Finite(double v) { return std::isfinite(v); }
 
-double Quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const size_t k = std::min(
-      v.size() - 1, static_cast<size_t>(std::floor(q * (v.size() - 1))));
-  std::nth_element(v.begin(), v.begin() + k, v.end());
-  return v[k];
-}
-
 int64_t CellKey(int64_t i, int64_t j) {
   return (i + (int64_t(1) << 30)) << 32 | (j + (int64_t(1) << 30));
 }
