@@ -5,7 +5,7 @@
 #include <cmath>
 #include <vector>
 
-#include "semantic/synthetic_depth_test_util.h"
+#include "tests/synthetic_depth.h"
 #include "tests/test_support.h"
 
 namespace treemorph {

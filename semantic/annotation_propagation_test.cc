@@ -4,7 +4,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "semantic/synthetic_depth_test_util.h"
+#include "tests/synthetic_depth.h"
 #include "tests/test_support.h"
 
 namespace treemorph {

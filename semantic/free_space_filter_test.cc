@@ -4,7 +4,7 @@
 
 #include <vector>
 
-#include "semantic/synthetic_depth_test_util.h"
+#include "tests/synthetic_depth.h"
 
 namespace treemorph {
 namespace {

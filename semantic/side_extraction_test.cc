@@ -6,7 +6,7 @@
 #include <random>
 
 #include "colmap_ext/row_dataset.h"
-#include "semantic/synthetic_depth_test_util.h"
+#include "tests/synthetic_depth.h"
 #include "tests/test_support.h"
 
 namespace treemorph {

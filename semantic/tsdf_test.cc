@@ -9,7 +9,7 @@
 #include <random>
 #include <vector>
 
-#include "semantic/synthetic_depth_test_util.h"
+#include "tests/synthetic_depth.h"
 #include "tests/test_support.h"
 
 namespace treemorph {

@@ -15,7 +15,7 @@
 #include "colmap_ext/pixel_convention.h"
 #include "colmap_ext/rig.h"
 #include "colmap_ext/row_dataset.h"
-#include "semantic/synthetic_depth_test_util.h"
+#include "tests/synthetic_depth.h"
 #include "tests/test_support.h"
 
 namespace treemorph {

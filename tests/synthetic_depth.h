@@ -2,7 +2,8 @@
 
 // Test-only helpers: exact depth maps of analytic scenes (planes, spheres,
 // vertical cylinders) seen by a pinhole camera, and a camera sequence.
-// Used by tsdf_test, depth_refinement_test and annotation_propagation_test.
+// Used by the TSDF, depth refinement, free-space, annotation propagation,
+// side extraction and build_trees tests (header-only: no library links it).
 
 #include <Eigen/Core>
 #include <cmath>
