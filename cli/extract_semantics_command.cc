@@ -19,7 +19,6 @@
 #include <filesystem>
 #include <iostream>
 #include <string>
-#include <unordered_map>
 
 #include "cli/command_registry.h"
 #include "cli/options.h"
@@ -28,7 +27,6 @@
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
 #include "semantic/depth_refinement.h"
-#include "colmap_ext/row_model.h"
 #include "semantic/side_extraction.h"
 
 namespace treemorph::cli {
@@ -174,64 +172,11 @@ int RunExtractSemantics(int argc, char** argv) {
     }
     o.Check();
 
-    const std::vector<Frame>& frames = row.frames(side);
-    const std::string side_dir = row.SideDir(side);
     const Reconstruction model = ReadModel(input_path);
-    {
-      std::unordered_map<std::string, bool> stems;
-      for (const Frame& f : frames) stems[f.stem] = true;
-      size_t unknown = 0;
-      std::string example;
-      for (const ModelImage& im : model.images) {
-        if (!stems.count(fs::path(im.name).stem().string())) {
-          if (unknown++ == 0) example = im.name;
-        }
-      }
-      if (unknown > 0) {
-        throw InputError(input_path, std::to_string(unknown) + " of " +
-                                         std::to_string(model.images.size()) +
-                                         " model images are not frames of " +
-                                         side_dir + " (e.g. \"" + example +
-                                         "\"): wrong side or row?");
-      }
-    }
-    const std::vector<std::optional<Rigid3d>> poses =
-        FramePosesFromModel(frames, model, input_path);
-    std::unordered_map<std::string, std::string> name_of_stem;
-    for (const ModelImage& im : model.images) {
-      name_of_stem[fs::path(im.name).stem().string()] = im.name;
-    }
-    if (!depth_path.empty() && !fs::is_directory(depth_path)) {
-      throw InputError(depth_path, "depth folder not found");
-    }
+    const SideExtractionInput in =
+        SideExtractionInputFromRow(row, side, model, input_path, depth_path);
 
-    SideExtractionInput in;
-    in.side = SideName(side);
-    in.camera = rig.color;
-    for (size_t i = 0; i < frames.size(); ++i) {
-      SideFrame f;
-      f.stem = frames[i].stem;
-      if (poses[i]) {
-        f.world_from_camera = poses[i];
-        f.image_name = name_of_stem[f.stem];
-      }
-      f.annotation = row.ReadAnnotation(frames[i]);
-      in.frames.push_back(std::move(f));
-    }
-    in.load_depth = [&](size_t i) -> cv::Mat {
-      if (!depth_path.empty()) {
-        return ReadDepthPng(
-            (fs::path(depth_path) / (frames[i].stem + ".png")).string(),
-            rig.depth_scale, cv::Size(rig.color.width, rig.color.height));
-      }
-      if (frames[i].depth_path.empty()) {
-        throw InputError(frames[i].color_path, "annotated frame has no depth");
-      }
-      return row.ReadDepthMetres(frames[i]);
-    };
-    in.load_color = [&](size_t i) { return row.ReadColor(frames[i]); };
-
-    std::cout << "extract_semantics: " << in.side << ": " << frames.size()
+    std::cout << "extract_semantics: " << in.side << ": " << in.frames.size()
               << " frames, " << model.images.size()
               << " registered in the model; depth "
               << (depth_path.empty() ? "raw" : depth_path) << "; depth noise "

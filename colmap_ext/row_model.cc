@@ -31,6 +31,27 @@ std::vector<std::optional<Rigid3d>> FramePosesFromModel(
   return poses;
 }
 
+void RequireImagesAreFramesOfSide(const RowDataset& row, Side side,
+                                  const Reconstruction& model,
+                                  const std::string& model_path) {
+  std::unordered_map<std::string, bool> stems;
+  for (const Frame& f : row.frames(side)) stems[f.stem] = true;
+  size_t unknown = 0;
+  std::string example;
+  for (const ModelImage& im : model.images) {
+    if (!stems.count(fs::path(im.name).stem().string())) {
+      if (unknown++ == 0) example = im.name;
+    }
+  }
+  if (unknown > 0) {
+    throw InputError(model_path, std::to_string(unknown) + " of " +
+                                     std::to_string(model.images.size()) +
+                                     " model images are not frames of " +
+                                     row.SideDir(side) + " (e.g. \"" +
+                                     example + "\"): wrong side or row?");
+  }
+}
+
 DepthProvider RowDepthProvider(const RowDataset& row, Side side,
                                size_t* num_unknown) {
   auto frames = std::make_shared<std::map<std::string, const Frame*>>();

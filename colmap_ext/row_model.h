@@ -28,6 +28,13 @@ std::vector<std::optional<Rigid3d>> FramePosesFromModel(
     const std::vector<Frame>& frames, const Reconstruction& model,
     const std::string& model_path);
 
+// Throws InputError naming `model_path` unless every image of `model` (a
+// side's model) is a frame of `side` by file stem: a model of the other
+// side or of another row. The message counts them and names one.
+void RequireImagesAreFramesOfSide(const RowDataset& row, Side side,
+                                  const Reconstruction& model,
+                                  const std::string& model_path);
+
 // The raw depth (metres) of the side's frame that a model image names (by
 // file name); an empty cv::Mat for a frame without depth. An image that is
 // no frame of the side also gets an empty cv::Mat and is counted in

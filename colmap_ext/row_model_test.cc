@@ -69,6 +69,20 @@ TEST(FramePosesFromModel, MatchesImagesToFramesByStem) {
       {"two images share the file stem \"000002\""});
 }
 
+TEST(RequireImagesAreFramesOfSide, NamesTheModelAndAForeignImage) {
+  test::TempDir dir;
+  MakeRow(dir / "row");
+  const RowDataset row = RowDataset::Load(dir / "row");
+  Reconstruction model;
+  model.images.push_back(Image(1, "000002.png", 0.0));
+  EXPECT_NO_THROW(RequireImagesAreFramesOfSide(row, Side::kFront, model, "m"));
+  // The back has frames 000000-000001 only.
+  test::ExpectInputErrorAt(
+      "m", [&] { RequireImagesAreFramesOfSide(row, Side::kBack, model, "m"); },
+      {"1 of 1 model images are not frames of", "000002.png",
+       "wrong side or row?"});
+}
+
 TEST(RowDepthProvider, ReadsTheNamedFramesDepthAndCountsUnknownImages) {
   test::TempDir dir;
   MakeRow(dir / "row");

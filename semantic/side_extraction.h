@@ -96,6 +96,8 @@
 #include "colmap_ext/camera_models.h"
 #include "colmap_ext/geometry.h"
 #include "colmap_ext/labelme.h"
+#include "colmap_ext/reconstruction.h"
+#include "colmap_ext/row_dataset.h"
 #include "semantic/ground_plane.h"
 #include "semantic/semantic_objects.h"
 #include "semantic/trellis_plane.h"
@@ -122,6 +124,20 @@ struct SideExtractionInput {
   std::function<cv::Mat(size_t)> load_depth;
   std::function<cv::Mat(size_t)> load_color;
 };
+
+// The input of one side of a row dataset: every frame of `side` with its
+// pose in `model` (the side's metric COLMAP model read from `model_path`,
+// images named by the frames' file names) and its annotation; depth from
+// `depth_path`/STEM.png (refined depth) when given, else the row's raw
+// depth. Throws InputError naming `model_path` when a model image is no
+// frame of the side (wrong side or row), naming `depth_path` when that
+// folder does not exist. The returned loaders refer to `row`, which must
+// outlive them.
+SideExtractionInput SideExtractionInputFromRow(const RowDataset& row,
+                                               Side side,
+                                               const Reconstruction& model,
+                                               const std::string& model_path,
+                                               const std::string& depth_path);
 
 enum class GroundRegion {
   kShape,  // the ground shape's polygon / rectangle (else the whole frame)
