@@ -11,9 +11,7 @@
 // filter removed, per frame and in total.
 
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
-#include <filesystem>
 #include <iostream>
 #include <string>
 
@@ -22,18 +20,12 @@
 #include "colmap_ext/error.h"
 #include "colmap_ext/model_io.h"
 #include "colmap_ext/row_dataset.h"
-#include "semantic/depth_refinement.h"
 #include "colmap_ext/row_model.h"
+#include "semantic/depth_refinement.h"
+#include "semantic/side_depth_refinement.h"
 
 namespace treemorph::cli {
 namespace {
-namespace fs = std::filesystem;
-
-bool SameFolder(const fs::path& a, const fs::path& b) {
-  std::error_code ec;
-  if (fs::exists(a, ec) && fs::exists(b, ec)) return fs::equivalent(a, b, ec);
-  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
-}
 
 int RunRefineDepth(int argc, char** argv) {
   return RunGuarded("refine_depth", [&] {
@@ -42,8 +34,7 @@ int RunRefineDepth(int argc, char** argv) {
     double sigma_disparity_px = 0.1;
     double relative_sigma = 0.01;
     RowLoadOptions load;
-    std::string frames_mode = "all";
-    int annotated_neighbors = 0;
+    SideDepthPlanOptions plan_options;
     Options options(
         "refine_depth",
         "Refines the depth frames of one side: TSDF fusion of the closest "
@@ -91,152 +82,65 @@ int RunRefineDepth(int argc, char** argv) {
                 "floating filter: radius at least this x sigma_z(z)");
     options.Add("floating_pixel_footprints", &o.floating_pixel_footprints,
                 "floating filter: radius at least this many pixel footprints");
-    options.Add("frames", &frames_mode,
+    options.Add("frames", &plan_options.frames,
                 "all: TSDF-refine every registered frame; annotated: only the "
                 "annotated frames and their --annotated_neighbors neighbours "
                 "(what trunk fitting uses), the others get the floating "
                 "filter only");
-    options.Add("annotated_neighbors", &annotated_neighbors,
+    options.Add("annotated_neighbors", &plan_options.annotated_neighbors,
                 "with --frames annotated: neighbours on each side also "
                 "refined (0: the trunk fit uses the annotated frame's depth "
                 "and only the neighbours' polygons)");
     options.Add("num_threads", &o.tsdf.num_threads, "worker threads");
     if (!options.Parse(argc, argv)) return 0;
     o.Check();
-    if (frames_mode != "all" && frames_mode != "annotated") {
-      throw std::invalid_argument("--frames must be all or annotated");
-    }
-    if (annotated_neighbors < 0) {
-      throw std::invalid_argument("--annotated_neighbors must be >= 0");
-    }
+    plan_options.Check();
     const Side side = ParseSide(side_name);
-
     (side == Side::kFront ? load.front_annotation_dir
                           : load.back_annotation_dir) = annotations_path;
     const RowDataset row = RowDataset::Load(row_path, load);
-    const fs::path side_dir = row.SideDir(side);
-    const fs::path out_dir = output_path;
-    for (const char* protected_dir : {"depth", "color"}) {
-      if (SameFolder(out_dir, side_dir / protected_dir)) {
-        throw InputError(output_path,
-                         std::string("refusing to write refined depth into "
-                                     "the row's ") +
-                             protected_dir +
-                             " folder; choose another --output_path (e.g. "
-                             "WORKSPACE/" +
-                             SideName(side) + "/depth_refined)");
-      }
-    }
+    const std::string side_dir = row.SideDir(side);
     const Reconstruction model = ReadModel(input_path);
-    const std::vector<Frame>& all_frames = row.frames(side);
-    const std::vector<std::optional<Rigid3d>> all_poses =
-        FramePosesFromModel(all_frames, model, input_path);
-
-    // Frames TSDF-refined: every registered one, or (--frames annotated)
-    // those within annotated_neighbors of an annotated frame.
-    std::vector<char> wanted(all_frames.size(), frames_mode == "all");
-    if (frames_mode == "annotated") {
-      for (size_t i = 0; i < all_frames.size(); ++i) {
-        if (all_frames[i].annotation_path.empty()) continue;
-        const size_t lo = i >= static_cast<size_t>(annotated_neighbors)
-                              ? i - annotated_neighbors
-                              : 0;
-        const size_t hi = std::min(all_frames.size() - 1,
-                                   i + static_cast<size_t>(annotated_neighbors));
-        for (size_t j = lo; j <= hi; ++j) wanted[j] = 1;
-      }
-    }
-    std::vector<size_t> registered;  // indices into all_frames
-    std::vector<Rigid3d> poses;
-    std::vector<size_t> refined_index;  // into registered, TSDF-refined ones
-    std::vector<size_t> unregistered;   // floating filter only
-    for (size_t i = 0; i < all_frames.size(); ++i) {
-      if (all_frames[i].depth_path.empty()) continue;
-      if (all_poses[i]) {
-        if (wanted[i]) refined_index.push_back(registered.size());
-        registered.push_back(i);
-        poses.push_back(*all_poses[i]);
-      } else {
-        unregistered.push_back(i);
-      }
-    }
-    if (registered.empty()) {
-      throw InputError(input_path, "no frame of " + side_dir.string() +
-                                       " with depth is registered in the "
-                                       "model");
-    }
-    std::error_code ec;
-    fs::create_directories(out_dir, ec);
-    if (!fs::is_directory(out_dir)) {
-      throw InputError(output_path, "cannot create the output folder");
-    }
-    const Rig& rig = row.rig();
+    const SideDepthPlan plan = PlanSideDepthRefinement(
+        row.frames(side), FramePosesFromModel(row.frames(side), model, input_path),
+        plan_options, input_path, side_dir);
     const DepthNoiseModel noise =
-        DepthNoiseModel::FromRig(rig, sigma_disparity_px, relative_sigma);
-    // Registered frames not refined: floating filter only.
-    size_t num_floating_only_registered = 0;
-    for (size_t k = 0; k < registered.size(); ++k) {
-      if (std::find(refined_index.begin(), refined_index.end(), k) ==
-          refined_index.end()) {
-        unregistered.push_back(registered[k]);
-        ++num_floating_only_registered;
-      }
-    }
-    std::cout << "Refining " << refined_index.size() << " of "
-              << registered.size() << " registered frames of "
-              << side_dir.string() << " (" << unregistered.size()
-              << " frames, " << num_floating_only_registered
+        DepthNoiseModel::FromRig(row.rig(), sigma_disparity_px, relative_sigma);
+    std::cout << "Refining " << plan.refined.size() << " of "
+              << plan.registered.size() << " registered frames of "
+              << side_dir << " (" << plan.floating_only.size() << " frames, "
+              << plan.num_floating_only_registered
               << " of them registered, floating filter only); noise model: "
               << (noise.stereo_baseline_m ? "stereo" : "relative") << "\n";
-    DepthSequenceRefiner refiner(rig.color, noise, o, poses, [&](size_t k) {
-      return row.ReadDepthMetres(all_frames[registered[k]]);
-    });
-    DepthRefinementReport total;
-    const auto start = std::chrono::steady_clock::now();
-    for (size_t n = 0; n < refined_index.size(); ++n) {
-      const size_t k = refined_index[n];
-      const Frame& frame = all_frames[registered[k]];
-      DepthRefinementReport r;
-      const cv::Mat refined = refiner.RefineFrame(k, &r);
-      WriteDepthPng((out_dir / (frame.stem + ".png")).string(), refined,
-                    rig.depth_scale);
-      total += r;
-      char line[256];
-      std::snprintf(line, sizeof(line),
-                    "[%zu/%zu] %s: fused %d, removed inconsistent %zu, no "
-                    "surface %zu, floating %zu of %zu (%.2f s)",
-                    n + 1, refined_index.size(), frame.stem.c_str(),
-                    r.num_fused_frames, r.num_removed_inconsistent,
-                    r.num_removed_no_surface, r.num_removed_floating,
-                    r.num_valid_input, r.fusion_seconds + r.filter_seconds);
-      std::cout << line << std::endl;
-    }
-    size_t floating_only = 0;
-    for (const size_t i : unregistered) {
-      cv::Mat depth = row.ReadDepthMetres(all_frames[i]);
-      floating_only += RemoveFloatingPixels(
-          refiner.rays(), FloatingRadiusOf(noise, o), o.floating_min_neighbors,
-          &depth, o.tsdf.num_threads);
-      WriteDepthPng((out_dir / (all_frames[i].stem + ".png")).string(), depth,
-                    rig.depth_scale);
-    }
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
-            .count();
-    std::cout << "Frames written: " << refined_index.size() + unregistered.size()
-              << " into " << out_dir.string() << "\n"
+    const SideDepthRefinementReport report = RefineSideDepth(
+        row, side, plan, noise, o, output_path,
+        [](size_t n, size_t total, const Frame& frame,
+           const DepthRefinementReport& r) {
+          char line[256];
+          std::snprintf(line, sizeof(line),
+                        "[%zu/%zu] %s: fused %d, removed inconsistent %zu, no "
+                        "surface %zu, floating %zu of %zu (%.2f s)",
+                        n + 1, total, frame.stem.c_str(), r.num_fused_frames,
+                        r.num_removed_inconsistent, r.num_removed_no_surface,
+                        r.num_removed_floating, r.num_valid_input,
+                        r.fusion_seconds + r.filter_seconds);
+          std::cout << line << std::endl;
+        });
+    const DepthRefinementReport& total = report.total;
+    std::cout << "Frames written: " << report.num_written << " into "
+              << output_path << "\n"
               << "Valid input pixels: " << total.num_valid_input << "\n"
               << "Removed (fused depth inconsistent): "
               << total.num_removed_inconsistent << "\n"
               << "Removed (no fused surface): " << total.num_removed_no_surface
               << "\n"
               << "Removed (floating): " << total.num_removed_floating << "\n"
-              << "Removed (floating, frames not TSDF-refined): " << floating_only
-              << "\n"
+              << "Removed (floating, frames not TSDF-refined): "
+              << report.num_removed_floating_only << "\n"
               << "Not checked (outside fusion depth range): "
               << total.num_unchecked_range << "\n"
-              << "Time: " << seconds << " s ("
-              << seconds / std::max<size_t>(1, refined_index.size())
+              << "Time: " << report.seconds << " s ("
+              << report.seconds / std::max<size_t>(1, plan.refined.size())
               << " s per refined frame)" << std::endl;
     return 0;
   });

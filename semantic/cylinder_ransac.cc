@@ -15,6 +15,7 @@
 #include "colmap_ext/error.h"
 #include "semantic/cylinder.h"
 #include "semantic/trunk_cost_functions.h"
+#include "semantic/ransac.h"
 
 namespace treemorph {
 namespace {
@@ -118,54 +119,43 @@ CylinderRansacResult RansacCylinder(const std::vector<Eigen::Vector3d>& points,
   const double min_sample_angle =
       options.min_sample_normal_angle_deg * kDegToRad;
 
-  double best_cost = std::numeric_limits<double>::infinity();
-  int best_inliers = 0;
-  Cylinder best;
-  int max_iterations = options.max_iterations;
-  int it = 0;
+  RansacLoopOptions loop;
+  loop.sample_size = sample_size;
+  loop.min_iterations = options.min_iterations;
+  loop.max_iterations = options.max_iterations;
+  loop.confidence = options.confidence;
   std::vector<Eigen::Vector3d> sample(9);
-  for (; it < max_iterations; ++it) {
-    std::optional<Cylinder> hypothesis;
-    if (two_point) {
-      const int i = candidates[pick(rng)];
-      const int j = candidates[pick(rng)];
-      if (i == j) continue;
-      hypothesis = CylinderFromTwoOrientedPoints(
-          points[i], normals[i], points[j], normals[j], min_sample_angle);
-    } else {
-      std::vector<int> idx;
-      while (static_cast<int>(idx.size()) < 9) {
-        const int k = candidates[pick(rng)];
-        if (std::find(idx.begin(), idx.end(), k) == idx.end()) idx.push_back(k);
-      }
-      for (int k = 0; k < 9; ++k) sample[k] = points[idx[k]];
-      hypothesis = CylinderFromNinePoints(sample);
-    }
-    if (!hypothesis) continue;
-    if (hypothesis->radius < options.min_radius_m ||
-        hypothesis->radius > options.max_radius_m) {
-      continue;
-    }
-    if (gate && !gate(*hypothesis)) continue;
-    ++result.num_valid_hypotheses;
-    int inliers = 0;
-    const double cost = score(*hypothesis, &inliers);
-    if (cost < best_cost) {
-      best_cost = cost;
-      best_inliers = inliers;
-      best = *hypothesis;
-      const double w = static_cast<double>(inliers) / n;
-      const double denom = std::log(1.0 - std::pow(w, sample_size));
-      if (denom < 0.0) {
-        const double needed = std::log(1.0 - options.confidence) / denom;
-        if (needed < max_iterations) {
-          max_iterations = std::max(options.min_iterations,
-                                    static_cast<int>(std::ceil(needed)));
+  const RansacLoopResult<Cylinder> ransac = RunRansacLoop<Cylinder>(
+      loop, n,
+      [&]() -> std::optional<Cylinder> {
+        if (two_point) {
+          const int i = candidates[pick(rng)];
+          const int j = candidates[pick(rng)];
+          if (i == j) return std::nullopt;
+          return CylinderFromTwoOrientedPoints(
+              points[i], normals[i], points[j], normals[j], min_sample_angle);
         }
-      }
-    }
-  }
-  result.num_iterations = it;
+        std::vector<int> idx;
+        while (static_cast<int>(idx.size()) < 9) {
+          const int k = candidates[pick(rng)];
+          if (std::find(idx.begin(), idx.end(), k) == idx.end())
+            idx.push_back(k);
+        }
+        for (int k = 0; k < 9; ++k) sample[k] = points[idx[k]];
+        return CylinderFromNinePoints(sample);
+      },
+      [&](const Cylinder& c) -> std::optional<RansacScore> {
+        if (c.radius < options.min_radius_m || c.radius > options.max_radius_m)
+          return std::nullopt;
+        if (gate && !gate(c)) return std::nullopt;
+        ++result.num_valid_hypotheses;
+        RansacScore s;
+        s.cost = score(c, &s.num_inliers);
+        return s;
+      });
+  const int best_inliers = ransac.score.num_inliers;
+  const Cylinder best = ransac.best.value_or(Cylinder());
+  result.num_iterations = ransac.num_iterations;
   if (best_inliers < sample_size) return result;
   result.success = true;
   result.cylinder = best;

@@ -7,6 +7,7 @@
 #include <stdexcept>
 
 #include "colmap_ext/error.h"
+#include "semantic/ransac.h"
 
 namespace treemorph {
 namespace {
@@ -97,37 +98,33 @@ GroundPlaneResult EstimateGroundPlane(
 
   std::mt19937 rng(options.seed);
   std::uniform_int_distribution<int> pick(0, n - 1);
-  int best_inliers = -1;
-  Plane best;
-  int max_iterations = options.max_iterations;
-  int it = 0;
-  for (; it < max_iterations; ++it) {
-    const int i = pick(rng), j = pick(rng), k = pick(rng);
-    if (i == j || j == k || i == k) continue;
-    Eigen::Vector3d normal =
-        (points[j] - points[i]).cross(points[k] - points[i]);
-    if (!(normal.norm() > 1e-12)) continue;
-    Plane plane;
-    plane.point = points[i];
-    plane.normal = normal.normalized();
-    if (plane.normal.dot(up) < 0.0) plane.normal = -plane.normal;
-    int inliers = 0, below = 0;
-    if (!evaluate(plane, &inliers, &below)) continue;
-    if (inliers > best_inliers) {
-      best_inliers = inliers;
-      best = plane;
-      const double w = static_cast<double>(inliers) / n;
-      const double denom = std::log(1.0 - w * w * w);
-      if (denom < 0.0) {
-        const double needed = std::log(1.0 - options.confidence) / denom;
-        if (needed < max_iterations) {
-          max_iterations = std::max(options.min_iterations,
-                                    static_cast<int>(std::ceil(needed)));
-        }
-      }
-    }
-  }
-  result.num_iterations = it;
+  RansacLoopOptions loop;
+  loop.sample_size = 3;
+  loop.min_iterations = options.min_iterations;
+  loop.max_iterations = options.max_iterations;
+  loop.confidence = options.confidence;
+  const RansacLoopResult<Plane> ransac = RunRansacLoop<Plane>(
+      loop, n,
+      [&]() -> std::optional<Plane> {
+        const int i = pick(rng), j = pick(rng), k = pick(rng);
+        if (i == j || j == k || i == k) return std::nullopt;
+        Eigen::Vector3d normal =
+            (points[j] - points[i]).cross(points[k] - points[i]);
+        if (!(normal.norm() > 1e-12)) return std::nullopt;
+        Plane plane;
+        plane.point = points[i];
+        plane.normal = normal.normalized();
+        if (plane.normal.dot(up) < 0.0) plane.normal = -plane.normal;
+        return plane;
+      },
+      [&](const Plane& plane) -> std::optional<RansacScore> {
+        int inliers = 0, below = 0;
+        if (!evaluate(plane, &inliers, &below)) return std::nullopt;
+        return RansacScore{-static_cast<double>(inliers), inliers};
+      });
+  const int best_inliers = ransac.best ? ransac.score.num_inliers : -1;
+  const Plane best = ransac.best.value_or(Plane());
+  result.num_iterations = ransac.num_iterations;
   if (best_inliers < options.min_inliers) {
     result.status = GroundPlaneStatus::kNoPlane;
     return result;
