@@ -201,6 +201,557 @@ struct TrunkJobResult {
   std::exception_ptr error;
 };
 
+using PolygonsByTree =
+    std::map<std::string, std::map<size_t, const LabelMeShape*>>;
+
+// Steps 1-2 for one annotated trunk frame: its trunk points (masked by
+// the neighbouring frames' polygons of the same tree), FitTrunkFrame, and
+// what the joint refit of step 3 needs from it.
+void FitTrunkJob(const SideExtractionInput& input,
+                 const SideExtractionOptions& options,
+                 const PolygonsByTree& polygons, const TrunkJob& job,
+                 TrunkJobResult* result) {
+  const std::vector<SideFrame>& frames = input.frames;
+  TrunkJobResult& out = *result;
+  TrunkFrameRecord& rec = out.record;
+  const SideFrame& frame = frames[job.frame];
+  rec.frame_index = job.frame;
+  rec.stem = frame.stem;
+  rec.tree_id = job.shape->tree_id;
+  if (!frame.world_from_camera) {
+    rec.status = "unregistered";
+    rec.message = "frame not registered in the model";
+    return;
+  }
+  const Rigid3d& world_from_c = *frame.world_from_camera;
+  TrunkFrameInput in;
+  in.camera = input.camera;
+  in.polygon = job.shape->points;
+  if (options.use_neighbor_masks) {
+    const auto& tree_polys = polygons.at(rec.tree_id);
+    for (const int dir : {-1, +1}) {
+      for (int d = 1; d <= options.max_neighbor_gap; ++d) {
+        const long j = static_cast<long>(job.frame) + dir * d;
+        if (j < 0 || j >= static_cast<long>(frames.size())) break;
+        const auto it = tree_polys.find(static_cast<size_t>(j));
+        if (it == tree_polys.end() || !frames[j].world_from_camera) continue;
+        TrunkNeighborMask n;
+        n.camera = input.camera;
+        n.neighbor_from_frame =
+            frames[j].world_from_camera->Inverse() * world_from_c;
+        n.polygon = it->second->points;
+        in.neighbors.push_back(n);
+        break;
+      }
+    }
+  }
+  rec.num_neighbor_masks = static_cast<int>(in.neighbors.size());
+  try {
+    in.depth_m = input.load_depth(job.frame);
+    if (options.trunk.use_2d_constraints) {
+      in.color = input.load_color(job.frame);
+    }
+  } catch (...) {
+    out.error = std::current_exception();
+    return;
+  }
+  if (options.foreground_gate) {
+    ApplyForegroundGate(in.polygon, options, &in.depth_m);
+  }
+  try {
+    rec.fit = FitTrunkFrame(in, options.trunk);
+  } catch (const std::invalid_argument& e) {
+    rec.status = "invalid_polygon";
+    rec.message = e.what();
+    return;
+  }
+  rec.status = TrunkFitStatusName(rec.fit.status);
+  rec.message = rec.fit.message;
+  rec.has_cylinder = rec.fit.cylinder.radius > 0 &&
+                     (rec.fit.status == TrunkFitStatus::kOk ||
+                      rec.fit.status == TrunkFitStatus::kRadiusOutOfRange);
+  if (!rec.has_cylinder) return;
+  rec.cylinder_world = ToWorld(world_from_c, rec.fit.cylinder);
+  // Observations: the trunk points within the inlier threshold.
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<Eigen::Vector2i> px;
+  ExtractTrunkPoints(in, options.trunk, &pts, &px);
+  const double threshold =
+      options.trunk.inlier_sigmas * rec.fit.depth_sigma_m;
+  const bool lines =
+      options.trunk.use_2d_constraints && rec.fit.lines.found();
+  Eigen::Vector2d inside = Eigen::Vector2d::Zero();
+  for (const auto& p : px) inside += p.cast<double>();
+  if (!px.empty()) inside /= static_cast<double>(px.size());
+  for (size_t k = 0; k < pts.size(); ++k) {
+    const Eigen::Vector3d& x = pts[k];
+    if (!(std::abs(rec.fit.cylinder.SignedDistance(x)) < threshold)) continue;
+    out.inliers_camera.push_back(x);
+    if (lines && options.trunk.edge_margin_fraction > 0) {
+      const Eigen::Vector3d h(px[k].x(), px[k].y(), 1.0);
+      const double da = std::abs(rec.fit.lines.left.line.dot(h));
+      const double db = std::abs(rec.fit.lines.right.line.dot(h));
+      if (std::min(da, db) < options.trunk.edge_margin_fraction * (da + db)) {
+        continue;
+      }
+    }
+    out.refine_camera.push_back(x);
+  }
+  if (lines) {
+    out.has_lines = true;
+    out.n_a = InterpretationPlaneNormal(input.camera, rec.fit.lines.left.top,
+                                        rec.fit.lines.left.bottom, inside);
+    out.n_b = InterpretationPlaneNormal(input.camera, rec.fit.lines.right.top,
+                                        rec.fit.lines.right.bottom, inside);
+    const auto ray = [&](const Eigen::Vector2d& px) {
+      const Eigen::Vector2d xy = input.camera.CameraFromImage(px);
+      return Eigen::Vector3d(xy.x(), xy.y(), 1.0).normalized();
+    };
+    out.a_top = ray(rec.fit.lines.left.top);
+    out.a_bottom = ray(rec.fit.lines.left.bottom);
+    out.b_top = ray(rec.fit.lines.right.top);
+    out.b_bottom = ray(rec.fit.lines.right.bottom);
+  }
+}
+
+// Step 3 for one tree whose frames (tree->frames) were fitted: the robust
+// selection of its frames and the joint refit (see the header).
+void FitTreeCylinder(const SideExtractionInput& input,
+                     const SideExtractionOptions& options,
+                     const std::vector<const TrunkJobResult*>& jobs,
+                     TreeExtraction* tree) {
+  const std::vector<SideFrame>& frames = input.frames;
+  std::vector<size_t> ok;
+  for (size_t f = 0; f < tree->frames.size(); ++f) {
+    if (tree->frames[f].status == "ok") ok.push_back(f);
+  }
+  // Frames fitted by the nine-point fallback (their pixels had too few
+  // normals) are poorer: used only when no frame of the tree was fitted
+  // with normals. On the 320x240 `tiny` rows they find trunks that are
+  // otherwise missing, but joined to normal fits they made a diameter
+  // worse (back T-03 of seed 4: -3.7 mm -> +15.3 mm).
+  const bool any_with_normals = std::any_of(
+      ok.begin(), ok.end(), [&](size_t f) {
+        return !tree->frames[f].fit.ransac_nine_point_fallback;
+      });
+  if (any_with_normals) {
+    std::vector<size_t> kept;
+    for (size_t f : ok) {
+      if (tree->frames[f].fit.ransac_nine_point_fallback) {
+        tree->frames[f].status = "unused_nine_point";
+      } else {
+        kept.push_back(f);
+      }
+    }
+    ok.swap(kept);
+  }
+  if (ok.empty()) {
+    tree->trunk_status = "no_frame_fit";
+    return;
+  }
+  // (a) Radius consensus.
+  std::vector<double> radii;
+  for (size_t f : ok) radii.push_back(tree->frames[f].cylinder_world.radius);
+  const double r_med = Median(radii);
+  std::vector<size_t> keep;
+  for (size_t f : ok) {
+    if (std::abs(tree->frames[f].cylinder_world.radius - r_med) <=
+        options.max_frame_radius_deviation * r_med) {
+      keep.push_back(f);
+    } else {
+      tree->frames[f].status = "rejected_radius";
+    }
+  }
+  // (b) Initial axis: the cameras' mean up direction (-y) over the kept
+  // frames (a trunk stands within ~20 degrees of it in a hand-held
+  // capture). Not the frames' own axes: see the header.
+  Eigen::Vector3d up = Eigen::Vector3d::Zero();
+  for (size_t f : keep) {
+    const TrunkFrameRecord& fr = tree->frames[f];
+    up += frames[fr.frame_index].world_from_camera->RotationMatrix() *
+          Eigen::Vector3d(0, -1, 0);
+  }
+  const Eigen::Vector3d a0 = up.normalized();
+  // (c) Axis points (each frame's inlier centroid foot, in the band):
+  // drop frames off the median line.
+  Eigen::Vector3d med;
+  for (int d = 0; d < 3; ++d) {
+    std::vector<double> v;
+    for (size_t f : keep) v.push_back(tree->frames[f].cylinder_world.point(d));
+    med(d) = Median(v);
+  }
+  std::vector<size_t> used;
+  for (size_t f : keep) {
+    const Eigen::Vector3d d = tree->frames[f].cylinder_world.point - med;
+    if ((d - d.dot(a0) * a0).norm() <= options.max_frame_axis_offset_m) {
+      used.push_back(f);
+    } else {
+      tree->frames[f].status = "rejected_offset";
+    }
+  }
+  if (used.empty()) {  // the median frame always passes; kept for safety
+    tree->trunk_status = "no_frame_fit";
+    return;
+  }
+  // (d) Initial radius = median of the kept frames' radii, point = mean
+  // of their axis points; then the joint refit over the kept frames:
+  // depth only (axis, position, radius), then, with the 2D constraints,
+  // their boundary lines added with the axis held (radius, position).
+  Cylinder init;
+  init.axis = a0;
+  init.point = Eigen::Vector3d::Zero();
+  std::vector<double> used_radii, sigmas;
+  std::vector<JointFrame> joint;
+  for (size_t f : used) {
+    TrunkFrameRecord& fr = tree->frames[f];
+    fr.used = true;
+    init.point += fr.cylinder_world.point;
+    used_radii.push_back(fr.cylinder_world.radius);
+    sigmas.push_back(fr.fit.depth_sigma_m);
+    const Rigid3d& pose = *frames[fr.frame_index].world_from_camera;
+    for (const TrunkJobResult* r : jobs) {
+      if (r->record.frame_index != fr.frame_index) continue;
+      JointFrame jf;
+      jf.cam_from_world = pose.Inverse();
+      for (const auto& x : r->inliers_camera)
+        jf.points_world.push_back(pose * x);
+      for (const auto& x : r->refine_camera) {
+        jf.refine_points_world.push_back(pose * x);
+      }
+      const auto weight = [&](size_t n) {
+        return std::sqrt(options.trunk.depth_effective_samples /
+                         std::max<double>(1.0, static_cast<double>(n))) /
+               fr.fit.depth_sigma_m;
+      };
+      jf.point_weight = weight(jf.points_world.size());
+      jf.refine_point_weight = weight(jf.refine_points_world.size());
+      jf.has_lines = r->has_lines;
+      jf.n_a = r->n_a;
+      jf.n_b = r->n_b;
+      jf.a_top = r->a_top;
+      jf.a_bottom = r->a_bottom;
+      jf.b_top = r->b_top;
+      jf.b_bottom = r->b_bottom;
+      jf.sqrt_lambda = input.camera.FocalX() / options.trunk.edge_sigma_px;
+      joint.push_back(std::move(jf));
+    }
+  }
+  init.point /= static_cast<double>(used.size());
+  init.radius = Median(used_radii);
+  tree->frames_used = static_cast<int>(used.size());
+  tree->cylinder = init;
+  if (options.joint_refit) {
+    const double sigma = Median(sigmas);
+    const double gate = options.trunk.inlier_sigmas * sigma;
+    const double rmin = options.trunk.ransac.min_radius_m;
+    const double rmax = options.trunk.ransac.max_radius_m;
+    // Stage 1: depth only (the pooled views fix the axis); stage 2: with
+    // the boundary lines (robust loss), which fix the radius.
+    Cylinder c = init;
+    bool ok_refit = JointRefit(joint, false, sigma, gate, rmin, rmax, &c);
+    if (ok_refit && options.trunk.use_2d_constraints) {
+      ok_refit = JointRefit(joint, true, sigma, gate, rmin, rmax, &c);
+    }
+    if (ok_refit) {
+      std::vector<Eigen::Vector3d> all;
+      for (const JointFrame& jf : joint) {
+        for (const auto& x : jf.points_world) {
+          if (std::abs(c.SignedDistance(x)) <
+              options.trunk.inlier_sigmas * sigma) {
+            all.push_back(x);
+          }
+        }
+      }
+      Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+      for (const auto& x : all) centroid += x;
+      if (!all.empty()) {
+        c = CanonicalCylinder(c, centroid / static_cast<double>(all.size()));
+      }
+      tree->cylinder = c;
+      tree->joint_refit_ok = true;
+    }
+  }
+  if (tree->cylinder.axis.dot(a0) < 0) tree->cylinder.axis *= -1.0;
+  for (TrunkFrameRecord& fr : tree->frames) {
+    if (fr.has_cylinder) {
+      fr.axis_to_tree_deg =
+          LineAngleDeg(fr.cylinder_world.axis, tree->cylinder.axis);
+    }
+  }
+  tree->has_cylinder = true;
+  tree->trunk_status = "ok";
+}
+
+// Step 4 for one tree with ground annotations (`shapes`, by frame): the
+// modified RANSAC on its pooled ground points; returns the ground
+// observations (inliers per frame, camera coordinates).
+std::vector<ObjectObservation> EstimateTreeGround(
+    const SideExtractionInput& input, const SideExtractionOptions& options,
+    const std::vector<std::pair<size_t, const LabelMeShape*>>& shapes,
+    const Eigen::Vector3d& side_axis, TreeExtraction* tree) {
+  const std::vector<SideFrame>& frames = input.frames;
+  std::vector<ObjectObservation> observations;
+  std::vector<std::pair<size_t, const LabelMeShape*>> gframes;
+  for (const auto& g : shapes) {
+    if (frames[g.first].world_from_camera) gframes.push_back(g);
+  }
+  if (gframes.empty()) {
+    tree->ground_status = "unregistered";
+    return observations;
+  }
+  // Prior.
+  Eigen::Vector3d prior = Eigen::Vector3d::Zero();
+  if (options.use_ground_prior && !options.ground_prior_from_frame &&
+      tree->has_cylinder) {
+    prior = tree->cylinder.axis;
+    tree->ground_prior = "tree_axis";
+  } else if (options.use_ground_prior) {
+    std::vector<double> idx;
+    for (const auto& g : gframes) idx.push_back(static_cast<double>(g.first));
+    const double centre = Median(idx);
+    double best = 1e300;
+    for (const TrunkFrameRecord& f : tree->frames) {
+      if (!f.used) continue;
+      const double d = std::abs(static_cast<double>(f.frame_index) - centre);
+      if (d < best) {
+        best = d;
+        prior = f.cylinder_world.axis;
+        tree->ground_prior = "frame " + f.stem;
+      }
+    }
+    if (prior.norm() == 0 && side_axis.norm() > 0) {
+      prior = side_axis.normalized();
+      tree->ground_prior = "side_mean_axis";
+    }
+    if (prior.norm() == 0) {
+      tree->ground_status = "no_trunk_prior";
+      tree->ground_prior = "none";
+      return observations;
+    }
+  } else {
+    for (const auto& g : gframes) {
+      prior += frames[g.first].world_from_camera->RotationMatrix() *
+               Eigen::Vector3d(0, -1, 0);
+    }
+    tree->ground_prior = "camera_up";
+  }
+  // Points.
+  std::vector<Eigen::Vector3d> world_pts;
+  std::vector<size_t> pt_frame;  // index into gframes
+  std::vector<double> zs;
+  for (size_t g = 0; g < gframes.size(); ++g) {
+    const size_t fi = gframes[g].first;
+    const Rigid3d& pose = *frames[fi].world_from_camera;
+    const cv::Mat depth = input.load_depth(fi);
+    std::vector<Eigen::Vector2d> poly;
+    if (options.ground_region == GroundRegion::kShape) {
+      poly = GroundShapePolygon(*gframes[g].second);
+    }
+    cv::Mat mask;
+    if (!poly.empty()) {
+      mask = PolygonMask(ClipPolygonToImage(poly, depth.cols, depth.rows),
+                         depth.size());
+    } else {
+      mask = cv::Mat(depth.size(), CV_8U, cv::Scalar(255));
+    }
+    const int count = cv::countNonZero(mask);
+    const int stride = std::max(
+        1, static_cast<int>(
+               std::ceil(std::sqrt(static_cast<double>(count) /
+                                   options.max_ground_points_per_frame))));
+    for (int v = 0; v < depth.rows; v += stride) {
+      for (int u = 0; u < depth.cols; u += stride) {
+        if (!mask.at<uint8_t>(v, u)) continue;
+        const double z = depth.at<float>(v, u);
+        if (!(z >= options.trunk.min_depth_m &&
+              z <= options.trunk.max_depth_m)) {
+          continue;
+        }
+        const Eigen::Vector3d xc =
+            BackProjectDepthPixel(input.camera, Eigen::Vector2d(u, v), z);
+        const Eigen::Vector3d xw = pose * xc;
+        if (tree->has_cylinder) {
+          const Eigen::Vector3d d = xw - tree->cylinder.point;
+          const double r =
+              (d - d.dot(tree->cylinder.axis) * tree->cylinder.axis).norm();
+          if (r > options.ground_max_axis_distance_m) continue;
+        }
+        world_pts.push_back(xw);
+        pt_frame.push_back(g);
+        zs.push_back(z);
+      }
+    }
+    tree->ground_frames.push_back(frames[fi].stem);
+  }
+  tree->ground_points = static_cast<int>(world_pts.size());
+  GroundPlaneOptions go = options.ground;
+  const double sigma = TrunkDepthSigma(options.trunk, Median(zs));
+  go.inlier_threshold_m =
+      std::max(go.inlier_threshold_m, options.ground_noise_sigmas * sigma);
+  go.boundary_threshold_m =
+      std::max(go.boundary_threshold_m, options.ground_noise_sigmas * sigma);
+  if (!options.use_ground_prior) {
+    go.use_axis_prior = false;
+    go.use_boundary_condition = false;
+  }
+  tree->ground_inlier_threshold_m = go.inlier_threshold_m;
+  tree->ground = EstimateGroundPlane(world_pts, prior, go);
+  tree->ground_status = GroundPlaneStatusName(tree->ground.status);
+  if (tree->ground.status != GroundPlaneStatus::kOk) return observations;
+  if (tree->has_cylinder) {
+    tree->ground_tilt_deg =
+        AngleDeg(tree->ground.plane.normal, tree->cylinder.axis);
+  }
+  // Observations: inliers per frame, camera coordinates.
+  std::vector<std::vector<Eigen::Vector3d>> per_frame(gframes.size());
+  for (size_t k = 0; k < world_pts.size(); ++k) {
+    if (std::abs(tree->ground.plane.SignedDistance(world_pts[k])) <
+        go.inlier_threshold_m) {
+      per_frame[pt_frame[k]].push_back(world_pts[k]);
+    }
+  }
+  for (size_t g = 0; g < gframes.size(); ++g) {
+    const SideFrame& f = frames[gframes[g].first];
+    const Rigid3d cam_from_world = f.world_from_camera->Inverse();
+    ObjectObservation o;
+    o.image_name = f.image_name;
+    for (const auto& x :
+         SubsampleEvenly(per_frame[g], options.max_observation_points)) {
+      o.points_in_camera.push_back(cam_from_world * x);
+    }
+    if (!o.points_in_camera.empty()) observations.push_back(std::move(o));
+  }
+  return observations;
+}
+
+// Step 5 for one tree: the trunk point at the measurement height, then its
+// trunk and ground objects (with their observations) and its record.
+void AddTreeObjects(const SideExtractionInput& input,
+                    const SideExtractionOptions& options, const std::string& id,
+                    const std::vector<const TrunkJobResult*>& jobs,
+                    const std::vector<ObjectObservation>& ground_observations,
+                    TreeExtraction* tree, SideExtractionResult* result) {
+  const std::vector<SideFrame>& frames = input.frames;
+  if (tree->has_cylinder && tree->ground_status == "ok") {
+    const Plane& p = tree->ground.plane;
+    const double den = p.normal.dot(tree->cylinder.axis);
+    if (std::abs(den) > 0.5) {  // axis within 60 degrees of the normal
+      const Eigen::Vector3d base =
+          tree->cylinder.point +
+          (p.normal.dot(p.point - tree->cylinder.point) / den) *
+              tree->cylinder.axis;
+      tree->cylinder.point =
+          base + options.measurement_height_m * tree->cylinder.axis;
+      tree->measurement_height_m = options.measurement_height_m;
+    }
+  }
+  if (tree->has_cylinder) {
+    TrunkObject t;
+    t.tree_id = id;
+    t.cylinder = tree->cylinder;
+    t.measurement_height_m = tree->measurement_height_m;
+    t.status = tree->trunk_status;
+    for (const TrunkFrameRecord& f : tree->frames) {
+      if (!f.has_cylinder) continue;
+      TrunkFrameFit ff;
+      ff.image_name = frames[f.frame_index].image_name;
+      ff.cylinder = f.cylinder_world;
+      ff.height_min = f.fit.axial_min_m;
+      ff.height_max = f.fit.axial_max_m;
+      ff.num_inliers = static_cast<size_t>(f.fit.num_inliers);
+      ff.rms_point_m = f.fit.rms_distance_m;
+      ff.status = f.status;
+      t.frame_fits.push_back(ff);
+      if (!f.used) continue;
+      for (const TrunkJobResult* r : jobs) {
+        if (r->record.frame_index != f.frame_index) continue;
+        ObjectObservation o;
+        o.image_name = ff.image_name;
+        o.points_in_camera = SubsampleEvenly(r->inliers_camera,
+                                             options.max_observation_points);
+        if (!o.points_in_camera.empty()) t.observations.push_back(o);
+      }
+    }
+    result->semantics.trunks.push_back(std::move(t));
+  }
+  if (tree->ground_status != "no_ground_annotation") {
+    GroundObject g;
+    g.tree_id = id;
+    g.status = tree->ground_status;
+    if (tree->ground_status == "ok") {
+      g.plane = tree->ground.plane;
+      g.t_s = tree->ground.boundary_threshold_m;
+      g.observations = ground_observations;
+    }
+    result->semantics.grounds.push_back(std::move(g));
+  }
+  result->trees.push_back(*tree);
+}
+
+// Steps 7 and 8: trellis poles and the wires' plane, from one sample of
+// the side's depth points.
+void DetectRowStructures(const SideExtractionInput& input,
+                         const SideExtractionOptions& options,
+                         const Eigen::Vector3d& side_axis,
+                         SideExtractionResult* result) {
+  const std::vector<SideFrame>& frames = input.frames;
+  if (options.detect_poles || options.detect_trellis_plane) {
+    std::vector<Eigen::Vector3d> trunk_points;
+    for (const TreeExtraction& t : result->trees) {
+      if (t.has_cylinder) trunk_points.push_back(t.cylinder.point);
+    }
+    std::vector<Eigen::Vector3d> pts;
+    if (trunk_points.size() >= 2 && side_axis.norm() > 0) {
+      // A long row: fewer frames, so that at most pole_max_points are read.
+      const double per_frame =
+          std::ceil(input.camera.width / double(options.pole_pixel_stride)) *
+          std::ceil(input.camera.height / double(options.pole_pixel_stride));
+      const int stride = std::max(
+          options.pole_frame_stride,
+          static_cast<int>(std::ceil(result->num_registered * per_frame /
+                                     options.pole_max_points)));
+      int k = 0;
+      for (size_t fi = 0; fi < frames.size(); ++fi) {
+        if (!frames[fi].world_from_camera) continue;
+        if (k++ % stride != 0) continue;
+        const Rigid3d& pose = *frames[fi].world_from_camera;
+        const cv::Mat depth = input.load_depth(fi);
+        for (int v = 0; v < depth.rows; v += options.pole_pixel_stride) {
+          for (int u = 0; u < depth.cols; u += options.pole_pixel_stride) {
+            const double z = depth.at<float>(v, u);
+            if (!(z >= options.trunk.min_depth_m &&
+                  z <= options.trunk.max_depth_m)) {
+              continue;
+            }
+            pts.push_back(pose * BackProjectDepthPixel(
+                                     input.camera, Eigen::Vector2d(u, v), z));
+          }
+        }
+      }
+    }
+    if (options.detect_poles) {
+      result->semantics.poles =
+          DetectTrellisPoles(pts, side_axis.normalized(), trunk_points,
+                             options.poles, &result->poles);
+    }
+    if (options.detect_trellis_plane && side_axis.norm() > 0) {
+      result->trellis = DetectTrellisPlane(pts, side_axis.normalized(),
+                                          trunk_points, options.trellis);
+      if (result->trellis.found) {
+        TrellisPlaneObject t;
+        t.plane = result->trellis.plane;
+        t.tilt_sigma_rad = result->trellis.tilt_sigma_rad;
+        t.yaw_sigma_rad = result->trellis.yaw_sigma_rad;
+        t.num_wire_points = result->trellis.num_wire_points;
+        t.rms_m = result->trellis.rms_m;
+        t.along_span_m = result->trellis.along_span_m;
+        t.height_span_m = result->trellis.height_span_m;
+        result->semantics.trellis_plane = t;
+      }
+    }
+  }
+}
+
 }  // namespace
 
 void SideExtractionOptions::Check() const {
@@ -258,7 +809,7 @@ SideExtractionResult ExtractSideSemantics(
 
   // Trunk polygons of every tree by frame (annotated and proposals), the
   // jobs (annotated polygons) and the ground frames.
-  std::map<std::string, std::map<size_t, const LabelMeShape*>> polygons;
+  PolygonsByTree polygons;
   std::map<std::string, std::vector<std::pair<size_t, const LabelMeShape*>>>
       ground_shapes;
   std::vector<TrunkJob> jobs;
@@ -286,114 +837,12 @@ SideExtractionResult ExtractSideSemantics(
 
   // Steps 1-2 per annotated trunk frame.
   std::vector<TrunkJobResult> job_results(jobs.size());
-  const auto run_job = [&](size_t k) {
-    const TrunkJob& job = jobs[k];
-    TrunkJobResult& out = job_results[k];
-    TrunkFrameRecord& rec = out.record;
-    const SideFrame& frame = frames[job.frame];
-    rec.frame_index = job.frame;
-    rec.stem = frame.stem;
-    rec.tree_id = job.shape->tree_id;
-    if (!frame.world_from_camera) {
-      rec.status = "unregistered";
-      rec.message = "frame not registered in the model";
-      return;
-    }
-    const Rigid3d& world_from_c = *frame.world_from_camera;
-    TrunkFrameInput in;
-    in.camera = input.camera;
-    in.polygon = job.shape->points;
-    if (options.use_neighbor_masks) {
-      const auto& tree_polys = polygons[rec.tree_id];
-      for (const int dir : {-1, +1}) {
-        for (int d = 1; d <= options.max_neighbor_gap; ++d) {
-          const long j = static_cast<long>(job.frame) + dir * d;
-          if (j < 0 || j >= static_cast<long>(frames.size())) break;
-          const auto it = tree_polys.find(static_cast<size_t>(j));
-          if (it == tree_polys.end() || !frames[j].world_from_camera) continue;
-          TrunkNeighborMask n;
-          n.camera = input.camera;
-          n.neighbor_from_frame =
-              frames[j].world_from_camera->Inverse() * world_from_c;
-          n.polygon = it->second->points;
-          in.neighbors.push_back(n);
-          break;
-        }
-      }
-    }
-    rec.num_neighbor_masks = static_cast<int>(in.neighbors.size());
-    try {
-      in.depth_m = input.load_depth(job.frame);
-      if (options.trunk.use_2d_constraints) {
-        in.color = input.load_color(job.frame);
-      }
-    } catch (...) {
-      out.error = std::current_exception();
-      return;
-    }
-    if (options.foreground_gate) {
-      ApplyForegroundGate(in.polygon, options, &in.depth_m);
-    }
-    try {
-      rec.fit = FitTrunkFrame(in, options.trunk);
-    } catch (const std::invalid_argument& e) {
-      rec.status = "invalid_polygon";
-      rec.message = e.what();
-      return;
-    }
-    rec.status = TrunkFitStatusName(rec.fit.status);
-    rec.message = rec.fit.message;
-    rec.has_cylinder = rec.fit.cylinder.radius > 0 &&
-                       (rec.fit.status == TrunkFitStatus::kOk ||
-                        rec.fit.status == TrunkFitStatus::kRadiusOutOfRange);
-    if (!rec.has_cylinder) return;
-    rec.cylinder_world = ToWorld(world_from_c, rec.fit.cylinder);
-    // Observations: the trunk points within the inlier threshold.
-    std::vector<Eigen::Vector3d> pts;
-    std::vector<Eigen::Vector2i> px;
-    ExtractTrunkPoints(in, options.trunk, &pts, &px);
-    const double threshold =
-        options.trunk.inlier_sigmas * rec.fit.depth_sigma_m;
-    const bool lines =
-        options.trunk.use_2d_constraints && rec.fit.lines.found();
-    Eigen::Vector2d inside = Eigen::Vector2d::Zero();
-    for (const auto& p : px) inside += p.cast<double>();
-    if (!px.empty()) inside /= static_cast<double>(px.size());
-    for (size_t k = 0; k < pts.size(); ++k) {
-      const Eigen::Vector3d& x = pts[k];
-      if (!(std::abs(rec.fit.cylinder.SignedDistance(x)) < threshold)) continue;
-      out.inliers_camera.push_back(x);
-      if (lines && options.trunk.edge_margin_fraction > 0) {
-        const Eigen::Vector3d h(px[k].x(), px[k].y(), 1.0);
-        const double da = std::abs(rec.fit.lines.left.line.dot(h));
-        const double db = std::abs(rec.fit.lines.right.line.dot(h));
-        if (std::min(da, db) < options.trunk.edge_margin_fraction * (da + db)) {
-          continue;
-        }
-      }
-      out.refine_camera.push_back(x);
-    }
-    if (lines) {
-      out.has_lines = true;
-      out.n_a = InterpretationPlaneNormal(input.camera, rec.fit.lines.left.top,
-                                          rec.fit.lines.left.bottom, inside);
-      out.n_b = InterpretationPlaneNormal(input.camera, rec.fit.lines.right.top,
-                                          rec.fit.lines.right.bottom, inside);
-      const auto ray = [&](const Eigen::Vector2d& px) {
-        const Eigen::Vector2d xy = input.camera.CameraFromImage(px);
-        return Eigen::Vector3d(xy.x(), xy.y(), 1.0).normalized();
-      };
-      out.a_top = ray(rec.fit.lines.left.top);
-      out.a_bottom = ray(rec.fit.lines.left.bottom);
-      out.b_top = ray(rec.fit.lines.right.top);
-      out.b_bottom = ray(rec.fit.lines.right.bottom);
-    }
-  };
   ParallelFor(static_cast<int>(jobs.size()), options.num_threads,
               [&](int, int begin, int end) {
                 for (int k = begin; k < end; ++k) {
                   try {
-                    run_job(static_cast<size_t>(k));
+                    FitTrunkJob(input, options, polygons, jobs[k],
+                                &job_results[k]);
                   } catch (...) {
                     job_results[k].error = std::current_exception();
                   }
@@ -428,165 +877,7 @@ SideExtractionResult ExtractSideSemantics(
       continue;
     }
     for (const TrunkJobResult* r : it->second) tree.frames.push_back(r->record);
-    std::vector<size_t> ok;
-    for (size_t f = 0; f < tree.frames.size(); ++f) {
-      if (tree.frames[f].status == "ok") ok.push_back(f);
-    }
-    // Frames fitted by the nine-point fallback (their pixels had too few
-    // normals) are poorer: used only when no frame of the tree was fitted
-    // with normals. On the 320x240 `tiny` rows they find trunks that are
-    // otherwise missing, but joined to normal fits they made a diameter
-    // worse (back T-03 of seed 4: -3.7 mm -> +15.3 mm).
-    const bool any_with_normals = std::any_of(
-        ok.begin(), ok.end(), [&](size_t f) {
-          return !tree.frames[f].fit.ransac_nine_point_fallback;
-        });
-    if (any_with_normals) {
-      std::vector<size_t> kept;
-      for (size_t f : ok) {
-        if (tree.frames[f].fit.ransac_nine_point_fallback) {
-          tree.frames[f].status = "unused_nine_point";
-        } else {
-          kept.push_back(f);
-        }
-      }
-      ok.swap(kept);
-    }
-    if (ok.empty()) {
-      tree.trunk_status = "no_frame_fit";
-      continue;
-    }
-    // (a) Radius consensus.
-    std::vector<double> radii;
-    for (size_t f : ok) radii.push_back(tree.frames[f].cylinder_world.radius);
-    const double r_med = Median(radii);
-    std::vector<size_t> keep;
-    for (size_t f : ok) {
-      if (std::abs(tree.frames[f].cylinder_world.radius - r_med) <=
-          options.max_frame_radius_deviation * r_med) {
-        keep.push_back(f);
-      } else {
-        tree.frames[f].status = "rejected_radius";
-      }
-    }
-    // (b) Initial axis: the cameras' mean up direction (-y) over the kept
-    // frames (a trunk stands within ~20 degrees of it in a hand-held
-    // capture). Not the frames' own axes: see the header.
-    Eigen::Vector3d up = Eigen::Vector3d::Zero();
-    for (size_t f : keep) {
-      const TrunkFrameRecord& fr = tree.frames[f];
-      up += frames[fr.frame_index].world_from_camera->RotationMatrix() *
-            Eigen::Vector3d(0, -1, 0);
-    }
-    const Eigen::Vector3d a0 = up.normalized();
-    // (c) Axis points (each frame's inlier centroid foot, in the band):
-    // drop frames off the median line.
-    Eigen::Vector3d med;
-    for (int d = 0; d < 3; ++d) {
-      std::vector<double> v;
-      for (size_t f : keep) v.push_back(tree.frames[f].cylinder_world.point(d));
-      med(d) = Median(v);
-    }
-    std::vector<size_t> used;
-    for (size_t f : keep) {
-      const Eigen::Vector3d d = tree.frames[f].cylinder_world.point - med;
-      if ((d - d.dot(a0) * a0).norm() <= options.max_frame_axis_offset_m) {
-        used.push_back(f);
-      } else {
-        tree.frames[f].status = "rejected_offset";
-      }
-    }
-    if (used.empty()) {  // the median frame always passes; kept for safety
-      tree.trunk_status = "no_frame_fit";
-      continue;
-    }
-    // (d) Initial radius = median of the kept frames' radii, point = mean
-    // of their axis points; then the joint refit over the kept frames:
-    // depth only (axis, position, radius), then, with the 2D constraints,
-    // their boundary lines added with the axis held (radius, position).
-    Cylinder init;
-    init.axis = a0;
-    init.point = Eigen::Vector3d::Zero();
-    std::vector<double> used_radii, sigmas;
-    std::vector<JointFrame> joint;
-    for (size_t f : used) {
-      TrunkFrameRecord& fr = tree.frames[f];
-      fr.used = true;
-      init.point += fr.cylinder_world.point;
-      used_radii.push_back(fr.cylinder_world.radius);
-      sigmas.push_back(fr.fit.depth_sigma_m);
-      const Rigid3d& pose = *frames[fr.frame_index].world_from_camera;
-      for (const TrunkJobResult* r : it->second) {
-        if (r->record.frame_index != fr.frame_index) continue;
-        JointFrame jf;
-        jf.cam_from_world = pose.Inverse();
-        for (const auto& x : r->inliers_camera)
-          jf.points_world.push_back(pose * x);
-        for (const auto& x : r->refine_camera) {
-          jf.refine_points_world.push_back(pose * x);
-        }
-        const auto weight = [&](size_t n) {
-          return std::sqrt(options.trunk.depth_effective_samples /
-                           std::max<double>(1.0, static_cast<double>(n))) /
-                 fr.fit.depth_sigma_m;
-        };
-        jf.point_weight = weight(jf.points_world.size());
-        jf.refine_point_weight = weight(jf.refine_points_world.size());
-        jf.has_lines = r->has_lines;
-        jf.n_a = r->n_a;
-        jf.n_b = r->n_b;
-        jf.a_top = r->a_top;
-        jf.a_bottom = r->a_bottom;
-        jf.b_top = r->b_top;
-        jf.b_bottom = r->b_bottom;
-        jf.sqrt_lambda = input.camera.FocalX() / options.trunk.edge_sigma_px;
-        joint.push_back(std::move(jf));
-      }
-    }
-    init.point /= static_cast<double>(used.size());
-    init.radius = Median(used_radii);
-    tree.frames_used = static_cast<int>(used.size());
-    tree.cylinder = init;
-    if (options.joint_refit) {
-      const double sigma = Median(sigmas);
-      const double gate = options.trunk.inlier_sigmas * sigma;
-      const double rmin = options.trunk.ransac.min_radius_m;
-      const double rmax = options.trunk.ransac.max_radius_m;
-      // Stage 1: depth only (the pooled views fix the axis); stage 2: with
-      // the boundary lines (robust loss), which fix the radius.
-      Cylinder c = init;
-      bool ok_refit = JointRefit(joint, false, sigma, gate, rmin, rmax, &c);
-      if (ok_refit && options.trunk.use_2d_constraints) {
-        ok_refit = JointRefit(joint, true, sigma, gate, rmin, rmax, &c);
-      }
-      if (ok_refit) {
-        std::vector<Eigen::Vector3d> all;
-        for (const JointFrame& jf : joint) {
-          for (const auto& x : jf.points_world) {
-            if (std::abs(c.SignedDistance(x)) <
-                options.trunk.inlier_sigmas * sigma) {
-              all.push_back(x);
-            }
-          }
-        }
-        Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-        for (const auto& x : all) centroid += x;
-        if (!all.empty()) {
-          c = CanonicalCylinder(c, centroid / static_cast<double>(all.size()));
-        }
-        tree.cylinder = c;
-        tree.joint_refit_ok = true;
-      }
-    }
-    if (tree.cylinder.axis.dot(a0) < 0) tree.cylinder.axis *= -1.0;
-    for (TrunkFrameRecord& fr : tree.frames) {
-      if (fr.has_cylinder) {
-        fr.axis_to_tree_deg =
-            LineAngleDeg(fr.cylinder_world.axis, tree.cylinder.axis);
-      }
-    }
-    tree.has_cylinder = true;
-    tree.trunk_status = "ok";
+    FitTreeCylinder(input, options, it->second, &tree);
   }
 
   for (const auto& [id, tree] : trees) {
@@ -611,254 +902,20 @@ SideExtractionResult ExtractSideSemantics(
       tree.ground_status = "no_ground_annotation";
       continue;
     }
-    std::vector<std::pair<size_t, const LabelMeShape*>> gframes;
-    for (const auto& g : git->second) {
-      if (frames[g.first].world_from_camera) gframes.push_back(g);
-    }
-    if (gframes.empty()) {
-      tree.ground_status = "unregistered";
-      continue;
-    }
-    // Prior.
-    Eigen::Vector3d prior = Eigen::Vector3d::Zero();
-    if (options.use_ground_prior && !options.ground_prior_from_frame &&
-        tree.has_cylinder) {
-      prior = tree.cylinder.axis;
-      tree.ground_prior = "tree_axis";
-    } else if (options.use_ground_prior) {
-      std::vector<double> idx;
-      for (const auto& g : gframes) idx.push_back(static_cast<double>(g.first));
-      const double centre = Median(idx);
-      double best = 1e300;
-      for (const TrunkFrameRecord& f : tree.frames) {
-        if (!f.used) continue;
-        const double d = std::abs(static_cast<double>(f.frame_index) - centre);
-        if (d < best) {
-          best = d;
-          prior = f.cylinder_world.axis;
-          tree.ground_prior = "frame " + f.stem;
-        }
-      }
-      if (prior.norm() == 0 && side_axis.norm() > 0) {
-        prior = side_axis.normalized();
-        tree.ground_prior = "side_mean_axis";
-      }
-      if (prior.norm() == 0) {
-        tree.ground_status = "no_trunk_prior";
-        tree.ground_prior = "none";
-        continue;
-      }
-    } else {
-      for (const auto& g : gframes) {
-        prior += frames[g.first].world_from_camera->RotationMatrix() *
-                 Eigen::Vector3d(0, -1, 0);
-      }
-      tree.ground_prior = "camera_up";
-    }
-    // Points.
-    std::vector<Eigen::Vector3d> world_pts;
-    std::vector<size_t> pt_frame;  // index into gframes
-    std::vector<double> zs;
-    for (size_t g = 0; g < gframes.size(); ++g) {
-      const size_t fi = gframes[g].first;
-      const Rigid3d& pose = *frames[fi].world_from_camera;
-      const cv::Mat depth = input.load_depth(fi);
-      std::vector<Eigen::Vector2d> poly;
-      if (options.ground_region == GroundRegion::kShape) {
-        poly = GroundShapePolygon(*gframes[g].second);
-      }
-      cv::Mat mask;
-      if (!poly.empty()) {
-        mask = PolygonMask(ClipPolygonToImage(poly, depth.cols, depth.rows),
-                           depth.size());
-      } else {
-        mask = cv::Mat(depth.size(), CV_8U, cv::Scalar(255));
-      }
-      const int count = cv::countNonZero(mask);
-      const int stride = std::max(
-          1, static_cast<int>(
-                 std::ceil(std::sqrt(static_cast<double>(count) /
-                                     options.max_ground_points_per_frame))));
-      for (int v = 0; v < depth.rows; v += stride) {
-        for (int u = 0; u < depth.cols; u += stride) {
-          if (!mask.at<uint8_t>(v, u)) continue;
-          const double z = depth.at<float>(v, u);
-          if (!(z >= options.trunk.min_depth_m &&
-                z <= options.trunk.max_depth_m)) {
-            continue;
-          }
-          const Eigen::Vector3d xc =
-              BackProjectDepthPixel(input.camera, Eigen::Vector2d(u, v), z);
-          const Eigen::Vector3d xw = pose * xc;
-          if (tree.has_cylinder) {
-            const Eigen::Vector3d d = xw - tree.cylinder.point;
-            const double r =
-                (d - d.dot(tree.cylinder.axis) * tree.cylinder.axis).norm();
-            if (r > options.ground_max_axis_distance_m) continue;
-          }
-          world_pts.push_back(xw);
-          pt_frame.push_back(g);
-          zs.push_back(z);
-        }
-      }
-      tree.ground_frames.push_back(frames[fi].stem);
-    }
-    tree.ground_points = static_cast<int>(world_pts.size());
-    GroundPlaneOptions go = options.ground;
-    const double sigma = TrunkDepthSigma(options.trunk, Median(zs));
-    go.inlier_threshold_m =
-        std::max(go.inlier_threshold_m, options.ground_noise_sigmas * sigma);
-    go.boundary_threshold_m =
-        std::max(go.boundary_threshold_m, options.ground_noise_sigmas * sigma);
-    if (!options.use_ground_prior) {
-      go.use_axis_prior = false;
-      go.use_boundary_condition = false;
-    }
-    tree.ground_inlier_threshold_m = go.inlier_threshold_m;
-    tree.ground = EstimateGroundPlane(world_pts, prior, go);
-    tree.ground_status = GroundPlaneStatusName(tree.ground.status);
-    if (tree.ground.status != GroundPlaneStatus::kOk) continue;
-    if (tree.has_cylinder) {
-      tree.ground_tilt_deg =
-          AngleDeg(tree.ground.plane.normal, tree.cylinder.axis);
-    }
-    // Observations: inliers per frame, camera coordinates.
-    std::vector<std::vector<Eigen::Vector3d>> per_frame(gframes.size());
-    for (size_t k = 0; k < world_pts.size(); ++k) {
-      if (std::abs(tree.ground.plane.SignedDistance(world_pts[k])) <
-          go.inlier_threshold_m) {
-        per_frame[pt_frame[k]].push_back(world_pts[k]);
-      }
-    }
-    for (size_t g = 0; g < gframes.size(); ++g) {
-      const SideFrame& f = frames[gframes[g].first];
-      const Rigid3d cam_from_world = f.world_from_camera->Inverse();
-      ObjectObservation o;
-      o.image_name = f.image_name;
-      for (const auto& x :
-           SubsampleEvenly(per_frame[g], options.max_observation_points)) {
-        o.points_in_camera.push_back(cam_from_world * x);
-      }
-      if (!o.points_in_camera.empty()) ground_obs[id].push_back(std::move(o));
-    }
+    ground_obs[id] =
+        EstimateTreeGround(input, options, git->second, side_axis, &tree);
   }
 
   // Step 5: the trunk point at the measurement height; then the objects.
+  static const std::vector<const TrunkJobResult*> kNoJobs;
   for (auto& [id, tree] : trees) {
-    if (tree.has_cylinder && tree.ground_status == "ok") {
-      const Plane& p = tree.ground.plane;
-      const double den = p.normal.dot(tree.cylinder.axis);
-      if (std::abs(den) > 0.5) {  // axis within 60 degrees of the normal
-        const Eigen::Vector3d base =
-            tree.cylinder.point +
-            (p.normal.dot(p.point - tree.cylinder.point) / den) *
-                tree.cylinder.axis;
-        tree.cylinder.point =
-            base + options.measurement_height_m * tree.cylinder.axis;
-        tree.measurement_height_m = options.measurement_height_m;
-      }
-    }
-    if (tree.has_cylinder) {
-      TrunkObject t;
-      t.tree_id = id;
-      t.cylinder = tree.cylinder;
-      t.measurement_height_m = tree.measurement_height_m;
-      t.status = tree.trunk_status;
-      const auto jit = tree_jobs.find(id);
-      for (const TrunkFrameRecord& f : tree.frames) {
-        if (!f.has_cylinder) continue;
-        TrunkFrameFit ff;
-        ff.image_name = frames[f.frame_index].image_name;
-        ff.cylinder = f.cylinder_world;
-        ff.height_min = f.fit.axial_min_m;
-        ff.height_max = f.fit.axial_max_m;
-        ff.num_inliers = static_cast<size_t>(f.fit.num_inliers);
-        ff.rms_point_m = f.fit.rms_distance_m;
-        ff.status = f.status;
-        t.frame_fits.push_back(ff);
-        if (!f.used) continue;
-        for (const TrunkJobResult* r : jit->second) {
-          if (r->record.frame_index != f.frame_index) continue;
-          ObjectObservation o;
-          o.image_name = ff.image_name;
-          o.points_in_camera = SubsampleEvenly(r->inliers_camera,
-                                               options.max_observation_points);
-          if (!o.points_in_camera.empty()) t.observations.push_back(o);
-        }
-      }
-      result.semantics.trunks.push_back(std::move(t));
-    }
-    if (tree.ground_status != "no_ground_annotation") {
-      GroundObject g;
-      g.tree_id = id;
-      g.status = tree.ground_status;
-      if (tree.ground_status == "ok") {
-        g.plane = tree.ground.plane;
-        g.t_s = tree.ground.boundary_threshold_m;
-        g.observations = ground_obs[id];
-      }
-      result.semantics.grounds.push_back(std::move(g));
-    }
-    result.trees.push_back(tree);
+    const auto jit = tree_jobs.find(id);
+    AddTreeObjects(input, options, id,
+                   jit == tree_jobs.end() ? kNoJobs : jit->second,
+                   ground_obs[id], &tree, &result);
   }
 
-  // Steps 7 and 8: trellis poles and the wires' plane, from one sample of
-  // the side's depth points.
-  if (options.detect_poles || options.detect_trellis_plane) {
-    std::vector<Eigen::Vector3d> trunk_points;
-    for (const TreeExtraction& t : result.trees) {
-      if (t.has_cylinder) trunk_points.push_back(t.cylinder.point);
-    }
-    std::vector<Eigen::Vector3d> pts;
-    if (trunk_points.size() >= 2 && side_axis.norm() > 0) {
-      // A long row: fewer frames, so that at most pole_max_points are read.
-      const double per_frame =
-          std::ceil(input.camera.width / double(options.pole_pixel_stride)) *
-          std::ceil(input.camera.height / double(options.pole_pixel_stride));
-      const int stride = std::max(
-          options.pole_frame_stride,
-          static_cast<int>(std::ceil(result.num_registered * per_frame /
-                                     options.pole_max_points)));
-      int k = 0;
-      for (size_t fi = 0; fi < frames.size(); ++fi) {
-        if (!frames[fi].world_from_camera) continue;
-        if (k++ % stride != 0) continue;
-        const Rigid3d& pose = *frames[fi].world_from_camera;
-        const cv::Mat depth = input.load_depth(fi);
-        for (int v = 0; v < depth.rows; v += options.pole_pixel_stride) {
-          for (int u = 0; u < depth.cols; u += options.pole_pixel_stride) {
-            const double z = depth.at<float>(v, u);
-            if (!(z >= options.trunk.min_depth_m &&
-                  z <= options.trunk.max_depth_m)) {
-              continue;
-            }
-            pts.push_back(pose * BackProjectDepthPixel(
-                                     input.camera, Eigen::Vector2d(u, v), z));
-          }
-        }
-      }
-    }
-    if (options.detect_poles) {
-      result.semantics.poles =
-          DetectTrellisPoles(pts, side_axis.normalized(), trunk_points,
-                             options.poles, &result.poles);
-    }
-    if (options.detect_trellis_plane && side_axis.norm() > 0) {
-      result.trellis = DetectTrellisPlane(pts, side_axis.normalized(),
-                                          trunk_points, options.trellis);
-      if (result.trellis.found) {
-        TrellisPlaneObject t;
-        t.plane = result.trellis.plane;
-        t.tilt_sigma_rad = result.trellis.tilt_sigma_rad;
-        t.yaw_sigma_rad = result.trellis.yaw_sigma_rad;
-        t.num_wire_points = result.trellis.num_wire_points;
-        t.rms_m = result.trellis.rms_m;
-        t.along_span_m = result.trellis.along_span_m;
-        t.height_span_m = result.trellis.height_span_m;
-        result.semantics.trellis_plane = t;
-      }
-    }
-  }
+  DetectRowStructures(input, options, side_axis, &result);
   return result;
 }
 
