@@ -932,16 +932,24 @@ std::vector<bool> DetectWirePoints(const std::vector<Eigen::Vector3d>& positions
   return wire;
 }
 
-Segmentation SegmentTrees(const PointCloud& cloud,
-                          const std::vector<TreeSeed>& trees,
-                          const SegmentationOptions& options) {
-  options.Check();
-  const size_t n = trees.size();
-  Segmentation seg;
-  seg.labels.assign(cloud.size(), kLabelUnassigned);
-  seg.trees.resize(n);
-  if (n == 0) return seg;
+namespace {
 
+// The row's track: its up direction (mean ground normal), each tree's
+// ground (borrowed from the nearest grounded tree when it has none) and
+// trunk base, the trees' order along the row and the horizontal direction
+// of each segment between neighbours.
+struct RowTrack {
+  Eigen::Vector3d up, row_dir;
+  std::vector<Plane> ground;
+  std::vector<Eigen::Vector3d> base;
+  std::vector<size_t> order;             // trees along the row
+  std::vector<Eigen::Vector3d> seg_dir;  // order[k] -> order[k + 1]
+};
+
+RowTrack MakeRowTrack(const std::vector<TreeSeed>& trees, Segmentation* out) {
+  const size_t n = trees.size();
+  Segmentation& seg = *out;
+  RowTrack track;
   // Row up: mean ground normal.
   Eigen::Vector3d up_sum = Eigen::Vector3d::Zero();
   for (const TreeSeed& t : trees) {
@@ -952,11 +960,13 @@ Segmentation SegmentTrees(const PointCloud& cloud,
         "SegmentTrees: no tree has a local ground plane");
   }
   const Eigen::Vector3d up = up_sum.normalized();
+  track.up = up;
   seg.up = up;
 
   // Ground of each tree (a tree without one borrows the nearest grounded
   // tree's plane, for ground removal and its base only).
-  std::vector<Plane> ground(n);
+  std::vector<Plane>& ground = track.ground;
+  ground.resize(n);
   for (size_t i = 0; i < n; ++i) {
     seg.trees[i].id = trees[i].id;
     if (trees[i].ground) {
@@ -977,7 +987,8 @@ Segmentation SegmentTrees(const PointCloud& cloud,
       }
     }
   }
-  std::vector<Eigen::Vector3d> base(n);
+  std::vector<Eigen::Vector3d>& base = track.base;
+  base.resize(n);
   for (size_t i = 0; i < n; ++i) {
     base[i] = TrunkBase(trees[i], ground[i]);
     seg.trees[i].base = base[i];
@@ -986,7 +997,8 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   // Track: order along the principal horizontal direction of the bases.
   Eigen::Vector3d e1, e2;
   HorizontalBasis(up, &e1, &e2);
-  Eigen::Vector3d row_dir = e1;
+  Eigen::Vector3d& row_dir = track.row_dir;
+  row_dir = e1;
   if (n >= 2) {
     Eigen::Vector2d mean = Eigen::Vector2d::Zero();
     for (const auto& b : base) mean += Eigen::Vector2d(b.dot(e1), b.dot(e2));
@@ -1005,7 +1017,8 @@ Segmentation SegmentTrees(const PointCloud& cloud,
       row_dir = -row_dir;
     }
   }
-  std::vector<size_t> order(n);
+  std::vector<size_t>& order = track.order;
+  order.resize(n);
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
     return base[a].dot(row_dir) < base[b].dot(row_dir);
@@ -1013,13 +1026,26 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   seg.track_order = order;
 
   // Track segments between neighbours.
-  std::vector<Eigen::Vector3d> seg_dir;
+  std::vector<Eigen::Vector3d>& seg_dir = track.seg_dir;
   if (n > 1) seg_dir.resize(n - 1);
   for (size_t k = 0; k + 1 < n; ++k) {
     Eigen::Vector3d d = Horizontal(base[order[k + 1]] - base[order[k]], up);
     seg_dir[k] = d.norm() > 1e-9 ? d.normalized() : row_dir;
   }
 
+  return track;
+}
+
+// Points within ground_band_m above the local ground of the nearest trunk
+// are ground; returns which points are above it.
+std::vector<bool> LabelGround(const PointCloud& cloud, const RowTrack& track,
+                              const SegmentationOptions& options,
+                              Segmentation* out) {
+  const size_t n = track.base.size();
+  const Eigen::Vector3d& up = track.up;
+  const std::vector<Plane>& ground = track.ground;
+  const std::vector<Eigen::Vector3d>& base = track.base;
+  Segmentation& seg = *out;
   // Ground first: the local ground of the nearest trunk.
   std::vector<bool> above_ground(cloud.size(), false);
   for (size_t p = 0; p < cloud.size(); ++p) {
@@ -1040,13 +1066,31 @@ Segmentation SegmentTrees(const PointCloud& cloud,
       above_ground[p] = true;
     }
   }
-  // Wires, on the whole cloud above the ground (they cross every segment).
-  std::vector<bool> wire;
-  if (options.remove_wires) {
-    wire = DetectWirePoints(cloud.positions, row_dir, up, options,
-                            &above_ground, &seg.num_wires);
-  }
+  return above_ground;
+}
 
+// Where each pair of neighbouring trunks is cut (fraction of the way from
+// the first), for the whole pair and per height band.
+struct PairCuts {
+  std::vector<double> fraction;
+  std::vector<std::map<long, double>> band;  // pair -> height band -> cut
+};
+
+PairCuts FindPoleAndCutBetweenTrunks(const PointCloud& cloud,
+                                     const std::vector<TreeSeed>& trees,
+                                     const RowTrack& track,
+                                     const std::vector<bool>& above_ground,
+                                     const std::vector<bool>& wire,
+                                     const SegmentationOptions& options,
+                                     Segmentation* out) {
+  const size_t n = track.base.size();
+  const Eigen::Vector3d& up = track.up;
+  const std::vector<Plane>& ground = track.ground;
+  const std::vector<Eigen::Vector3d>& base = track.base;
+  const std::vector<size_t>& order = track.order;
+  const std::vector<Eigen::Vector3d>& seg_dir = track.seg_dir;
+  Segmentation& seg = *out;
+  PairCuts cuts;
   // Between each pair of neighbouring trunks: a trellis pole standing there
   // (found and tracked as in a tree, see the header), removed before the
   // assignment (a pole in the gap leans across the cutting plane in the
@@ -1055,9 +1099,11 @@ Segmentation SegmentTrees(const PointCloud& cloud,
   // the cutting plane crosses the track: at the valley of the point density
   // (see the header; without the pole, whose tall narrow peak hid the gap
   // between the crowns beside it), else midway.
-  std::vector<double> cut_fraction(n > 1 ? n - 1 : 0, 0.5);
+  std::vector<double>& cut_fraction = cuts.fraction;
+  cut_fraction.assign(n > 1 ? n - 1 : 0, 0.5);
   // pair -> height band -> cut fraction (only bands with enough points)
-  std::vector<std::map<long, double>> band_cut(n > 1 ? n - 1 : 0);
+  std::vector<std::map<long, double>>& band_cut = cuts.band;
+  band_cut.resize(n > 1 ? n - 1 : 0);
   const bool poles_between = options.remove_pole && options.detect_pole;
   for (size_t k = 0; k + 1 < n; ++k) {
     if (!options.cut_at_density_valley && !poles_between) break;
@@ -1138,12 +1184,28 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     }
   }
 
-  // Cutting planes (point, normal along the track) before/after each tree.
-  struct Region {
-    Eigen::Vector3d before_point, before_normal, after_point, after_normal;
-    Eigen::Vector3d along, across;
-    double d_before = 0, d_after = 0;
-  };
+  return cuts;
+}
+
+// A tree's region: the cutting planes (point, normal along the track)
+// before and after it, its along / across directions and half-lengths.
+struct Region {
+  Eigen::Vector3d before_point, before_normal, after_point, after_normal;
+  Eigen::Vector3d along, across;
+  double d_before = 0, d_after = 0;
+};
+
+std::vector<Region> CutRegions(const RowTrack& track,
+                               const std::vector<double>& cut_fraction,
+                               const SegmentationOptions& options,
+                               Segmentation* out) {
+  const size_t n = track.base.size();
+  const Eigen::Vector3d& up = track.up;
+  const Eigen::Vector3d& row_dir = track.row_dir;
+  const std::vector<Eigen::Vector3d>& base = track.base;
+  const std::vector<size_t>& order = track.order;
+  const std::vector<Eigen::Vector3d>& seg_dir = track.seg_dir;
+  Segmentation& seg = *out;
   std::vector<Region> region(n);
   for (size_t k = 0; k < n; ++k) {
     Region& r = region[order[k]];
@@ -1197,6 +1259,22 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     ts.half_length_after_m = r.d_after;
   }
 
+  return region;
+}
+
+// Every point above the ground to the tree whose region holds it (wires
+// labelled as such; the half-cylinders catch what the cuboids miss).
+void AssignPoints(const PointCloud& cloud, const RowTrack& track,
+                  const std::vector<Region>& region, const PairCuts& cuts,
+                  const std::vector<bool>& above_ground,
+                  const std::vector<bool>& wire,
+                  const SegmentationOptions& options, Segmentation* out) {
+  const size_t n = track.base.size();
+  const Eigen::Vector3d& up = track.up;
+  const std::vector<Eigen::Vector3d>& base = track.base;
+  const std::vector<size_t>& order = track.order;
+  const std::vector<std::map<long, double>>& band_cut = cuts.band;
+  Segmentation& seg = *out;
   // The cutting plane's point at x's height band: the band's own cut where
   // the pair has one, else the pair's (the region's plane). End trees'
   // outer planes have no pair.
@@ -1251,97 +1329,135 @@ Segmentation SegmentTrees(const PointCloud& cloud,
     }
     seg.labels[p] = owner >= 0 ? owner : kLabelUnassigned;
   }
+}
 
+// One tree's points after the assignment: its trellis pole (given, or
+// detected and tracked) and its small components removed.
+void FinishTree(const PointCloud& cloud, const std::vector<TreeSeed>& trees,
+                const RowTrack& track, size_t i,
+                const SegmentationOptions& options, std::vector<size_t>* points,
+                Segmentation* out) {
+  const Eigen::Vector3d& up = track.up;
+  const std::vector<Plane>& ground = track.ground;
+  Segmentation& seg = *out;
+  TreeSegment& ts = seg.trees[i];
+  std::vector<size_t>& idx = *points;
+  if (options.remove_pole) {
+    std::optional<Pole> pole = trees[i].pole;
+    bool detected = false;  // here (a pole between trunks was found above)
+    if (!pole && options.detect_pole) {
+      const double r_in = std::max(
+          options.pole_min_distance_m,
+          trees[i].trunk_radius_m ? *trees[i].trunk_radius_m + 0.03 : 0.0);
+      std::vector<Eigen::Vector3d> band;
+      for (size_t p : idx) {
+        const Eigen::Vector3d& x = cloud.positions[p];
+        const double h = ground[i].SignedDistance(x);
+        if (h < options.pole_search_min_height_m ||
+            h > options.pole_search_max_height_m)
+          continue;
+        const double r =
+            OffsetFromAxis(x, trees[i].trunk_point, trees[i].trunk_axis, up)
+                .norm();
+        if (r >= r_in &&
+            r <= options.pole_max_distance_m + options.pole_max_radius_m +
+                     options.pole_inlier_m) {
+          band.push_back(x);
+        }
+      }
+      pole = DetectVerticalPole(band, up, options);
+      if (pole) {
+        // The annulus' outer edge bounds the pole's centre (its inner
+        // edge keeps the trunk out of the search).
+        const double c = OffsetFromAxis(pole->point, trees[i].trunk_point,
+                                        trees[i].trunk_axis, up)
+                             .norm();
+        if (c > options.pole_max_distance_m) pole.reset();
+      }
+      detected = pole.has_value();
+      ts.pole_detected = ts.pole_detected || detected;
+    }
+    if (pole && !detected) {
+      // Given pole: a straight line.
+      const Eigen::Vector3d axis = pole->axis.normalized();
+      const double limit = pole->radius_m + options.pole_margin_m;
+      std::vector<size_t> kept;
+      for (size_t p : idx) {
+        const Eigen::Vector3d d = cloud.positions[p] - pole->point;
+        if ((d - d.dot(axis) * axis).norm() <= limit) {
+          seg.labels[p] = kLabelPole;
+          ++ts.num_pole_points;
+        } else {
+          kept.push_back(p);
+        }
+      }
+      idx.swap(kept);
+      ts.pole = pole;
+    } else if (pole) {
+      // Detected pole: tracked slice by slice (poles stand plumb while the
+      // frame's "up" follows the ground, and they may lean), see header.
+      TrackAndRemovePole(cloud, up, options, &*pole, &idx, &seg.labels,
+                         &ts.num_pole_points);
+      ts.pole = pole;
+    }
+  }
+  if (options.remove_small_components && !idx.empty()) {
+    std::vector<Eigen::Vector3d> pts;
+    pts.reserve(idx.size());
+    for (size_t p : idx) pts.push_back(cloud.positions[p]);
+    std::vector<size_t> sizes;
+    const std::vector<int> comp =
+        VoxelComponents(pts, options.component_voxel_m, &sizes);
+    const size_t largest = *std::max_element(sizes.begin(), sizes.end());
+    const double min_size = options.min_component_fraction * largest;
+    std::vector<size_t> kept;
+    for (size_t j = 0; j < idx.size(); ++j) {
+      if (sizes[comp[j]] >= min_size) {
+        kept.push_back(idx[j]);
+      } else {
+        seg.labels[idx[j]] = kLabelSmallComponent;
+        ++ts.num_small_component_points;
+      }
+    }
+    for (size_t s : sizes) ts.num_components_removed += s < min_size;
+    idx.swap(kept);
+  }
+  ts.point_indices = idx;
+  if (ts.status == "ok" && idx.empty()) ts.status = "no_points";
+}
+
+}  // namespace
+
+Segmentation SegmentTrees(const PointCloud& cloud,
+                          const std::vector<TreeSeed>& trees,
+                          const SegmentationOptions& options) {
+  options.Check();
+  const size_t n = trees.size();
+  Segmentation seg;
+  seg.labels.assign(cloud.size(), kLabelUnassigned);
+  seg.trees.resize(n);
+  if (n == 0) return seg;
+
+  const RowTrack track = MakeRowTrack(trees, &seg);
+  std::vector<bool> above_ground = LabelGround(cloud, track, options, &seg);
+  // Wires, on the whole cloud above the ground (they cross every segment).
+  std::vector<bool> wire;
+  if (options.remove_wires) {
+    wire = DetectWirePoints(cloud.positions, track.row_dir, track.up, options,
+                            &above_ground, &seg.num_wires);
+  }
+  const PairCuts cuts = FindPoleAndCutBetweenTrunks(
+      cloud, trees, track, above_ground, wire, options, &seg);
+  const std::vector<Region> region =
+      CutRegions(track, cuts.fraction, options, &seg);
+  AssignPoints(cloud, track, region, cuts, above_ground, wire, options, &seg);
   // Per tree: pole, then small components.
   std::vector<std::vector<size_t>> members(n);
   for (size_t p = 0; p < cloud.size(); ++p) {
     if (seg.labels[p] >= 0) members[seg.labels[p]].push_back(p);
   }
   for (size_t i = 0; i < n; ++i) {
-    TreeSegment& ts = seg.trees[i];
-    std::vector<size_t>& idx = members[i];
-    if (options.remove_pole) {
-      std::optional<Pole> pole = trees[i].pole;
-      bool detected = false;  // here (a pole between trunks was found above)
-      if (!pole && options.detect_pole) {
-        const double r_in = std::max(
-            options.pole_min_distance_m,
-            trees[i].trunk_radius_m ? *trees[i].trunk_radius_m + 0.03 : 0.0);
-        std::vector<Eigen::Vector3d> band;
-        for (size_t p : idx) {
-          const Eigen::Vector3d& x = cloud.positions[p];
-          const double h = ground[i].SignedDistance(x);
-          if (h < options.pole_search_min_height_m ||
-              h > options.pole_search_max_height_m)
-            continue;
-          const double r =
-              OffsetFromAxis(x, trees[i].trunk_point, trees[i].trunk_axis, up)
-                  .norm();
-          if (r >= r_in &&
-              r <= options.pole_max_distance_m + options.pole_max_radius_m +
-                       options.pole_inlier_m) {
-            band.push_back(x);
-          }
-        }
-        pole = DetectVerticalPole(band, up, options);
-        if (pole) {
-          // The annulus' outer edge bounds the pole's centre (its inner
-          // edge keeps the trunk out of the search).
-          const double c = OffsetFromAxis(pole->point, trees[i].trunk_point,
-                                          trees[i].trunk_axis, up)
-                               .norm();
-          if (c > options.pole_max_distance_m) pole.reset();
-        }
-        detected = pole.has_value();
-        ts.pole_detected = ts.pole_detected || detected;
-      }
-      if (pole && !detected) {
-        // Given pole: a straight line.
-        const Eigen::Vector3d axis = pole->axis.normalized();
-        const double limit = pole->radius_m + options.pole_margin_m;
-        std::vector<size_t> kept;
-        for (size_t p : idx) {
-          const Eigen::Vector3d d = cloud.positions[p] - pole->point;
-          if ((d - d.dot(axis) * axis).norm() <= limit) {
-            seg.labels[p] = kLabelPole;
-            ++ts.num_pole_points;
-          } else {
-            kept.push_back(p);
-          }
-        }
-        idx.swap(kept);
-        ts.pole = pole;
-      } else if (pole) {
-        // Detected pole: tracked slice by slice (poles stand plumb while the
-        // frame's "up" follows the ground, and they may lean), see header.
-        TrackAndRemovePole(cloud, up, options, &*pole, &idx, &seg.labels,
-                           &ts.num_pole_points);
-        ts.pole = pole;
-      }
-    }
-    if (options.remove_small_components && !idx.empty()) {
-      std::vector<Eigen::Vector3d> pts;
-      pts.reserve(idx.size());
-      for (size_t p : idx) pts.push_back(cloud.positions[p]);
-      std::vector<size_t> sizes;
-      const std::vector<int> comp =
-          VoxelComponents(pts, options.component_voxel_m, &sizes);
-      const size_t largest = *std::max_element(sizes.begin(), sizes.end());
-      const double min_size = options.min_component_fraction * largest;
-      std::vector<size_t> kept;
-      for (size_t j = 0; j < idx.size(); ++j) {
-        if (sizes[comp[j]] >= min_size) {
-          kept.push_back(idx[j]);
-        } else {
-          seg.labels[idx[j]] = kLabelSmallComponent;
-          ++ts.num_small_component_points;
-        }
-      }
-      for (size_t s : sizes) ts.num_components_removed += s < min_size;
-      idx.swap(kept);
-    }
-    ts.point_indices = idx;
-    if (ts.status == "ok" && idx.empty()) ts.status = "no_points";
+    FinishTree(cloud, trees, track, i, options, &members[i], &seg);
   }
   return seg;
 }
