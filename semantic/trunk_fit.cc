@@ -313,6 +313,168 @@ Eigen::Vector3d InterpretationPlaneNormal(const CameraIntrinsics& camera,
   return n;
 }
 
+namespace {
+
+// The two boundary lines of the trunk in the colour image (Canny + TLS in
+// the polygon's silhouette band) with the polygon's and the lines' columns
+// at mid-height, and their interpretation-plane normals n_a, n_b. False
+// (status kNoEdges) when a line is missing.
+bool DetectFrameLines(const TrunkFrameInput& input,
+                      const std::vector<Eigen::Vector2i>& pixels,
+                      const TrunkFitOptions& options, TrunkFitResult* out,
+                      Eigen::Vector3d* n_a, Eigen::Vector3d* n_b) {
+  TrunkFitResult& result = *out;
+  result.lines =
+      DetectTrunkBoundaryLines(input.color, input.polygon, options.edges);
+  if (!result.lines.found()) {
+    result.status = TrunkFitStatus::kNoEdges;
+    result.message = std::string("no ") +
+                     (result.lines.left.found ? "right" : "left") +
+                     " trunk boundary line";
+    return false;
+  }
+  {
+    int vmin = pixels.front().y(), vmax = pixels.front().y();
+    for (const auto& px : pixels) {
+      vmin = std::min(vmin, px.y());
+      vmax = std::max(vmax, px.y());
+    }
+    const int vm = (vmin + vmax) / 2;
+    const cv::Mat mask =
+        TrunkPolygonMask(input.polygon, input.depth_m.size());
+    int xs = -1, xe = -1;
+    for (int u = 0; u < mask.cols; ++u) {
+      if (mask.at<uint8_t>(vm, u)) {
+        if (xs < 0) xs = u;
+        xe = u;
+      }
+    }
+    result.polygon_left_px = xs;
+    result.polygon_right_px = xe;
+    auto x_at = [&](const Eigen::Vector3d& l) {
+      return -(l(1) * vm + l(2)) / l(0);
+    };
+    result.line_left_px = x_at(result.lines.left.line);
+    result.line_right_px = x_at(result.lines.right.line);
+  }
+  Eigen::Vector2d inside = Eigen::Vector2d::Zero();
+  for (const auto& px : pixels) inside += px.cast<double>();
+  inside /= static_cast<double>(pixels.size());
+  *n_a = InterpretationPlaneNormal(input.camera, result.lines.left.top,
+                                  result.lines.left.bottom, inside);
+  *n_b = InterpretationPlaneNormal(input.camera, result.lines.right.top,
+                                  result.lines.right.bottom, inside);
+  return true;
+}
+
+// RANSAC on the trunk points (the two-oriented-point solver, the nine-point
+// one when too few normals make it fail), hypotheses gated by the boundary
+// lines when they are used. False (status kRansacFailed) without a cylinder
+// of enough inliers.
+bool FitTrunkRansac(const std::vector<Eigen::Vector3d>& points,
+                    const std::vector<Eigen::Vector3d>& normals,
+                    const TrunkFitOptions& options, double threshold,
+                    double focal, const Eigen::Vector3d& n_a,
+                    const Eigen::Vector3d& n_b, TrunkFitResult* out,
+                    CylinderRansacResult* ransac_result) {
+  TrunkFitResult& result = *out;
+  CylinderRansacResult& rr = *ransac_result;
+  CylinderRansacOptions ransac = options.ransac;
+  ransac.inlier_threshold_m = threshold;
+  CylinderHypothesisGate gate = nullptr;
+  if (options.use_2d_constraints && options.ransac_line_gate_px > 0.0) {
+    const double max_angle = options.ransac_line_gate_px / focal;
+    gate = [&](const Cylinder& c) {
+      Eigen::Vector3d np, nm;
+      if (!ProjectedCylinderBoundaries(c, &np, &nm)) return false;
+      double da, db;
+      const int ia = ClosestBoundary(np, nm, n_a, &da);
+      const int ib = ClosestBoundary(np, nm, n_b, &db);
+      return ia != ib && da < max_angle && db < max_angle;
+    };
+  }
+  const auto enough = [&](const CylinderRansacResult& r) {
+    return r.success && r.num_inliers >= options.min_points / 2;
+  };
+  rr = RansacCylinder(points, normals, ransac, gate);
+  result.ransac_iterations = rr.num_iterations;
+  if (!enough(rr) && ransac.solver == CylinderSolver::kTwoOrientedPoints) {
+    // Too few usable normals (a trunk a few pixels wide, or depth noise
+    // comparable to the normal window: the local plane fits are rejected
+    // as degenerate): sample nine points instead, normals only scoring.
+    ransac.solver = CylinderSolver::kNinePoints;
+    rr = RansacCylinder(points, normals, ransac, gate);
+    result.ransac_iterations += rr.num_iterations;
+    result.ransac_nine_point_fallback = true;
+  }
+  if (!enough(rr)) {
+    result.status = TrunkFitStatus::kRansacFailed;
+    result.message = rr.success ? "too few RANSAC inliers"
+                                : "no admissible cylinder hypothesis";
+    return false;
+  }
+
+  return true;
+}
+
+// Which observed lines agree (angle, offset) with the depth-only Eq. (4)
+// fit of all trunk points started from the RANSAC cylinder: sets
+// problem->use_a / use_b.
+void GateLinesByDepthFit(const TrunkFrameInput& input,
+                         const std::vector<Eigen::Vector3d>& points,
+                         const TrunkFitOptions& options, double sigma_d,
+                         const Cylinder& ransac_cylinder,
+                         const TrunkFitResult& result,
+                         const Eigen::Vector3d& n_a, const Eigen::Vector3d& n_b,
+                         Eq4Problem* eq4) {
+  Eq4Problem& problem = *eq4;
+  // Depth-only reference for the line test (all trunk points).
+  Eq4Problem depth = problem;
+  depth.use_lines = false;
+  depth.estimate_shift = false;
+  depth.points = &points;
+  depth.point_weight = 1.0 / sigma_d;
+  Cylinder ref = ransac_cylinder;
+  double s0 = 0.0, c0 = 0.0;
+  int n0 = 0;
+  bool ok = true;
+  for (int round = 0; round < 2 && ok; ++round) {
+    ok = SolveEq4(depth, &ref, &s0, &c0, &n0);
+  }
+  Eigen::Vector3d np, nm;
+  if (ok && ProjectedCylinderBoundaries(ref, &np, &nm)) {
+    const double cos_max =
+        std::cos(options.line_max_angle_deg * M_PI / 180.0);
+    auto agrees = [&](const TrunkBoundaryLine& seg,
+                      const Eigen::Vector3d& n_obs) {
+      double d;
+      const Eigen::Vector3d l = PixelLineFromPlane(
+          input.camera, ClosestBoundary(np, nm, n_obs, &d) == 0 ? np : nm);
+      if (options.line_max_angle_deg > 0.0 &&
+          std::abs(l.head<2>().dot(seg.line.head<2>())) < cos_max) {
+        return false;
+      }
+      if (options.line_max_offset_px > 0.0) {
+        const Eigen::Vector2d m = 0.5 * (seg.top + seg.bottom);
+        const Eigen::Vector2d h =
+            (seg.bottom - seg.top) / (2.0 * std::sqrt(3.0));
+        for (const Eigen::Vector2d& q : {Eigen::Vector2d(m + h),
+                                         Eigen::Vector2d(m - h)}) {
+          if (std::abs(l(0) * q.x() + l(1) * q.y() + l(2)) >
+              options.line_max_offset_px) {
+            return false;
+          }
+        }
+      }
+      return true;
+    };
+    problem.use_a = agrees(result.lines.left, n_a);
+    problem.use_b = agrees(result.lines.right, n_b);
+  }
+}
+
+}  // namespace
+
 TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
                              const TrunkFitOptions& options) {
   options.Check();
@@ -348,83 +510,16 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
 
   const double focal = input.camera.FocalX();
   Eigen::Vector3d n_a = Eigen::Vector3d::Zero(), n_b = Eigen::Vector3d::Zero();
-  if (options.use_2d_constraints) {
-    result.lines =
-        DetectTrunkBoundaryLines(input.color, input.polygon, options.edges);
-    if (!result.lines.found()) {
-      result.status = TrunkFitStatus::kNoEdges;
-      result.message = std::string("no ") +
-                       (result.lines.left.found ? "right" : "left") +
-                       " trunk boundary line";
-      return result;
-    }
-    {
-      int vmin = pixels.front().y(), vmax = pixels.front().y();
-      for (const auto& px : pixels) {
-        vmin = std::min(vmin, px.y());
-        vmax = std::max(vmax, px.y());
-      }
-      const int vm = (vmin + vmax) / 2;
-      const cv::Mat mask =
-          TrunkPolygonMask(input.polygon, input.depth_m.size());
-      int xs = -1, xe = -1;
-      for (int u = 0; u < mask.cols; ++u) {
-        if (mask.at<uint8_t>(vm, u)) {
-          if (xs < 0) xs = u;
-          xe = u;
-        }
-      }
-      result.polygon_left_px = xs;
-      result.polygon_right_px = xe;
-      auto x_at = [&](const Eigen::Vector3d& l) {
-        return -(l(1) * vm + l(2)) / l(0);
-      };
-      result.line_left_px = x_at(result.lines.left.line);
-      result.line_right_px = x_at(result.lines.right.line);
-    }
-    Eigen::Vector2d inside = Eigen::Vector2d::Zero();
-    for (const auto& px : pixels) inside += px.cast<double>();
-    inside /= static_cast<double>(pixels.size());
-    n_a = InterpretationPlaneNormal(input.camera, result.lines.left.top,
-                                    result.lines.left.bottom, inside);
-    n_b = InterpretationPlaneNormal(input.camera, result.lines.right.top,
-                                    result.lines.right.bottom, inside);
-  }
-
-  CylinderRansacOptions ransac = options.ransac;
-  ransac.inlier_threshold_m = threshold;
-  CylinderHypothesisGate gate = nullptr;
-  if (options.use_2d_constraints && options.ransac_line_gate_px > 0.0) {
-    const double max_angle = options.ransac_line_gate_px / focal;
-    gate = [&](const Cylinder& c) {
-      Eigen::Vector3d np, nm;
-      if (!ProjectedCylinderBoundaries(c, &np, &nm)) return false;
-      double da, db;
-      const int ia = ClosestBoundary(np, nm, n_a, &da);
-      const int ib = ClosestBoundary(np, nm, n_b, &db);
-      return ia != ib && da < max_angle && db < max_angle;
-    };
-  }
-  const auto enough = [&](const CylinderRansacResult& r) {
-    return r.success && r.num_inliers >= options.min_points / 2;
-  };
-  CylinderRansacResult rr = RansacCylinder(points, normals, ransac, gate);
-  result.ransac_iterations = rr.num_iterations;
-  if (!enough(rr) && ransac.solver == CylinderSolver::kTwoOrientedPoints) {
-    // Too few usable normals (a trunk a few pixels wide, or depth noise
-    // comparable to the normal window: the local plane fits are rejected
-    // as degenerate): sample nine points instead, normals only scoring.
-    ransac.solver = CylinderSolver::kNinePoints;
-    rr = RansacCylinder(points, normals, ransac, gate);
-    result.ransac_iterations += rr.num_iterations;
-    result.ransac_nine_point_fallback = true;
-  }
-  if (!enough(rr)) {
-    result.status = TrunkFitStatus::kRansacFailed;
-    result.message = rr.success ? "too few RANSAC inliers"
-                                : "no admissible cylinder hypothesis";
+  if (options.use_2d_constraints &&
+      !DetectFrameLines(input, pixels, options, &result, &n_a, &n_b)) {
     return result;
   }
+  CylinderRansacResult rr;
+  if (!FitTrunkRansac(points, normals, options, threshold, focal, n_a, n_b,
+                      &result, &rr)) {
+    return result;
+  }
+  const CylinderRansacOptions& ransac = options.ransac;
 
   Eq4Problem problem;
   problem.points = &points;
@@ -468,49 +563,8 @@ TrunkFitResult FitTrunkFrame(const TrunkFrameInput& input,
   Cylinder cyl = rr.cylinder;
   double shift_px = 0.0;
   if (options.use_2d_constraints) {
-    // Depth-only reference for the line test (all trunk points).
-    Eq4Problem depth = problem;
-    depth.use_lines = false;
-    depth.estimate_shift = false;
-    depth.points = &points;
-    depth.point_weight = 1.0 / sigma_d;
-    Cylinder ref = rr.cylinder;
-    double s0 = 0.0, c0 = 0.0;
-    int n0 = 0;
-    bool ok = true;
-    for (int round = 0; round < 2 && ok; ++round) {
-      ok = SolveEq4(depth, &ref, &s0, &c0, &n0);
-    }
-    Eigen::Vector3d np, nm;
-    if (ok && ProjectedCylinderBoundaries(ref, &np, &nm)) {
-      const double cos_max =
-          std::cos(options.line_max_angle_deg * M_PI / 180.0);
-      auto agrees = [&](const TrunkBoundaryLine& seg,
-                        const Eigen::Vector3d& n_obs) {
-        double d;
-        const Eigen::Vector3d l = PixelLineFromPlane(
-            input.camera, ClosestBoundary(np, nm, n_obs, &d) == 0 ? np : nm);
-        if (options.line_max_angle_deg > 0.0 &&
-            std::abs(l.head<2>().dot(seg.line.head<2>())) < cos_max) {
-          return false;
-        }
-        if (options.line_max_offset_px > 0.0) {
-          const Eigen::Vector2d m = 0.5 * (seg.top + seg.bottom);
-          const Eigen::Vector2d h =
-              (seg.bottom - seg.top) / (2.0 * std::sqrt(3.0));
-          for (const Eigen::Vector2d& q : {Eigen::Vector2d(m + h),
-                                           Eigen::Vector2d(m - h)}) {
-            if (std::abs(l(0) * q.x() + l(1) * q.y() + l(2)) >
-                options.line_max_offset_px) {
-              return false;
-            }
-          }
-        }
-        return true;
-      };
-      problem.use_a = agrees(result.lines.left, n_a);
-      problem.use_b = agrees(result.lines.right, n_b);
-    }
+    GateLinesByDepthFit(input, points, options, sigma_d, rr.cylinder, result,
+                        n_a, n_b, &problem);
   }
   result.left_line_used = options.use_2d_constraints && problem.use_a;
   result.right_line_used = options.use_2d_constraints && problem.use_b;
