@@ -18,7 +18,7 @@
 //     UNIQUE(image_id, kind, tree_id, is_proposal))
 //   index treemorph_annotations_image_id on (image_id)
 //
-// Design rules (../shared/docs/colmap-3.8-reference.md):
+// Design rules (COLMAP 3.8's schema: src/base/database.cc):
 //  * Images are referenced by image_id with ON DELETE CASCADE, so stock
 //    `colmap database_cleaner` (which deletes images) keeps working and the
 //    annotations of a deleted image vanish with it. Callers name images by

@@ -5,7 +5,7 @@
 // toolkit itself over the sqlite3 C API (COLMAP 3.8 ships no library).
 //
 // Layout facts (checked against the 3.8 sources and `colmap database_creator`,
-// see ../shared/docs/colmap-3.8-reference.md):
+// COLMAP's src/base/database.cc and https://colmap.github.io/database.html):
 //  * Blobs are little-endian, row-major: cameras.params float64 x the model's
 //    parameter count; keypoints float32 rows x {2, 4, 6}; descriptors uint8
 //    rows x 128 (SIFT); matches uint32 rows x 2; two_view_geometries F, E, H

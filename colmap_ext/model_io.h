@@ -2,7 +2,9 @@
 
 // Reading and writing COLMAP 3.8 sparse models (cameras, images, points3D),
 // binary and text, with every camera model id 0-10. Layouts:
-// ../shared/docs/colmap-3.8-reference.md ("Sparse model files").
+// COLMAP's src/base/reconstruction.cc (Read/WriteBinary, Read/WriteText)
+// and https://colmap.github.io/format.html ("Binary File Format", "Text
+// Format").
 //
 //  * Values are kept exactly: quaternions are not normalised on read, items
 //    stay in file order, so .bin -> Reconstruction -> .bin is byte-identical
