@@ -106,6 +106,226 @@ void PoleDetectionOptions::Check() const {
                 "gives more than 1000 height slabs");
 }
 
+namespace {
+
+// Step 1: the row frame (s along the trunks' line, c across, h up, origin
+// at their mean) and the trunks' (s, c); false with a message when the
+// trunks do not span a row direction.
+bool MakeRowFrame(const std::vector<Eigen::Vector3d>& trunk_points,
+                  const Eigen::Vector3d& up, RowFrame* frame,
+                  std::vector<Eigen::Vector2d>* trunks_sc,
+                  std::string* message) {
+  RowFrame& f = *frame;
+  f.u = up.normalized();
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const auto& p : trunk_points) mean += p;
+  mean /= static_cast<double>(trunk_points.size());
+  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+  for (const auto& p : trunk_points) {
+    Eigen::Vector3d q = p - mean;
+    q -= q.dot(f.u) * f.u;
+    cov += q * q.transpose();
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  f.d = eig.eigenvectors().col(2);
+  f.d = (f.d - f.d.dot(f.u) * f.u);
+  if (!(f.d.norm() > 1e-9)) {
+    *message = "the trunks do not span a row direction";
+    return false;
+  }
+  f.d.normalize();
+  // Deterministic direction: from the first trunk given to the last.
+  if ((trunk_points.back() - trunk_points.front()).dot(f.d) < 0) f.d = -f.d;
+  f.e = f.u.cross(f.d);
+  f.o = mean;
+  for (const auto& p : trunk_points) {
+    const Eigen::Vector3d q = p - f.o;
+    trunks_sc->emplace_back(q.dot(f.d), q.dot(f.e));
+  }
+  return true;
+}
+
+// Step 2: point counts per cell (cell_m, in s and c) and height slab
+// (slab_m) of the corridor, as prefix sums; a cell is post-like in a slab
+// when its box of half-size a (the largest pole radius) holds at least
+// min_slab_points and its ring out to b (ring_m more) no more than that.
+struct SlabGrid {
+  double s_lo = 0, w = 0;
+  int ns = 0, nc = 0, nh = 0, ps = 0, a = 0, b = 0;
+  const PoleDetectionOptions* o = nullptr;
+  std::vector<int> prefix;
+
+  void CellOf(double s, double c, int* i, int* j) const {
+    *i = std::clamp(static_cast<int>((s - s_lo) / o->cell_m), 0, ns - 1);
+    *j = std::clamp(static_cast<int>((c + w) / o->cell_m), 0, nc - 1);
+  }
+  int SlabOf(double h) const {
+    return std::clamp(static_cast<int>((h - o->min_height_m) / o->slab_m), 0,
+                      nh - 1);
+  }
+  int Box(int k, int i, int j, int half) const {
+    const int i0 = std::max(0, i - half), i1 = std::min(ns - 1, i + half);
+    const int j0 = std::max(0, j - half), j1 = std::min(nc - 1, j + half);
+    const int* P = &prefix[static_cast<size_t>(k) * ps];
+    return P[(i1 + 1) * (nc + 1) + (j1 + 1)] - P[i0 * (nc + 1) + (j1 + 1)] -
+           P[(i1 + 1) * (nc + 1) + j0] + P[i0 * (nc + 1) + j0];
+  }
+  bool PostLike(int k, int i, int j) const {
+    const int inner = Box(k, i, j, a);
+    return inner >= o->min_slab_points && Box(k, i, j, b) - inner <= inner;
+  }
+};
+
+// The grid's size; false when it would be too large to hold.
+bool MakeSlabGrid(const std::vector<CorridorPoint>& cp, double s_lo,
+                  double s_hi, double w, const PoleDetectionOptions& o,
+                  SlabGrid* grid) {
+  SlabGrid& g = *grid;
+  g.o = &o;
+  g.s_lo = s_lo;
+  g.w = w;
+  g.ns = std::max(1, static_cast<int>(std::ceil((s_hi - s_lo) / o.cell_m)));
+  g.nc = std::max(1, static_cast<int>(std::ceil(2 * w / o.cell_m)));
+  g.nh = std::max(1, static_cast<int>(std::ceil(
+                         (o.max_height_m - o.min_height_m) / o.slab_m)));
+  if (static_cast<double>(g.ns) * g.nc * g.nh > 5e7) return false;
+  g.ps = (g.ns + 1) * (g.nc + 1);
+  g.prefix.assign(static_cast<size_t>(g.nh) * g.ps, 0);
+  for (const auto& p : cp) {
+    int i, j;
+    g.CellOf(p.s, p.c, &i, &j);
+    ++g.prefix[static_cast<size_t>(g.SlabOf(p.h)) * g.ps + (i + 1) * (g.nc + 1) +
+               (j + 1)];
+  }
+  for (int k = 0; k < g.nh; ++k) {
+    int* P = &g.prefix[static_cast<size_t>(k) * g.ps];
+    for (int i = 1; i <= g.ns; ++i) {
+      for (int j = 1; j <= g.nc; ++j) {
+        P[i * (g.nc + 1) + j] += P[(i - 1) * (g.nc + 1) + j] +
+                                 P[i * (g.nc + 1) + j - 1] -
+                                 P[(i - 1) * (g.nc + 1) + j - 1];
+      }
+    }
+  }
+  g.a = static_cast<int>(std::ceil(o.max_radius_m / o.cell_m));
+  g.b = g.a + static_cast<int>(std::ceil(o.ring_m / o.cell_m));
+  return true;
+}
+
+struct Cand {
+  int score, i, j;
+};
+
+// Step 4 for one candidate cell at (s, c) = `at`: the corridor points near
+// it, a circle through its post-like points, FitPole, and the checks of a
+// pole (radius inside the bounds, plumb, inliers, length, coverage);
+// nullopt with the reason counted in rep->rejected.
+std::optional<PoleObject> FitPoleCandidate(
+    const std::vector<CorridorPoint>& cp, const SlabGrid& grid,
+    const Cand& cand, const Eigen::Vector2d& at, const RowFrame& f,
+    const PoleDetectionOptions& o, PoleDetectionReport* report) {
+  PoleDetectionReport& rep = *report;
+  const double gather = o.max_radius_m + o.ring_m;
+  const double cos_tilt = std::cos(o.max_tilt_deg * M_PI / 180.0);
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<Eigen::Vector2d> seed;
+  double h_sum = 0;
+  for (const auto& p : cp) {
+    if ((Eigen::Vector2d(p.s, p.c) - at).norm() > gather) continue;
+    pts.push_back(p.x);
+    int i, j;
+    grid.CellOf(p.s, p.c, &i, &j);
+    if (std::abs(i - cand.i) <= grid.a && std::abs(j - cand.j) <= grid.a &&
+        grid.PostLike(grid.SlabOf(p.h), cand.i, cand.j)) {
+      seed.emplace_back(p.s, p.c);
+      h_sum += p.h;
+    }
+  }
+  if (static_cast<int>(pts.size()) < o.min_inliers || seed.size() < 3) {
+    ++rep.rejected["too_few_points"];
+    return std::nullopt;
+  }
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  for (const auto& q : seed) centre += q;
+  centre /= static_cast<double>(seed.size());
+  double radius = 0.5 * (o.min_radius_m + o.max_radius_m);
+  Eigen::Vector2d cc;
+  double rr = 0;
+  if (FitCircleAlgebraic(seed, &cc, &rr) && rr >= 0.5 * o.min_radius_m &&
+      rr <= 1.5 * o.max_radius_m && (cc - at).norm() <= gather) {
+    centre = cc;
+    radius = rr;
+  }
+  Cylinder init;
+  init.axis = f.u;
+  init.point = f.World(centre.x(), centre.y(),
+                       h_sum / static_cast<double>(seed.size()));
+  init.radius = radius;
+  const PoleFit fit = FitPole(pts, init, o);
+  if (!fit.ok) {
+    ++rep.rejected["no_fit"];
+    return std::nullopt;
+  }
+  Cylinder c = fit.cylinder;
+  if (c.axis.dot(f.u) < 0) c.axis = -c.axis;
+  std::vector<Eigen::Vector3d> inl;
+  for (const auto& x : pts) {
+    if (std::abs(c.SignedDistance(x)) <= fit.gate) inl.push_back(x);
+  }
+  const double rtol = 1e-3 * (o.max_radius_m - o.min_radius_m);
+  if (c.radius <= o.min_radius_m + rtol || c.radius >= o.max_radius_m - rtol) {
+    ++rep.rejected["radius_at_bound"];
+    return std::nullopt;
+  }
+  if (c.axis.dot(f.u) < cos_tilt) {
+    ++rep.rejected["tilted"];
+    return std::nullopt;
+  }
+  if (static_cast<int>(inl.size()) < o.min_inliers) {
+    ++rep.rejected["too_few_inliers"];
+    return std::nullopt;
+  }
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (const auto& x : inl) centroid += x;
+  c = CanonicalCylinder(c, centroid / static_cast<double>(inl.size()));
+  std::vector<double> hs;
+  double ss = 0;
+  for (const auto& x : inl) {
+    hs.push_back((x - c.point).dot(c.axis));
+    const double d = c.SignedDistance(x);
+    ss += d * d;
+  }
+  const double h0 = Quantile(hs, 0.01), h1 = Quantile(hs, 0.99);
+  if (h1 - h0 < o.min_length_m) {
+    ++rep.rejected["too_short"];
+    return std::nullopt;
+  }
+  const int nslab = std::max(1, static_cast<int>(std::ceil((h1 - h0) / o.slab_m)));
+  std::vector<int> per(nslab, 0);
+  for (double h : hs) {
+    if (h < h0 || h > h1) continue;
+    ++per[std::min(nslab - 1, static_cast<int>((h - h0) / o.slab_m))];
+  }
+  const double coverage =
+      static_cast<double>(std::count_if(per.begin(), per.end(),
+                                        [](int n) { return n >= 3; })) /
+      nslab;
+  if (coverage < o.min_coverage) {
+    ++rep.rejected["low_coverage"];
+    return std::nullopt;
+  }
+  PoleObject p;
+  p.cylinder = c;
+  p.height_min = h0;
+  p.height_max = h1;
+  p.num_inliers = inl.size();
+  p.rms_m = std::sqrt(ss / static_cast<double>(inl.size()));
+  p.coverage = coverage;
+  return p;
+}
+
+}  // namespace
+
 std::vector<PoleObject> DetectTrellisPoles(
     const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up,
     const std::vector<Eigen::Vector3d>& trunk_points,
@@ -126,35 +346,14 @@ std::vector<PoleObject> DetectTrellisPoles(
 
   // Step 1: the row frame.
   RowFrame f;
-  f.u = up.normalized();
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& p : trunk_points) mean += p;
-  mean /= static_cast<double>(trunk_points.size());
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (const auto& p : trunk_points) {
-    Eigen::Vector3d q = p - mean;
-    q -= q.dot(f.u) * f.u;
-    cov += q * q.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-  f.d = eig.eigenvectors().col(2);
-  f.d = (f.d - f.d.dot(f.u) * f.u);
-  if (!(f.d.norm() > 1e-9)) {
-    rep.message = "the trunks do not span a row direction";
+  std::vector<Eigen::Vector2d> trunk_sc;
+  if (!MakeRowFrame(trunk_points, up, &f, &trunk_sc, &rep.message)) {
     return poles;
   }
-  f.d.normalize();
-  // Deterministic direction: from the first trunk given to the last.
-  if ((trunk_points.back() - trunk_points.front()).dot(f.d) < 0) f.d = -f.d;
-  f.e = f.u.cross(f.d);
-  f.o = mean;
   double s_lo = 1e300, s_hi = -1e300;
-  std::vector<Eigen::Vector2d> trunk_sc;
-  for (const auto& p : trunk_points) {
-    const Eigen::Vector3d q = p - f.o;
-    trunk_sc.emplace_back(q.dot(f.d), q.dot(f.e));
-    s_lo = std::min(s_lo, trunk_sc.back().x());
-    s_hi = std::max(s_hi, trunk_sc.back().x());
+  for (const Eigen::Vector2d& t : trunk_sc) {
+    s_lo = std::min(s_lo, t.x());
+    s_hi = std::max(s_hi, t.x());
   }
   s_lo -= o.beyond_ends_m;
   s_hi += o.beyond_ends_m;
@@ -174,63 +373,18 @@ std::vector<PoleObject> DetectTrellisPoles(
   rep.num_points = static_cast<int>(cp.size());
 
   // Step 2: grid counts and post-like slabs.
-  const int ns = std::max(1, static_cast<int>(std::ceil((s_hi - s_lo) / o.cell_m)));
-  const int nc = std::max(1, static_cast<int>(std::ceil(2 * w / o.cell_m)));
-  const int nh = std::max(
-      1, static_cast<int>(std::ceil((o.max_height_m - o.min_height_m) / o.slab_m)));
-  if (static_cast<double>(ns) * nc * nh > 5e7) {
+  SlabGrid grid;
+  if (!MakeSlabGrid(cp, s_lo, s_hi, w, o, &grid)) {
     rep.message = "search grid too large (row longer than ~1 km?)";
     return poles;
   }
-  const auto cell_of = [&](double s, double c, int* i, int* j) {
-    *i = std::clamp(static_cast<int>((s - s_lo) / o.cell_m), 0, ns - 1);
-    *j = std::clamp(static_cast<int>((c + w) / o.cell_m), 0, nc - 1);
-  };
-  const auto slab_of = [&](double h) {
-    return std::clamp(static_cast<int>((h - o.min_height_m) / o.slab_m), 0,
-                      nh - 1);
-  };
-  // Prefix sums per slab over (i, j).
-  const int ps = (ns + 1) * (nc + 1);
-  std::vector<int> prefix(static_cast<size_t>(nh) * ps, 0);
-  for (const auto& p : cp) {
-    int i, j;
-    cell_of(p.s, p.c, &i, &j);
-    ++prefix[static_cast<size_t>(slab_of(p.h)) * ps + (i + 1) * (nc + 1) + (j + 1)];
-  }
-  for (int k = 0; k < nh; ++k) {
-    int* P = &prefix[static_cast<size_t>(k) * ps];
-    for (int i = 1; i <= ns; ++i) {
-      for (int j = 1; j <= nc; ++j) {
-        P[i * (nc + 1) + j] += P[(i - 1) * (nc + 1) + j] +
-                               P[i * (nc + 1) + j - 1] -
-                               P[(i - 1) * (nc + 1) + j - 1];
-      }
-    }
-  }
-  const auto box = [&](int k, int i, int j, int half) {
-    const int i0 = std::max(0, i - half), i1 = std::min(ns - 1, i + half);
-    const int j0 = std::max(0, j - half), j1 = std::min(nc - 1, j + half);
-    const int* P = &prefix[static_cast<size_t>(k) * ps];
-    return P[(i1 + 1) * (nc + 1) + (j1 + 1)] - P[i0 * (nc + 1) + (j1 + 1)] -
-           P[(i1 + 1) * (nc + 1) + j0] + P[i0 * (nc + 1) + j0];
-  };
-  const int a = static_cast<int>(std::ceil(o.max_radius_m / o.cell_m));
-  const int b = a + static_cast<int>(std::ceil(o.ring_m / o.cell_m));
-  const auto post_like = [&](int k, int i, int j) {
-    const int inner = box(k, i, j, a);
-    return inner >= o.min_slab_points && box(k, i, j, b) - inner <= inner;
-  };
-  struct Cand {
-    int score, i, j;
-  };
   std::vector<Cand> cands;
   const int min_score =
       static_cast<int>(std::ceil(0.5 * o.min_length_m / o.slab_m));
-  for (int i = 0; i < ns; ++i) {
-    for (int j = 0; j < nc; ++j) {
+  for (int i = 0; i < grid.ns; ++i) {
+    for (int j = 0; j < grid.nc; ++j) {
       int score = 0;
-      for (int k = 0; k < nh; ++k) score += post_like(k, i, j) ? 1 : 0;
+      for (int k = 0; k < grid.nh; ++k) score += grid.PostLike(k, i, j) ? 1 : 0;
       if (score >= min_score) cands.push_back({score, i, j});
     }
   }
@@ -239,10 +393,9 @@ std::vector<PoleObject> DetectTrellisPoles(
                               : (x.i != y.i ? x.i < y.i : x.j < y.j);
   });
 
-  // Steps 3-4.
+  // Steps 3-4: candidates in order of score, away from the trunks, the
+  // poles found and the cells tried.
   std::vector<Eigen::Vector2d> tried, accepted;
-  const double gather = o.max_radius_m + o.ring_m;
-  const double cos_tilt = std::cos(o.max_tilt_deg * M_PI / 180.0);
   for (const Cand& cand : cands) {
     if (rep.num_candidates >= o.max_candidates) break;
     const Eigen::Vector2d at(s_lo + (cand.i + 0.5) * o.cell_m,
@@ -258,102 +411,11 @@ std::vector<PoleObject> DetectTrellisPoles(
     if (near(trunk_sc, o.trunk_clearance_m)) continue;
     tried.push_back(at);
     ++rep.num_candidates;
-    std::vector<Eigen::Vector3d> pts;
-    std::vector<Eigen::Vector2d> seed;
-    double h_sum = 0;
-    for (const auto& p : cp) {
-      if ((Eigen::Vector2d(p.s, p.c) - at).norm() > gather) continue;
-      pts.push_back(p.x);
-      int i, j;
-      cell_of(p.s, p.c, &i, &j);
-      if (std::abs(i - cand.i) <= a && std::abs(j - cand.j) <= a &&
-          post_like(slab_of(p.h), cand.i, cand.j)) {
-        seed.emplace_back(p.s, p.c);
-        h_sum += p.h;
-      }
-    }
-    if (static_cast<int>(pts.size()) < o.min_inliers || seed.size() < 3) {
-      ++rep.rejected["too_few_points"];
-      continue;
-    }
-    Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-    for (const auto& q : seed) centre += q;
-    centre /= static_cast<double>(seed.size());
-    double radius = 0.5 * (o.min_radius_m + o.max_radius_m);
-    Eigen::Vector2d cc;
-    double rr = 0;
-    if (FitCircleAlgebraic(seed, &cc, &rr) && rr >= 0.5 * o.min_radius_m &&
-        rr <= 1.5 * o.max_radius_m && (cc - at).norm() <= gather) {
-      centre = cc;
-      radius = rr;
-    }
-    Cylinder init;
-    init.axis = f.u;
-    init.point = f.World(centre.x(), centre.y(),
-                         h_sum / static_cast<double>(seed.size()));
-    init.radius = radius;
-    const PoleFit fit = FitPole(pts, init, o);
-    if (!fit.ok) {
-      ++rep.rejected["no_fit"];
-      continue;
-    }
-    Cylinder c = fit.cylinder;
-    if (c.axis.dot(f.u) < 0) c.axis = -c.axis;
-    std::vector<Eigen::Vector3d> inl;
-    for (const auto& x : pts) {
-      if (std::abs(c.SignedDistance(x)) <= fit.gate) inl.push_back(x);
-    }
-    const double rtol = 1e-3 * (o.max_radius_m - o.min_radius_m);
-    if (c.radius <= o.min_radius_m + rtol || c.radius >= o.max_radius_m - rtol) {
-      ++rep.rejected["radius_at_bound"];
-      continue;
-    }
-    if (c.axis.dot(f.u) < cos_tilt) {
-      ++rep.rejected["tilted"];
-      continue;
-    }
-    if (static_cast<int>(inl.size()) < o.min_inliers) {
-      ++rep.rejected["too_few_inliers"];
-      continue;
-    }
-    Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
-    for (const auto& x : inl) centroid += x;
-    c = CanonicalCylinder(c, centroid / static_cast<double>(inl.size()));
-    std::vector<double> hs;
-    double ss = 0;
-    for (const auto& x : inl) {
-      hs.push_back((x - c.point).dot(c.axis));
-      const double d = c.SignedDistance(x);
-      ss += d * d;
-    }
-    const double h0 = Quantile(hs, 0.01), h1 = Quantile(hs, 0.99);
-    if (h1 - h0 < o.min_length_m) {
-      ++rep.rejected["too_short"];
-      continue;
-    }
-    const int nslab = std::max(1, static_cast<int>(std::ceil((h1 - h0) / o.slab_m)));
-    std::vector<int> per(nslab, 0);
-    for (double h : hs) {
-      if (h < h0 || h > h1) continue;
-      ++per[std::min(nslab - 1, static_cast<int>((h - h0) / o.slab_m))];
-    }
-    const double coverage =
-        static_cast<double>(std::count_if(per.begin(), per.end(),
-                                          [](int n) { return n >= 3; })) /
-        nslab;
-    if (coverage < o.min_coverage) {
-      ++rep.rejected["low_coverage"];
-      continue;
-    }
-    PoleObject p;
-    p.cylinder = c;
-    p.height_min = h0;
-    p.height_max = h1;
-    p.num_inliers = inl.size();
-    p.rms_m = std::sqrt(ss / static_cast<double>(inl.size()));
-    p.coverage = coverage;
-    poles.push_back(p);
-    const Eigen::Vector3d q = c.point - f.o;
+    const std::optional<PoleObject> p =
+        FitPoleCandidate(cp, grid, cand, at, f, o, &rep);
+    if (!p) continue;
+    poles.push_back(*p);
+    const Eigen::Vector3d q = p->cylinder.point - f.o;
     accepted.emplace_back(q.dot(f.d), q.dot(f.e));
   }
   std::sort(poles.begin(), poles.end(),
