@@ -618,41 +618,41 @@ void SemanticBundleAdjustmentOptions::Check() const {
   }
 }
 
-SemanticBundleAdjustmentResult SemanticBundleAdjust(
-    const Rig& rig, const SemanticBundleAdjustmentInput& input,
-    const SemanticBundleAdjustmentOptions& options) {
-  options.Check();
-  const auto t_start = std::chrono::steady_clock::now();
-  SemanticBundleAdjustmentResult result;
-  SemanticBundleAdjustmentReport& report = result.report;
+namespace {
 
-  // The back side in the front frame.
-  Reconstruction back_initial = input.back;
-  TransformReconstruction(input.front_from_back, &back_initial);
-  back_initial.Reindex();
-  Reconstruction front_initial = input.front;
-  front_initial.Reindex();
-  result.front_semantics_initial = input.front_semantics;
-  result.back_semantics_initial = input.back_semantics;
-  TransformSideSemantics(input.front_from_back, &result.back_semantics_initial);
-  result.alignment_initial = ComputeRowAlignment(
-      result.front_semantics_initial, result.back_semantics_initial,
-      options.default_measurement_height_m);
+// The problem of Eq. (9) and its parts, as COLMAP's BundleAdjuster: the
+// sides' parameter blocks, the depth association gate, the semantic
+// objects with their annotated points, and the functions that add each
+// kind of term, parameterize and fix the gauge. SemanticBundleAdjust builds
+// the Eq. (9) problem, the pre-alignment's and the tilt reset's object fit
+// from it.
+struct SemanticProblem {
+  SemanticProblem(const Rig& rig_in, const SemanticBundleAdjustmentInput& in,
+                  const SemanticBundleAdjustmentOptions& opts,
+                  const Reconstruction* front, const Reconstruction* back,
+                  const SideSemantics* front_sem, const SideSemantics* back_sem,
+                  SemanticBundleAdjustmentReport* rep)
+      : rig(rig_in),
+        options(opts),
+        report(*rep),
+        depth_model(MakeDepthResidualModel(rig_in)),
+        excluded(in.excluded.begin(), in.excluded.end()),
+        sqrt_lambda(std::sqrt(opts.lambda_s)) {
+    recs[0] = front;
+    recs[1] = back;
+    depth[0] = &in.front_depth;
+    depth[1] = &in.back_depth;
+    sems[0] = front_sem;
+    sems[1] = back_sem;
+    for (int s = 0; s < 2; ++s) LoadParams(*recs[s], &params[s]);
+    report.depth_residual_kind = depth_model.KindName();
+  }
 
-  const Reconstruction* recs[2] = {&front_initial, &back_initial};
-  const std::vector<DepthObservation>* depth[2] = {&input.front_depth,
-                                                   &input.back_depth};
-  const SideSemantics* sems[2] = {&result.front_semantics_initial,
-                                  &result.back_semantics_initial};
-  SideParams params[2];
-  for (int s = 0; s < 2; ++s) LoadParams(*recs[s], &params[s]);
-  const DepthResidualModel depth_model = MakeDepthResidualModel(rig);
-  report.depth_residual_kind = depth_model.KindName();
   // The association gate of Eq. (2)'s E_i (DepthAssociated), decided once
   // on the initial models: without it the other-surface observations that
   // depth_ba left out (2 % of them, at silhouettes) came back here, and the
   // solve bent each side towards them.
-  std::vector<char> depth_used[2];
+  void GateDepthObservations() {
   for (int s = 0; s < 2 && options.use_depth; ++s) {
     const Reconstruction& rec = *recs[s];
     depth_used[s].assign(depth[s]->size(), 0);
@@ -675,9 +675,10 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
       }
     }
   }
+  }
 
   // Eq. (2) for both sides, into `problem`.
-  auto add_single_side_terms = [&](ceres::Problem* problem, Terms* terms) {
+  void AddSingleSideTerms(ceres::Problem* problem, Terms* terms) {
     for (int s = 0; s < 2; ++s) {
       const Reconstruction& rec = *recs[s];
       SideParams& p = params[s];
@@ -715,24 +716,74 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
             p.points[it->second].data()));
       }
     }
-  };
+  }
 
-  // Semantic objects shared by both sides, with their annotated points.
-  const std::set<std::string> excluded(input.excluded.begin(),
-                                       input.excluded.end());
-  std::vector<std::unique_ptr<ObjectBlock>> objects;
-  std::vector<std::vector<SemanticPoint>> object_points;
-  std::vector<std::vector<AxisPoint>> object_axis_points;
-  // Per ground object: each frame's centroid of its subsampled points.
-  std::vector<std::vector<AxisPoint>> object_centroids;
-  std::vector<FrameResiduals> frame_residuals;  // trunks only
-  size_t missing_images = 0;
-  const double sqrt_lambda = std::sqrt(options.lambda_s);
-  // `cylinders`: the two sides' fitted trunks (front frame), for the axis
-  // points of the pre-alignment; null for a ground.
-  auto collect_points = [&](ObjectBlock* obj,
-                            const std::vector<ObjectObservation>* side_obs[2],
-                            const Cylinder* cylinders[2]) {
+  // The semantic objects shared by both sides (trunks, then grounds), each
+  // started at the mean of the two sides' fits, with their annotated points.
+  void SetUpObjects() {
+  if (options.use_semantics) {
+    for (const auto& tf : sems[0]->trunks) {
+      if (!options.use_trunks) break;
+      if (tf.status != "ok") continue;
+      const TrunkObject* tb = sems[1]->FindTrunk(tf.tree_id);
+      if (!tb || tb->status != "ok" || excluded.count("trunk:" + tf.tree_id)) {
+        continue;
+      }
+      auto obj = std::make_unique<ObjectBlock>();
+      obj->tree_id = tf.tree_id;
+      obj->kind = "trunk";
+      obj->shape = 0.5 * (tf.cylinder.radius + tb->cylinder.radius);
+      const Eigen::Vector3d af = tf.cylinder.axis.normalized();
+      Eigen::Vector3d ab = tb->cylinder.axis.normalized();
+      if (af.dot(ab) < 0) ab = -ab;
+      const Eigen::Vector3d a = (af + ab).normalized();
+      const Eigen::Vector3d pf = tf.cylinder.point;
+      const Eigen::Vector3d pb =
+          tb->cylinder.point + (pf - tb->cylinder.point).dot(ab) * ab;
+      const Eigen::Vector3d c = 0.5 * (pf + pb);
+      const Eigen::Matrix3d world_r_object = FrameWithAxis(a, 0);
+      SetPose(Rigid3d(world_r_object, c).Inverse(), obj.get());
+      const std::vector<ObjectObservation>* obs[2] = {&tf.observations,
+                                                      &tb->observations};
+      const Cylinder* cyl[2] = {&tf.cylinder, &tb->cylinder};
+      CollectPoints(obj.get(), obs, cyl);
+      objects.push_back(std::move(obj));
+    }
+    for (const auto& gf : sems[0]->grounds) {
+      if (!options.use_grounds) break;
+      if (gf.status != "ok") continue;
+      const GroundObject* gb = sems[1]->FindGround(gf.tree_id);
+      if (!gb || gb->status != "ok" || excluded.count("ground:" + gf.tree_id)) {
+        continue;
+      }
+      auto obj = std::make_unique<ObjectBlock>();
+      obj->tree_id = gf.tree_id;
+      obj->kind = "ground";
+      obj->shape = 0.5 * (gf.t_s + gb->t_s);
+      const Eigen::Vector3d nf = gf.plane.normal.normalized();
+      Eigen::Vector3d nb = gb->plane.normal.normalized();
+      if (nf.dot(nb) < 0) nb = -nb;
+      const Eigen::Vector3d n = (nf + nb).normalized();
+      const Eigen::Vector3d pf = gf.plane.point;
+      const Eigen::Vector3d pb = pf + (gb->plane.point - pf).dot(nb) * nb;
+      const Eigen::Vector3d c = 0.5 * (pf + pb);
+      SetPose(Rigid3d(FrameWithAxis(n, 2), c).Inverse(), obj.get());
+      const std::vector<ObjectObservation>* obs[2] = {&gf.observations,
+                                                      &gb->observations};
+      const Cylinder* none[2] = {nullptr, nullptr};
+      CollectPoints(obj.get(), obs, none);
+      objects.push_back(std::move(obj));
+    }
+  }
+    report.num_objects = objects.size();
+  }
+
+  // One object's annotated points of both sides. `cylinders`: the two
+  // sides' fitted trunks (front frame), for the axis points of the
+  // pre-alignment; null for a ground.
+  void CollectPoints(ObjectBlock* obj,
+                     const std::vector<ObjectObservation>* side_obs[2],
+                     const Cylinder* cylinders[2]) {
     std::vector<SemanticPoint> pts;
     std::vector<AxisPoint> axis_pts, centroids;
     for (int s = 0; s < 2; ++s) {
@@ -788,66 +839,11 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     object_points.push_back(std::move(pts));
     object_axis_points.push_back(std::move(axis_pts));
     object_centroids.push_back(std::move(centroids));
-  };
-  if (options.use_semantics) {
-    for (const auto& tf : sems[0]->trunks) {
-      if (!options.use_trunks) break;
-      if (tf.status != "ok") continue;
-      const TrunkObject* tb = sems[1]->FindTrunk(tf.tree_id);
-      if (!tb || tb->status != "ok" || excluded.count("trunk:" + tf.tree_id)) {
-        continue;
-      }
-      auto obj = std::make_unique<ObjectBlock>();
-      obj->tree_id = tf.tree_id;
-      obj->kind = "trunk";
-      obj->shape = 0.5 * (tf.cylinder.radius + tb->cylinder.radius);
-      const Eigen::Vector3d af = tf.cylinder.axis.normalized();
-      Eigen::Vector3d ab = tb->cylinder.axis.normalized();
-      if (af.dot(ab) < 0) ab = -ab;
-      const Eigen::Vector3d a = (af + ab).normalized();
-      const Eigen::Vector3d pf = tf.cylinder.point;
-      const Eigen::Vector3d pb =
-          tb->cylinder.point + (pf - tb->cylinder.point).dot(ab) * ab;
-      const Eigen::Vector3d c = 0.5 * (pf + pb);
-      const Eigen::Matrix3d world_r_object = FrameWithAxis(a, 0);
-      SetPose(Rigid3d(world_r_object, c).Inverse(), obj.get());
-      const std::vector<ObjectObservation>* obs[2] = {&tf.observations,
-                                                      &tb->observations};
-      const Cylinder* cyl[2] = {&tf.cylinder, &tb->cylinder};
-      collect_points(obj.get(), obs, cyl);
-      objects.push_back(std::move(obj));
-    }
-    for (const auto& gf : sems[0]->grounds) {
-      if (!options.use_grounds) break;
-      if (gf.status != "ok") continue;
-      const GroundObject* gb = sems[1]->FindGround(gf.tree_id);
-      if (!gb || gb->status != "ok" || excluded.count("ground:" + gf.tree_id)) {
-        continue;
-      }
-      auto obj = std::make_unique<ObjectBlock>();
-      obj->tree_id = gf.tree_id;
-      obj->kind = "ground";
-      obj->shape = 0.5 * (gf.t_s + gb->t_s);
-      const Eigen::Vector3d nf = gf.plane.normal.normalized();
-      Eigen::Vector3d nb = gb->plane.normal.normalized();
-      if (nf.dot(nb) < 0) nb = -nb;
-      const Eigen::Vector3d n = (nf + nb).normalized();
-      const Eigen::Vector3d pf = gf.plane.point;
-      const Eigen::Vector3d pb = pf + (gb->plane.point - pf).dot(nb) * nb;
-      const Eigen::Vector3d c = 0.5 * (pf + pb);
-      SetPose(Rigid3d(FrameWithAxis(n, 2), c).Inverse(), obj.get());
-      const std::vector<ObjectObservation>* obs[2] = {&gf.observations,
-                                                      &gb->observations};
-      const Cylinder* none[2] = {nullptr, nullptr};
-      collect_points(obj.get(), obs, none);
-      objects.push_back(std::move(obj));
-    }
   }
-  report.num_objects = objects.size();
 
   // Each frame's points weighed as its effective number of independent
   // points (see "Correlated points of a frame" in semantic_ba.h).
-  {
+  void EstimateFrameWeights() {
     const FrameCorrelation fc =
         EstimateFrameCorrelation(frame_residuals, options.huber_semantic_m);
     report.frame_sigma_within_m = fc.sigma_within_m;
@@ -856,14 +852,14 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     report.frame_correlation =
         options.frame_point_correlation < 0 ? fc.rho
                                             : options.frame_point_correlation;
+    rho = report.frame_correlation;
   }
-  const double rho = report.frame_correlation;
-  auto frame_weight = [rho](double m) { return 1.0 / (1.0 + (m - 1.0) * rho); };
+  double FrameWeight(double m) const { return 1.0 / (1.0 + (m - 1.0) * rho); }
 
   // The ground slabs' free play at the initial poses: t_s less the largest
   // distance of the object's points from its mid-plane, median over the
   // ground objects (see "The sides' relative tilt and height").
-  {
+  void MeasureSlabFreePlay() {
     std::vector<double> play;
     for (size_t i = 0; i < objects.size(); ++i) {
       if (objects[i]->kind != "ground" || object_points[i].empty()) continue;
@@ -887,8 +883,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   // (Eq. (9)), or the axis terms of the pre-alignment when `axis_stage`.
   // `record`: the object's residual ids are kept for its report (the
   // problem of Eq. (9) only).
-  auto add_semantic_terms = [&](ceres::Problem* problem, bool axis_stage,
-                                bool record, Terms* terms) {
+  void AddSemanticTerms(ceres::Problem* problem, bool axis_stage, bool record,
+                        Terms* terms) {
     for (size_t i = 0; i < objects.size(); ++i) {
       ObjectBlock* obj = objects[i].get();
       const bool trunk = obj->kind == "trunk";
@@ -907,7 +903,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         for (const auto& gc : object_centroids[i]) {
           const double lambda =
               options.lambda_s * options.ground_height_weight * gc.weight *
-              frame_weight(gc.weight);
+              FrameWeight(gc.weight);
           const ceres::ResidualBlockId id = problem->AddResidualBlock(
               // The frame's mean signed distance from the mid-plane:
               // phi_0 of its centroid with a slab of zero thickness (the
@@ -927,7 +923,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
                                               options.lambda_s);
         ceres::LossFunction* loss =
             new ceres::HuberLoss(sqrt_lambda * options.huber_semantic_m);
-        const double w = frame_weight(static_cast<double>(sp.frame_points));
+        const double w = FrameWeight(static_cast<double>(sp.frame_points));
         if (w != 1.0) {
           loss = new ceres::ScaledLoss(loss, w, ceres::TAKE_OWNERSHIP);
         }
@@ -937,12 +933,12 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         terms->semantic.push_back(id);
       }
     }
-  };
+  }
 
   // The object poses' own gauge (about and along a trunk's axis, about a
   // slab's normal and in its plane) left out of the solve
   // (NewObjectRotationManifold; "Object gauge" in semantic_ba.h).
-  auto set_object_manifolds = [&](ceres::Problem* problem) {
+  void SetObjectManifolds(ceres::Problem* problem) {
     if (!options.fix_object_gauge) return;
     for (const auto& obj : objects) {
       const bool cylinder = obj->kind == "trunk";
@@ -953,12 +949,12 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         problem->SetManifold(obj->t, NewObjectTranslationManifold(cylinder));
       }
     }
-  };
+  }
 
   // Manifolds and gauge: the pose of the first front image (name order) with
   // a residual is held constant.
-  auto set_manifolds_and_gauge = [&](ceres::Problem* problem) {
-    set_object_manifolds(problem);
+  void SetManifoldsAndGauge(ceres::Problem* problem) {
+    SetObjectManifolds(problem);
     for (int s = 0; s < 2; ++s) {
       for (auto& ib : params[s].images) {
         if (problem->HasParameterBlock(ib.q)) {
@@ -982,7 +978,63 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
         }
       }
     }
-  };
+  }
+
+  const Rig& rig;
+  const SemanticBundleAdjustmentOptions& options;
+  SemanticBundleAdjustmentReport& report;
+  const Reconstruction* recs[2];
+  const std::vector<DepthObservation>* depth[2];
+  const SideSemantics* sems[2];
+  SideParams params[2];
+  const DepthResidualModel depth_model;
+  std::vector<char> depth_used[2];
+  const std::set<std::string> excluded;
+  std::vector<std::unique_ptr<ObjectBlock>> objects;
+  std::vector<std::vector<SemanticPoint>> object_points;
+  std::vector<std::vector<AxisPoint>> object_axis_points;
+  // Per ground object: each frame's centroid of its subsampled points.
+  std::vector<std::vector<AxisPoint>> object_centroids;
+  std::vector<FrameResiduals> frame_residuals;  // trunks only
+  size_t missing_images = 0;
+  const double sqrt_lambda;
+  double rho = 0.0;
+};
+
+}  // namespace
+
+SemanticBundleAdjustmentResult SemanticBundleAdjust(
+    const Rig& rig, const SemanticBundleAdjustmentInput& input,
+    const SemanticBundleAdjustmentOptions& options) {
+  options.Check();
+  const auto t_start = std::chrono::steady_clock::now();
+  SemanticBundleAdjustmentResult result;
+  SemanticBundleAdjustmentReport& report = result.report;
+
+  // The back side in the front frame.
+  Reconstruction back_initial = input.back;
+  TransformReconstruction(input.front_from_back, &back_initial);
+  back_initial.Reindex();
+  Reconstruction front_initial = input.front;
+  front_initial.Reindex();
+  result.front_semantics_initial = input.front_semantics;
+  result.back_semantics_initial = input.back_semantics;
+  TransformSideSemantics(input.front_from_back, &result.back_semantics_initial);
+  result.alignment_initial = ComputeRowAlignment(
+      result.front_semantics_initial, result.back_semantics_initial,
+      options.default_measurement_height_m);
+
+  SemanticProblem sp(rig, input, options, &front_initial, &back_initial,
+                     &result.front_semantics_initial,
+                     &result.back_semantics_initial, &report);
+  if (options.use_depth) sp.GateDepthObservations();
+  if (options.use_semantics) sp.SetUpObjects();
+  report.num_objects = sp.objects.size();
+  sp.EstimateFrameWeights();
+  sp.MeasureSlabFreePlay();
+  const std::vector<std::unique_ptr<ObjectBlock>>& objects = sp.objects;
+  SideParams* params = sp.params;
+  const double sqrt_lambda = sp.sqrt_lambda;
 
   ceres::Problem::Options po;
   po.loss_function_ownership = ceres::TAKE_OWNERSHIP;
@@ -990,9 +1042,9 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
   // The problem of Eq. (9).
   ceres::Problem problem(po);
   Terms terms;
-  add_single_side_terms(&problem, &terms);
-  add_semantic_terms(&problem, false, true, &terms);
-  set_manifolds_and_gauge(&problem);
+  sp.AddSingleSideTerms(&problem, &terms);
+  sp.AddSemanticTerms(&problem, false, true, &terms);
+  sp.SetManifoldsAndGauge(&problem);
   report.num_reprojection_residuals = terms.reprojection.size();
   report.num_depth_residuals = terms.depth.size();
   report.num_semantic_residuals = terms.semantic.size();
@@ -1018,9 +1070,9 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
       options.max_num_iterations > 0) {
     ceres::Problem pre(po);
     Terms pre_terms;
-    add_single_side_terms(&pre, &pre_terms);
-    add_semantic_terms(&pre, true, false, &pre_terms);
-    set_manifolds_and_gauge(&pre);
+    sp.AddSingleSideTerms(&pre, &pre_terms);
+    sp.AddSemanticTerms(&pre, true, false, &pre_terms);
+    sp.SetManifoldsAndGauge(&pre);
     report.num_axis_residuals = pre_terms.axis.size();
     report.prealignment_solve =
         Solve(options, options.prealignment_max_num_iterations,
@@ -1065,8 +1117,8 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     // The objects refitted to their points, every camera held.
     ceres::Problem fit(po);
     Terms fit_terms;
-    add_semantic_terms(&fit, false, false, &fit_terms);
-    set_object_manifolds(&fit);
+    sp.AddSemanticTerms(&fit, false, false, &fit_terms);
+    sp.SetObjectManifolds(&fit);
     for (int s = 0; s < 2; ++s) {
       for (auto& ib : params[s].images) {
         if (fit.HasParameterBlock(ib.q)) fit.SetParameterBlockConstant(ib.q);
@@ -1119,7 +1171,7 @@ SemanticBundleAdjustmentResult SemanticBundleAdjust(
     r.plane.normal = rw.col(2);
     result.objects.push_back(r);
   }
-  report.num_missing_observation_images = missing_images;
+  report.num_missing_observation_images = sp.missing_images;
   report.time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start)
           .count();
