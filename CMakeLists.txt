@@ -32,12 +32,14 @@ endif()
 find_program(COLMAP_EXECUTABLE colmap)
 
 # Libraries, one per folder; dependencies point one way:
-# morphology -> merge -> semantic -> colmap_ext; synth -> colmap_ext.
+# morphology -> merge -> semantic -> colmap_ext; synth -> colmap_ext;
+# recording -> colmap_ext (the only user of ROS rosbag_storage).
 add_subdirectory(colmap_ext)
 add_subdirectory(synth)
 add_subdirectory(semantic)
 add_subdirectory(merge)
 add_subdirectory(morphology)
+add_subdirectory(recording)
 add_subdirectory(cli)
 if(TREEMORPH_BUILD_TESTS)
   add_subdirectory(tests)

@@ -5,7 +5,8 @@ file(GLOB TREEMORPH_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.
 list(FILTER TREEMORPH_CLI_SOURCES EXCLUDE REGEX "_test\\.cc$")
 add_executable(treemorph ${TREEMORPH_CLI_SOURCES})
 target_link_libraries(treemorph PRIVATE treemorph_colmap_ext treemorph_synth
-                      treemorph_semantic treemorph_merge treemorph_morphology)
+                      treemorph_semantic treemorph_merge treemorph_morphology
+                      treemorph_recording)
 target_compile_options(treemorph PRIVATE ${TREEMORPH_WARNINGS})
 set_target_properties(treemorph PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 

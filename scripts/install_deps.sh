@@ -13,6 +13,9 @@ PACKAGES=(
   libeigen3-dev libceres-dev libgoogle-glog-dev libgflags-dev
   libopencv-dev libflann-dev libpcl-dev libcgal-dev libsqlite3-dev
   nlohmann-json3-dev libgtest-dev libgmock-dev
+  # treemorph import_bag (recording/): ROS1 rosbag storage (reads and writes
+  # .bag v2, bz2/lz4 chunks) and the roscpp_core headers it includes
+  librosbag-storage-dev libroscpp-core-dev
   # report plots, report checks and the batch workflow
   python3 python3-numpy python3-matplotlib chromium snakemake
 )
