@@ -718,7 +718,7 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
       raw_depth_info = depth_info;
       raw_depth_topic = s.depth_info_topic;
     } else {
-      for (const std::string t : {s.ros_namespace + "/depth/camera_info", s.ros_namespace + "/infra1/camera_info"}) {
+      for (const std::string& t : {s.ros_namespace + "/depth/camera_info", s.ros_namespace + "/infra1/camera_info"}) {
         raw_depth_info = reader.First(t, kCameraInfoType, [](const uint8_t* b, size_t n) { return DecodeCameraInfo(b, n); });
         if (raw_depth_info) {
           raw_depth_topic = t;

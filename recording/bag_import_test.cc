@@ -119,8 +119,8 @@ void ExpectRowMatchesRendering(const std::string& row, const std::string& side,
                                const SyntheticBagOptions& o, const std::vector<int>& frames,
                                bool exact_depth) {
   for (size_t k = 0; k < frames.size(); ++k) {
-    char stem[16];
-    std::snprintf(stem, sizeof(stem), "%06zu", k);
+    char stem[32];
+    std::snprintf(stem, sizeof(stem), "%06d", static_cast<int>(k));
     const Rigid3d pose = SyntheticWorldFromColor(o, frames[k]);
     const cv::Mat color = cv::imread(row + "/" + side + "/color/" + stem + ".png", cv::IMREAD_COLOR);
     ASSERT_FALSE(color.empty()) << stem;
@@ -238,9 +238,21 @@ TEST(ImportBag, EveryColourAndDepthEncoding) {
     ASSERT_EQ(got.size(), want.size()) << enc;
     cv::Mat diff;
     cv::absdiff(got, want, diff);
-    if (enc.rfind("yuv", 0) == 0) {
-      // 4:2:2 chroma is shared by pixel pairs and YUV <-> RGB rounds.
-      EXPECT_LT(cv::mean(diff)[0], 6.0) << enc;
+    if (enc == "yuyv" || enc == "yuv422") {
+      // 4:2:2: a pixel pair shares its chroma, so compare the pairs whose
+      // two pixels have one colour; YUV <-> RGB rounding leaves a few levels.
+      int pairs = 0, same = 0, bad = 0;
+      for (int r = 0; r < want.rows; ++r) {
+        for (int c = 0; c + 1 < want.cols; c += 2, ++pairs) {
+          if (want.at<cv::Vec3b>(r, c) != want.at<cv::Vec3b>(r, c + 1)) continue;
+          ++same;
+          for (int k = 0; k < 2; ++k)
+            for (int ch = 0; ch < 3; ++ch)
+              if (diff.at<cv::Vec3b>(r, c + k)[ch] > 4) ++bad;
+        }
+      }
+      EXPECT_GT(same, pairs / 2) << enc;
+      EXPECT_EQ(bad, 0) << enc;
     } else {
       EXPECT_EQ(cv::norm(diff, cv::NORM_INF), 0) << enc;
     }
@@ -437,9 +449,9 @@ TEST(ImportBag, TruncatedAndCorruptedBagsNeverCrashOrHalfWrite) {
     // in the index at the end, one byte short.
     for (const double f : {0.001, 0.02, 0.3, 0.5, 0.9, 0.99}) {
       for (const size_t cut : {static_cast<size_t>(f * bytes.size()), bytes.size() - 1}) {
-        const std::string bag = dir / ("cut" + std::to_string(case_id) + ".bag");
+        const std::string bag = dir / ("cut" + compression + std::to_string(case_id) + ".bag");
         std::ofstream(bag, std::ios::binary) << bytes.substr(0, cut);
-        const std::string row = dir / ("cutrow" + std::to_string(case_id++));
+        const std::string row = dir / ("cutrow" + compression + std::to_string(case_id++));
         test::ExpectInputError([&] { ImportBag(Import(bag, row)); }, {bag});
         ExpectNothingWritten(row);
       }
@@ -453,9 +465,9 @@ TEST(ImportBag, TruncatedAndCorruptedBagsNeverCrashOrHalfWrite) {
       std::string b = bytes;
       const size_t at = std::uniform_int_distribution<size_t>(0, b.size() - 8)(rng);
       for (int k = 0; k < 8; ++k) b[at + k] = static_cast<char>(b[at + k] ^ 0xA5);
-      const std::string bag = dir / ("flip" + std::to_string(case_id) + ".bag");
+      const std::string bag = dir / ("flip" + compression + std::to_string(case_id) + ".bag");
       std::ofstream(bag, std::ios::binary) << b;
-      const std::string row = dir / ("fliprow" + std::to_string(case_id++));
+      const std::string row = dir / ("fliprow" + compression + std::to_string(case_id++));
       try {
         ImportBag(Import(bag, row));
         ++imported;

@@ -6,6 +6,9 @@
 #include <stdexcept>
 
 namespace treemorph::recording {
+namespace {
+constexpr double kFootprintMargin = 0.15;  // colour pixels
+}  // namespace
 
 DepthRegistration::DepthRegistration(const CameraIntrinsics& depth_camera,
                                      const CameraIntrinsics& color_camera,
@@ -89,11 +92,14 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
             &zb);
         if (!ok_a || !ok_b) continue;
         // Colour pixel centres (integers, OpenCV convention) inside
-        // [min, max] of the footprint; at least the centre's pixel.
-        x0 = static_cast<int>(std::ceil(std::min(a.x(), b.x()) - 1e-9));
-        x1 = static_cast<int>(std::floor(std::max(a.x(), b.x()) + 1e-9));
-        y0 = static_cast<int>(std::ceil(std::min(a.y(), b.y()) - 1e-9));
-        y1 = static_cast<int>(std::floor(std::max(a.y(), b.y()) + 1e-9));
+        // [min, max] of the footprint, grown by kFootprintMargin: two
+        // neighbours on one smooth surface have slightly different depths,
+        // so their footprints (each at its own depth) can leave slivers
+        // between them that would let the background show through.
+        x0 = static_cast<int>(std::ceil(std::min(a.x(), b.x()) - kFootprintMargin));
+        x1 = static_cast<int>(std::floor(std::max(a.x(), b.x()) + kFootprintMargin));
+        y0 = static_cast<int>(std::ceil(std::min(a.y(), b.y()) - kFootprintMargin));
+        y1 = static_cast<int>(std::floor(std::max(a.y(), b.y()) + kFootprintMargin));
         if (x1 < x0 || y1 < y0 || x1 - x0 > 8 || y1 - y0 > 8) {
           x0 = x1 = static_cast<int>(std::lround(c.x()));
           y0 = y1 = static_cast<int>(std::lround(c.y()));

@@ -9,6 +9,9 @@
 // colour pixels whose centres it covers, so that a colour image of finer
 // resolution than the depth gets no pinholes between projected samples; where
 // several depth pixels land on one colour pixel the nearest wins (z-buffer).
+// Footprints are grown by 0.15 colour pixels so that neighbours on one
+// smooth surface (each splatted at its own depth) leave no slivers between
+// them.
 // No hole filling: colour pixels that no depth pixel covers stay 0.
 //
 // Values stay 16-bit in the depth's units: the output is

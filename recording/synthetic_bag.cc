@@ -221,23 +221,30 @@ std::vector<uint8_t> EncodeColorPixels(const cv::Mat& bgr,
   } else if (encoding == "bgra8") {
     cv::cvtColor(bgr, out, cv::COLOR_BGR2BGRA);
   } else if (encoding == "yuyv" || encoding == "yuv422") {
-    // 4:2:2, two pixels share U and V (the mean of the pair).
-    cv::Mat yuv;
-    cv::cvtColor(bgr, yuv, cv::COLOR_BGR2YUV);
+    // 4:2:2, two pixels share U and V (the mean of the pair); BT.601
+    // video range (Y 16-235), as the cameras deliver it and as OpenCV's
+    // YUV2BGR_YUYV / _UYVY decode it.
     out = cv::Mat(bgr.rows, bgr.cols, CV_8UC2);
     const bool uyvy = encoding == "yuv422";  // ROS yuv422 = UYVY byte order
+    auto clamp = [](double v) {
+      return static_cast<uint8_t>(std::min(255.0, std::max(0.0, std::round(v))));
+    };
     for (int r = 0; r < bgr.rows; ++r) {
-      const cv::Vec3b* in = yuv.ptr<cv::Vec3b>(r);
+      const cv::Vec3b* in = bgr.ptr<cv::Vec3b>(r);
       uint8_t* o = out.ptr<uint8_t>(r);
       for (int c = 0; c + 1 < bgr.cols; c += 2) {
-        const uint8_t y0 = in[c][0], y1 = in[c + 1][0];
-        const uint8_t u = static_cast<uint8_t>((in[c][1] + in[c + 1][1] + 1) / 2);
-        const uint8_t v = static_cast<uint8_t>((in[c][2] + in[c + 1][2] + 1) / 2);
+        double y[2], u = 0, v = 0;
+        for (int k = 0; k < 2; ++k) {
+          const double B = in[c + k][0], G = in[c + k][1], R = in[c + k][2];
+          y[k] = 16 + 0.257 * R + 0.504 * G + 0.098 * B;
+          u += 0.5 * (128 - 0.148 * R - 0.291 * G + 0.439 * B);
+          v += 0.5 * (128 + 0.439 * R - 0.368 * G - 0.071 * B);
+        }
         uint8_t* q = o + 2 * c;
         if (uyvy) {
-          q[0] = u, q[1] = y0, q[2] = v, q[3] = y1;
+          q[0] = clamp(u), q[1] = clamp(y[0]), q[2] = clamp(v), q[3] = clamp(y[1]);
         } else {
-          q[0] = y0, q[1] = u, q[2] = y1, q[3] = v;
+          q[0] = clamp(y[0]), q[1] = clamp(u), q[2] = clamp(y[1]), q[3] = clamp(v);
         }
       }
     }
