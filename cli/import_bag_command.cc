@@ -65,7 +65,7 @@ int RunImportBag(int argc, char** argv) {
       std::printf("selection: a frame every %.3f m of camera motion (%d kept because the "
                   "motion could not be measured)\n", o.min_motion_m, r.motion_failures);
     } else {
-      std::printf("selection: every %d-th paired frame\n", o.every);
+      std::printf("selection: 1 of every %d paired frames\n", o.every);
     }
     std::printf("rig.json: color %s", CameraText(r.rig.color).c_str());
     if (r.rig.has_ir) std::printf(", ir %s", CameraText(r.rig.ir).c_str());
@@ -78,6 +78,10 @@ int RunImportBag(int argc, char** argv) {
     for (const std::string& n : r.notes) std::printf("note: %s\n", n.c_str());
     std::printf("wrote %d frames to %s/%s in %.1f s\n", r.written, o.row_path.c_str(), o.side.c_str(),
                 r.seconds);
+    std::printf("time: scan %.1f s, read and decode %.1f s, registration %.1f s, motion %.1f s, "
+                "PNG %.1f s, checks %.1f s\n",
+                r.seconds_scan, r.seconds_decode, r.seconds_register, r.seconds_motion,
+                r.seconds_write, r.seconds_check);
     std::printf("%s\nok\n", r.validation.c_str());
     return 0;
   });

@@ -61,7 +61,7 @@ class BagReader {
                        "the bag has no index (a recording that was cut off "
                        "before it was closed?); `rosbag reindex` can repair it");
     } catch (const std::exception& e) {
-      throw InputError(path, std::string("cannot be read as a ROS1 bag: ") + e.what());
+      throw InputError(path, std::string("cannot be read as a ROS1 bag (truncated, or not a bag?): ") + e.what());
     }
     try {
       rosbag::View all(bag_);
@@ -602,6 +602,8 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   report.depth_topic = s.depth_topic;
 
   // Pass 1: stamps of every colour and depth frame.
+  auto since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
+  auto phase = Clock::now();
   std::vector<rosbag::MessageInstance> instances;
   std::vector<Stamped> color_times, depth_times;
   try {
@@ -627,6 +629,7 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   } catch (const std::exception& e) {
     throw InputError(reader.path(), std::string("cannot read the frames (corrupt bag?): ") + e.what());
   }
+  report.seconds_scan = since(phase);
   report.color_frames = static_cast<int>(color_times.size());
   report.depth_frames = static_cast<int>(depth_times.size());
   if (color_times.empty()) reader.Fail(s.color_topic, "holds no messages");
@@ -756,7 +759,10 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     auto units = reader.First(topic, kFloat32Type, [](const uint8_t* b, size_t n) { return DecodeFloat32(b, n); });
     if (units) {
       if (!(*units > 0) || !std::isfinite(*units)) reader.Fail(topic, "depth units " + std::to_string(*units) + " are not positive");
-      depth_scale = *units;
+      // A float32 in the bag: 0.001f is 0.0010000000475; keep 7 digits.
+      char digits[32];
+      std::snprintf(digits, sizeof(digits), "%.7g", static_cast<double>(*units));
+      depth_scale = std::stod(digits);
     } else {
       report.notes.push_back("depth units not in the bag (" + topic + "): 0.001 m assumed");
     }
@@ -894,23 +900,37 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     if (!motion && k % options.every != 0) continue;
     const rosbag::MessageInstance& cm = instances[color_times[p.color].index];
     const rosbag::MessageInstance& dm = instances[depth_times[p.depth].index];
+    phase = Clock::now();
     const RosImage cimg = decode_image(cm);
     check_size(cimg, cm, color_cam, s.color_info_topic);
     const cv::Mat bgr = ColorToBgr(cimg, reader, cm);
+    report.seconds_decode += since(phase);
     if (motion && written > 0) {
+      phase = Clock::now();
       const std::optional<double> d = motion->Distance(bgr);
+      report.seconds_motion += since(phase);
       if (d && *d < options.min_motion_m) continue;
       if (!d) ++report.motion_failures;
     }
+    phase = Clock::now();
     const RosImage dimg = decode_image(dm);
     check_size(dimg, dm, depth_cam, s.depth_info_topic);
     cv::Mat depth = DepthToUnits(dimg, reader, dm);
+    report.seconds_decode += since(phase);
+    phase = Clock::now();
     if (registration) depth = registration->Register(depth);
+    report.seconds_register += since(phase);
+    phase = Clock::now();
     char stem[32];
     std::snprintf(stem, sizeof(stem), "%06d", written);
     WritePng((tmp / "color" / (std::string(stem) + ".png")).string(), bgr);
     WritePng((tmp / "depth" / (std::string(stem) + ".png")).string(), depth);
-    if (motion) motion->SetReference(bgr, depth);
+    report.seconds_write += since(phase);
+    if (motion) {
+      phase = Clock::now();
+      motion->SetReference(bgr, depth);
+      report.seconds_motion += since(phase);
+    }
     report.kept_times_s.push_back(color_times[p.color].t - t0);
     ++written;
     maybe_progress([&] {
@@ -920,8 +940,10 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   }
   report.written = written;
 
-  // --- Check the side as validate_row does, then move it into place.
-  CheckSideFrames(tmp.string(), rig);
+  // --- Check the side as validate_row does (every header, every depth frame
+  // decoded), then move it into place.
+  phase = Clock::now();
+  const int checked = CheckSideFrames(tmp.string(), rig);
   fs::create_directories(side_dir, ec);
   if (ec) throw InputError(side_dir.string(), "cannot create the folder: " + ec.message());
   const fs::path old = row / ("." + options.side + ".old." + std::to_string(::getpid()));
@@ -959,11 +981,15 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     report.validation = "validate_row's checks passed on " + row.string() + " (front " + std::to_string(counts[0]) +
                         " frames, back " + std::to_string(counts[1]) + " frames)";
   } else {
-    const int n = CheckSideFrames(side_dir.string(), ReadRig(rig_path.string()));
+    // The frames were decoded in the temporary folder; here the listing
+    // against the rig.json as written.
+    const int n = static_cast<int>(ListFrames(side_dir.string(), ReadRig(rig_path.string())).size());
+    if (n != checked) throw InputError(side_dir.string(), "holds " + std::to_string(n) + " frames, " + std::to_string(checked) + " were written");
     report.validation = "validate_row's checks passed on " + options.side + "/ (" + std::to_string(n) +
                         " frames, each with depth); validate_row --row_path " + row.string() +
                         " passes once " + other_side + "/ is imported too";
   }
+  report.seconds_check = since(phase);
   report.rig = rig;
   report.seconds = std::chrono::duration<double>(Clock::now() - wall_start).count();
   return report;

@@ -64,7 +64,14 @@ struct ImportBagReport {
   int motion_failures = 0;   // min_motion: frames kept because odometry failed
   // |colour stamp - paired depth stamp| over the candidates, seconds.
   double gap_mean_s = 0, gap_median_s = 0, gap_max_s = 0;
-  double seconds = 0;        // wall time
+  double seconds = 0;        // wall time, and its parts:
+  double seconds_scan = 0;      // pass 1: every frame's stamp
+  double seconds_decode = 0;    // reading and decoding the kept frames (and
+                                // the candidates' colour for min_motion_m)
+  double seconds_register = 0;  // depth registration
+  double seconds_motion = 0;    // min_motion_m odometry
+  double seconds_write = 0;     // PNG encoding and writing
+  double seconds_check = 0;     // validate_row's checks
   Rig rig;
   std::vector<std::string> notes;  // what the bag did not say, and defaults
   std::string validation;          // what was checked at the end

@@ -162,7 +162,7 @@ TEST(ImportBag, LibrealsenseBagKnownAnswer) {
   for (size_t i = 0; i < 4; ++i) EXPECT_NEAR(rig.ir.params[i], o.depth.params[i], 1e-9);
   EXPECT_NEAR((rig.ir_from_color.translation - o.depth_from_color.translation).norm(), 0, 1e-9);
   EXPECT_NEAR(rig.ir_from_color.rotation.angularDistance(o.depth_from_color.rotation), 0, 1e-9);
-  EXPECT_NEAR(rig.depth_scale, 0.001, 1e-9);  // written as float32
+  EXPECT_EQ(rig.depth_scale, 0.001);  // float32 0.001f in the bag
   ASSERT_TRUE(rig.stereo_baseline_m.has_value());
   EXPECT_NEAR(*rig.stereo_baseline_m, 0.05, 1e-9);
   ASSERT_TRUE(rig.fps.has_value());
@@ -267,6 +267,18 @@ TEST(ImportBag, EveryColourAndDepthEncoding) {
     ImportBag(Import(bag, row));
     ExpectRowMatchesRendering(row, "front", o, {0}, false);
   }
+}
+
+TEST(ImportBag, DepthUnitsComeFromTheBag) {
+  BuildTempDir dir;
+  SyntheticBagOptions o = Small(BagLayout::kLibrealsense, 2);
+  o.depth_scale = 0.0001;  // 0.1 mm units (D405-like): the wall is 35000
+  WriteSyntheticBag(dir / "a.bag", o);
+  ImportBag(Import(dir / "a.bag", dir / "row"));
+  EXPECT_EQ(ReadRig(dir / "row/rig.json").depth_scale, 0.0001);
+  ExpectRowMatchesRendering(dir / "row", "front", o, {0, 1}, false);
+  const cv::Mat d = cv::imread(dir / "row/front/depth/000001.png", cv::IMREAD_UNCHANGED);
+  EXPECT_NEAR(d.at<uint16_t>(10, 80), 35000, 2);
 }
 
 TEST(ImportBag, PairsNearestDepthAndReportsTheGap) {
@@ -505,6 +517,12 @@ TEST(ImportBag, CommandLineImportsAndValidateRowPasses) {
   EXPECT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("front: 2 frames (2 with depth)"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("back: 4 frames (4 with depth)"), std::string::npos) << r.output;
+  // run_row.sh's own validate stage accepts the row (the stages after it
+  // need COLMAP and minutes; they read the row through RowDataset, which
+  // LibrealsenseBagKnownAnswer loads).
+  r = test::RunCommand("TREEMORPH=" + exe + " " + test::ShellQuote(test::SourceDir() + "/scripts/run_row.sh") +
+                       " " + row + " " + test::ShellQuote(dir / "ws") + " --only validate");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
   // A second run: one error line, exit 1.
   r = test::RunCommand(exe + " import_bag --bag " + test::ShellQuote(dir / "back.bag") + " --row_path " + row +
                        " --side back");

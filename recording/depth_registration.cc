@@ -61,11 +61,19 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
   // z-buffer in metres along the colour axis.
   cv::Mat zbuf(ch, cw, CV_32F, cv::Scalar(std::numeric_limits<float>::infinity()));
   const Eigen::Matrix3d& R = R_;
+  const bool pinhole = color_.model == CameraModelId::kPinhole;
+  const double fx = color_.FocalX(), fy = color_.FocalY();
+  const double cx = color_.PrincipalX(), cy = color_.PrincipalY();
   auto to_color = [&](const Eigen::Vector2f& ray, double z,
                       Eigen::Vector2d* px, double* zc) {
     const Eigen::Vector3d x_d(ray.x() * z, ray.y() * z, z);
     const Eigen::Vector3d x_c = R * x_d + t_;
     *zc = x_c.z();
+    if (pinhole) {  // the common case, without the model dispatch
+      if (!(x_c.z() > 0)) return false;
+      *px = Eigen::Vector2d(fx * x_c.x() / x_c.z() + cx, fy * x_c.y() / x_c.z() + cy);
+      return true;
+    }
     return color_.ImageFromCamera(x_c, px);
   };
   for (int v = 0; v < h; ++v) {
@@ -74,11 +82,10 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
       if (row[u] == 0) continue;
       const double z = row[u] * scale_;
       Eigen::Vector2d c;
-      double zc;
-      if (!to_color(center_rays_[static_cast<size_t>(v) * w + u], z, &c, &zc) ||
-          !(zc > 0)) {
-        continue;
-      }
+      double zc = 0;
+      auto centre = [&]() {
+        return to_color(center_rays_[static_cast<size_t>(v) * w + u], z, &c, &zc) && zc > 0;
+      };
       int x0, x1, y0, y1;
       if (options_.splat_footprint) {
         // The footprint's bounding box from its two opposite corners (the
@@ -90,7 +97,8 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
         const bool ok_b = to_color(
             corner_rays_[static_cast<size_t>(v + 1) * (w + 1) + u + 1], z, &b,
             &zb);
-        if (!ok_a || !ok_b) continue;
+        if (!ok_a || !ok_b || !(za > 0) || !(zb > 0)) continue;
+        zc = 0.5 * (za + zb);  // the centre's depth (the corners share z_d)
         // Colour pixel centres (integers, OpenCV convention) inside
         // [min, max] of the footprint, grown by kFootprintMargin: two
         // neighbours on one smooth surface have slightly different depths,
@@ -101,10 +109,12 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
         y0 = static_cast<int>(std::ceil(std::min(a.y(), b.y()) - kFootprintMargin));
         y1 = static_cast<int>(std::floor(std::max(a.y(), b.y()) + kFootprintMargin));
         if (x1 < x0 || y1 < y0 || x1 - x0 > 8 || y1 - y0 > 8) {
+          if (!centre()) continue;
           x0 = x1 = static_cast<int>(std::lround(c.x()));
           y0 = y1 = static_cast<int>(std::lround(c.y()));
         }
       } else {
+        if (!centre()) continue;
         x0 = x1 = static_cast<int>(std::lround(c.x()));
         y0 = y1 = static_cast<int>(std::lround(c.y()));
       }
