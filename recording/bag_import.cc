@@ -2,7 +2,11 @@
 
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
+#include <signal.h>
 #include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
 
 #include <algorithm>
 #include <chrono>
@@ -859,10 +863,21 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   }
 
   // --- Frames into a temporary folder beside SIDE.
-  const fs::path tmp = row / ("." + options.side + ".import." + std::to_string(::getpid()));
+  const std::string tmp_prefix = "." + options.side + ".import.";
+  const fs::path tmp = row / (tmp_prefix + std::to_string(::getpid()));
   std::error_code ec;
   fs::create_directories(row, ec);
   if (ec) throw InputError(row.string(), "cannot create the folder: " + ec.message());
+  // Temporary folders of killed runs (their process is gone).
+  for (const auto& e : fs::directory_iterator(row, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(tmp_prefix, 0) != 0) continue;
+    const long pid = std::strtol(name.c_str() + tmp_prefix.size(), nullptr, 10);
+    if (pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH) {
+      std::error_code ignored;
+      fs::remove_all(e.path(), ignored);
+    }
+  }
   fs::remove_all(tmp, ec);
   struct TmpGuard {
     fs::path p;
