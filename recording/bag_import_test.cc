@@ -222,6 +222,28 @@ TEST(ImportBag, RealsenseRosUnalignedAndAlignedDepth) {
   EXPECT_NEAR((rig.ir_from_color.translation - o.depth_from_color.translation).norm(), 0, 1e-9);
 }
 
+TEST(ImportBag, TopicsGivenOnTheCommandLine) {
+  BuildTempDir dir;
+  SyntheticBagOptions o = Small(BagLayout::kRealsenseRos, 2);
+  WriteSyntheticBag(dir / "a.bag", o);
+  ImportBagOptions given = Import(dir / "a.bag", dir / "row");
+  given.color_topic = "/camera/color/image_raw";
+  given.depth_topic = "/camera/depth/image_rect_raw";
+  const ImportBagReport r = ImportBag(given);
+  EXPECT_EQ(r.layout, "topics given");
+  EXPECT_TRUE(r.registered);
+  ExpectRowMatchesRendering(dir / "row", "front", o, {0, 1}, false);
+  given.row_path = dir / "row2";
+  given.depth_topic = "/camera/depth/image_raw";
+  test::ExpectInputError([&] { ImportBag(given); }, {"topic /camera/depth/image_raw: not in the bag"});
+  given.depth_topic = "/camera/color/camera_info";
+  test::ExpectInputError([&] { ImportBag(given); },
+                         {"holds sensor_msgs/CameraInfo, expected sensor_msgs/Image"});
+  given.depth_topic.clear();
+  test::ExpectInputError([&] { ImportBag(given); }, {"give both or neither"});
+  ExpectNothingWritten(dir / "row2");
+}
+
 TEST(ImportBag, EveryColourAndDepthEncoding) {
   BuildTempDir dir;
   int n = 0;
