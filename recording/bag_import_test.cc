@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -495,7 +497,9 @@ TEST(ImportBag, TruncatedAndCorruptedBagsNeverCrashOrHalfWrite) {
     // partial row.
     std::mt19937 rng(7);
     int errors = 0, imported = 0;
-    for (int trial = 0; trial < 60; ++trial) {
+    // TREEMORPH_FUZZ_TRIALS=N runs more (a one-off search for crashes).
+    const int trials = std::getenv("TREEMORPH_FUZZ_TRIALS") ? std::atoi(std::getenv("TREEMORPH_FUZZ_TRIALS")) : 60;
+    for (int trial = 0; trial < trials; ++trial) {
       std::string b = bytes;
       const size_t at = std::uniform_int_distribution<size_t>(0, b.size() - 8)(rng);
       for (int k = 0; k < 8; ++k) b[at + k] = static_cast<char>(b[at + k] ^ 0xA5);
@@ -515,7 +519,8 @@ TEST(ImportBag, TruncatedAndCorruptedBagsNeverCrashOrHalfWrite) {
       }
       fs::remove(bag);
     }
-    EXPECT_EQ(errors + imported, 60);
+    EXPECT_EQ(errors + imported, trials);
+    std::printf("%s: %d flips, %d errors, %d complete imports\n", compression.c_str(), trials, errors, imported);
   }
 }
 
