@@ -38,7 +38,8 @@ using Clock = std::chrono::steady_clock;
 constexpr uint32_t kMaxMessageBytes = 256u << 20;
 
 std::string Lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  for (char& c : s)
+    c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
   return s;
 }
 
@@ -61,11 +62,16 @@ class BagReader {
     try {
       bag_.open(path, rosbag::bagmode::Read);
     } catch (const rosbag::BagUnindexedException&) {
-      throw InputError(path,
-                       "the bag has no index (a recording that was cut off "
-                       "before it was closed?); `rosbag reindex` can repair it");
+      throw InputError(
+          path,
+          "the bag has no index (a recording that was cut off "
+          "before it was closed?); `rosbag reindex` can repair it");
     } catch (const std::exception& e) {
-      throw InputError(path, std::string("cannot be read as a ROS1 bag (truncated, or not a bag?): ") + e.what());
+      throw InputError(
+          path,
+          std::string(
+              "cannot be read as a ROS1 bag (truncated, or not a bag?): ") +
+              e.what());
     }
     try {
       rosbag::View all(bag_);
@@ -73,7 +79,8 @@ class BagReader {
         types_[c->topic] = c->datatype;
       }
     } catch (const std::exception& e) {
-      throw InputError(path, std::string("cannot list the bag's topics: ") + e.what());
+      throw InputError(
+          path, std::string("cannot list the bag's topics: ") + e.what());
     }
   }
 
@@ -91,7 +98,8 @@ class BagReader {
                          const std::string& problem) const {
     throw InputError(path_, "topic " + topic + " " + When(t) + ": " + problem);
   }
-  [[noreturn]] void Fail(const std::string& topic, const std::string& problem) const {
+  [[noreturn]] void Fail(const std::string& topic,
+                         const std::string& problem) const {
     throw InputError(path_, "topic " + topic + ": " + problem);
   }
 
@@ -99,7 +107,8 @@ class BagReader {
     auto it = types_.find(topic);
     if (it == types_.end()) Fail(topic, "not in the bag");
     if (it->second != type.datatype) {
-      Fail(topic, std::string("holds ") + it->second + ", expected " + type.datatype);
+      Fail(topic,
+           std::string("holds ") + it->second + ", expected " + type.datatype);
     }
   }
 
@@ -118,7 +127,8 @@ class BagReader {
     } catch (const InputError&) {
       throw;
     } catch (const std::exception& e) {
-      Fail(m.getTopic(), m.getTime(), std::string("cannot read the message (corrupt bag?): ") + e.what());
+      Fail(m.getTopic(), m.getTime(),
+           std::string("cannot read the message (corrupt bag?): ") + e.what());
     }
   }
 
@@ -129,7 +139,8 @@ class BagReader {
     try {
       return decode(bytes.data(), bytes.size());
     } catch (const MessageError& e) {
-      Fail(m.getTopic(), m.getTime(), std::string("corrupt ") + m.getDataType() + ": " + e.what());
+      Fail(m.getTopic(), m.getTime(),
+           std::string("corrupt ") + m.getDataType() + ": " + e.what());
     }
   }
 
@@ -173,7 +184,8 @@ std::string Parent(const std::string& topic) {
   return slash == std::string::npos ? "" : topic.substr(0, slash);
 }
 
-const std::regex kRsImage(R"(^(/device_\d+/sensor_\d+)/(Color|Depth)_(\d+)/image/data$)");
+const std::regex kRsImage(
+    R"(^(/device_\d+/sensor_\d+)/(Color|Depth)_(\d+)/image/data$)");
 
 std::string InfoTopicFor(const std::string& image_topic) {
   std::smatch m;
@@ -212,14 +224,23 @@ Streams FindStreams(const BagReader& reader, const ImportBagOptions& options) {
     s.layout = "topics given";
     s.color_topic = options.color_topic;
     s.depth_topic = options.depth_topic;
-    s.depth_aligned = s.depth_topic.find("aligned_depth_to_color") != std::string::npos;
+    s.depth_aligned =
+        s.depth_topic.find("aligned_depth_to_color") != std::string::npos;
   } else if (!rs_color.empty() || !rs_depth.empty()) {
     s.layout = "librealsense";
     if (rs_color.empty()) {
-      throw InputError(reader.path(), "no colour stream (no /device_N/sensor_N/Color_K/image/data topic; image topics: " + image_list + ")");
+      throw InputError(
+          reader.path(),
+          "no colour stream (no /device_N/sensor_N/Color_K/image/data topic; "
+          "image topics: " +
+              image_list + ")");
     }
     if (rs_depth.empty()) {
-      throw InputError(reader.path(), "no depth stream (no /device_N/sensor_N/Depth_K/image/data topic; image topics: " + image_list + ")");
+      throw InputError(
+          reader.path(),
+          "no depth stream (no /device_N/sensor_N/Depth_K/image/data topic; "
+          "image topics: " +
+              image_list + ")");
     }
     s.color_topic = rs_color.front().str(0);
     s.depth_topic = rs_depth.front().str(0);
@@ -228,27 +249,42 @@ Streams FindStreams(const BagReader& reader, const ImportBagOptions& options) {
     std::vector<std::string> colors;
     for (const auto& [topic, type] : types) {
       if (type != "sensor_msgs/Image") continue;
-      if (topic.size() >= 16 && topic.compare(topic.size() - 16, 16, "/color/image_raw") == 0) {
+      if (topic.size() >= 16 &&
+          topic.compare(topic.size() - 16, 16, "/color/image_raw") == 0) {
         colors.push_back(topic);
       }
     }
     if (colors.empty()) {
-      throw InputError(reader.path(), "no colour topic (neither librealsense's /device_N/sensor_N/Color_K/image/data nor realsense-ros' NS/color/image_raw; image topics: " + image_list + "); name it with --color_topic");
+      throw InputError(reader.path(),
+                       "no colour topic (neither librealsense's "
+                       "/device_N/sensor_N/Color_K/image/data nor "
+                       "realsense-ros' NS/color/image_raw; image topics: " +
+                           image_list + "); name it with --color_topic");
     }
     if (colors.size() > 1) {
-      throw InputError(reader.path(), "several colour topics (" + ListTopics(types, "sensor_msgs/Image") + "); choose one with --color_topic and --depth_topic");
+      throw InputError(
+          reader.path(),
+          "several colour topics (" + ListTopics(types, "sensor_msgs/Image") +
+              "); choose one with --color_topic and --depth_topic");
     }
     s.color_topic = colors.front();
     s.ros_namespace = Parent(Parent(s.color_topic));
-    for (const char* name : {"/aligned_depth_to_color/image_raw", "/depth/image_rect_raw", "/depth/image_raw"}) {
+    for (const char* name : {"/aligned_depth_to_color/image_raw",
+                             "/depth/image_rect_raw", "/depth/image_raw"}) {
       if (reader.Has(s.ros_namespace + name)) {
         s.depth_topic = s.ros_namespace + name;
-        s.depth_aligned = std::string(name).find("aligned") != std::string::npos;
+        s.depth_aligned =
+            std::string(name).find("aligned") != std::string::npos;
         break;
       }
     }
     if (s.depth_topic.empty()) {
-      throw InputError(reader.path(), "no depth topic beside " + s.color_topic + " (" + s.ros_namespace + "/aligned_depth_to_color/image_raw or " + s.ros_namespace + "/depth/image_rect_raw; image topics: " + image_list + "); name it with --depth_topic");
+      throw InputError(
+          reader.path(),
+          "no depth topic beside " + s.color_topic + " (" + s.ros_namespace +
+              "/aligned_depth_to_color/image_raw or " + s.ros_namespace +
+              "/depth/image_rect_raw; image topics: " + image_list +
+              "); name it with --depth_topic");
     }
   }
   reader.RequireType(s.color_topic, kImageType);
@@ -256,7 +292,8 @@ Streams FindStreams(const BagReader& reader, const ImportBagOptions& options) {
   s.color_info_topic = InfoTopicFor(s.color_topic);
   s.depth_info_topic = InfoTopicFor(s.depth_topic);
   std::smatch m;
-  if (std::regex_match(s.color_topic, m, kRsImage)) s.rs_color_prefix = Parent(Parent(s.color_topic));
+  if (std::regex_match(s.color_topic, m, kRsImage))
+    s.rs_color_prefix = Parent(Parent(s.color_topic));
   if (std::regex_match(s.depth_topic, m, kRsImage)) {
     s.rs_depth_prefix = Parent(Parent(s.depth_topic));
     s.rs_depth_sensor = m.str(1);
@@ -269,12 +306,15 @@ Streams FindStreams(const BagReader& reader, const ImportBagOptions& options) {
 
 // CameraInfo -> COLMAP model in rig.json's (OpenCV) pixel convention, which
 // is also that of ROS's K and of librealsense's ppx / ppy.
-CameraIntrinsics FromCameraInfo(const RosCameraInfo& info, const BagReader& reader,
+CameraIntrinsics FromCameraInfo(const RosCameraInfo& info,
+                                const BagReader& reader,
                                 const std::string& topic) {
   auto fail = [&](const std::string& problem) { reader.Fail(topic, problem); };
   const double fx = info.K[0], fy = info.K[4], cx = info.K[2], cy = info.K[5];
-  if (info.width == 0 || info.height == 0 || info.width > 100000 || info.height > 100000) {
-    fail("camera_info has an image size of " + std::to_string(info.width) + "x" + std::to_string(info.height));
+  if (info.width == 0 || info.height == 0 || info.width > 100000 ||
+      info.height > 100000) {
+    fail("camera_info has an image size of " + std::to_string(info.width) +
+         "x" + std::to_string(info.height));
   }
   if (!(fx > 0) || !(fy > 0) || !std::isfinite(fx) || !std::isfinite(fy) ||
       !std::isfinite(cx) || !std::isfinite(cy)) {
@@ -285,9 +325,11 @@ CameraIntrinsics FromCameraInfo(const RosCameraInfo& info, const BagReader& read
   c.height = static_cast<int>(info.height);
   std::vector<double> d = info.D;
   for (double v : d) {
-    if (!std::isfinite(v)) fail("camera_info distortion coefficient is not finite");
+    if (!std::isfinite(v))
+      fail("camera_info distortion coefficient is not finite");
   }
-  const bool zero = std::all_of(d.begin(), d.end(), [](double v) { return v == 0.0; });
+  const bool zero =
+      std::all_of(d.begin(), d.end(), [](double v) { return v == 0.0; });
   const std::string model = Lower(info.distortion_model);
   if (zero || model == "none") {
     c.model = CameraModelId::kPinhole;
@@ -295,24 +337,29 @@ CameraIntrinsics FromCameraInfo(const RosCameraInfo& info, const BagReader& read
     return c;
   }
   d.resize(std::max<size_t>(d.size(), 8), 0.0);
-  if (model == "plumb_bob" || model == "brown conrady" || model == "modified brown conrady" ||
-      model == "rational_polynomial") {
+  if (model == "plumb_bob" || model == "brown conrady" ||
+      model == "modified brown conrady" || model == "rational_polynomial") {
     if (d[4] == 0 && d[5] == 0 && d[6] == 0 && d[7] == 0) {
       c.model = CameraModelId::kOpenCv;
       c.params = {fx, fy, cx, cy, d[0], d[1], d[2], d[3]};
     } else {
       c.model = CameraModelId::kFullOpenCv;
-      c.params = {fx, fy, cx, cy, d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7]};
+      c.params = {fx,   fy,   cx,   cy,   d[0], d[1],
+                  d[2], d[3], d[4], d[5], d[6], d[7]};
     }
     return c;
   }
-  if (model == "equidistant" || model == "kannala brandt4" || model == "fisheye") {
+  if (model == "equidistant" || model == "kannala brandt4" ||
+      model == "fisheye") {
     c.model = CameraModelId::kOpenCvFisheye;
     c.params = {fx, fy, cx, cy, d[0], d[1], d[2], d[3]};
     return c;
   }
   fail("distortion model \"" + info.distortion_model +
-       "\" with non-zero coefficients has no COLMAP equivalent (supported: plumb_bob / Brown Conrady / Modified Brown Conrady, rational_polynomial, equidistant / Kannala Brandt4, or zero coefficients)");
+       "\" with non-zero coefficients has no COLMAP equivalent (supported: "
+       "plumb_bob / Brown Conrady / Modified Brown Conrady, "
+       "rational_polynomial, equidistant / Kannala Brandt4, or zero "
+       "coefficients)");
   return c;
 }
 
@@ -320,14 +367,16 @@ CameraIntrinsics FromCameraInfo(const RosCameraInfo& info, const BagReader& read
 class TfGraph {
  public:
   void Add(const RosTransformStamped& t) {
-    const Rigid3d parent_from_child(t.transform.rotation.normalized(), t.transform.translation);
+    const Rigid3d parent_from_child(t.transform.rotation.normalized(),
+                                    t.transform.translation);
     Edge(t.header.frame_id, t.child_frame_id, parent_from_child);
     Edge(t.child_frame_id, t.header.frame_id, parent_from_child.Inverse());
   }
   // to_from_from, by breadth-first search.
-  std::optional<Rigid3d> Find(const std::string& to, const std::string& from) const {
+  std::optional<Rigid3d> Find(const std::string& to,
+                              const std::string& from) const {
     if (to == from) return Rigid3d();
-    std::map<std::string, Rigid3d> seen;  // to_from_X... we store X_from_from
+    std::map<std::string, Rigid3d> seen;  // frame X -> X_from_from
     std::queue<std::string> queue;
     seen[from] = Rigid3d();
     queue.push(from);
@@ -348,7 +397,8 @@ class TfGraph {
   bool empty() const { return edges_.empty(); }
 
  private:
-  void Edge(const std::string& a, const std::string& b, const Rigid3d& a_from_b) {
+  void Edge(const std::string& a, const std::string& b,
+            const Rigid3d& a_from_b) {
     // edges_[b][a] = a_from_b: from b one reaches a.
     edges_[b].emplace(a, a_from_b);
   }
@@ -356,40 +406,54 @@ class TfGraph {
 };
 
 struct Stamped {
-  double t = 0;       // seconds (header stamp, or bag time when 0)
-  size_t index = 0;   // into the instances
+  double t = 0;      // seconds (header stamp, or bag time when 0)
+  size_t index = 0;  // into the instances
 };
 
 cv::Mat ColorToBgr(const RosImage& img, const BagReader& reader,
                    const rosbag::MessageInstance& m) {
   const std::string enc = Lower(img.encoding);
   int channels = 0, code = -1;
-  if (enc == "rgb8") channels = 3, code = cv::COLOR_RGB2BGR;
-  else if (enc == "bgr8") channels = 3;
-  else if (enc == "rgba8") channels = 4, code = cv::COLOR_RGBA2BGR;
-  else if (enc == "bgra8") channels = 4, code = cv::COLOR_BGRA2BGR;
-  else if (enc == "yuyv" || enc == "yuy2" || enc == "yuv422_yuy2") channels = 2, code = cv::COLOR_YUV2BGR_YUYV;
-  else if (enc == "yuv422" || enc == "uyvy") channels = 2, code = cv::COLOR_YUV2BGR_UYVY;
-  else if (enc == "mono8" || enc == "8uc1") channels = 1, code = cv::COLOR_GRAY2BGR;
+  if (enc == "rgb8")
+    channels = 3, code = cv::COLOR_RGB2BGR;
+  else if (enc == "bgr8")
+    channels = 3;
+  else if (enc == "rgba8")
+    channels = 4, code = cv::COLOR_RGBA2BGR;
+  else if (enc == "bgra8")
+    channels = 4, code = cv::COLOR_BGRA2BGR;
+  else if (enc == "yuyv" || enc == "yuy2" || enc == "yuv422_yuy2")
+    channels = 2, code = cv::COLOR_YUV2BGR_YUYV;
+  else if (enc == "yuv422" || enc == "uyvy")
+    channels = 2, code = cv::COLOR_YUV2BGR_UYVY;
+  else if (enc == "mono8" || enc == "8uc1")
+    channels = 1, code = cv::COLOR_GRAY2BGR;
   else {
-    reader.Fail(m.getTopic(), m.getTime(), "colour encoding \"" + img.encoding +
-                "\" is not supported (rgb8, bgr8, rgba8, bgra8, yuyv, yuv422, mono8)");
+    reader.Fail(m.getTopic(), m.getTime(),
+                "colour encoding \"" + img.encoding +
+                    "\" is not supported (rgb8, bgr8, rgba8, bgra8, yuyv, "
+                    "yuv422, mono8)");
   }
   if (channels == 2 && img.width % 2 != 0) {
-    reader.Fail(m.getTopic(), m.getTime(), "4:2:2 image of odd width " + std::to_string(img.width));
+    reader.Fail(m.getTopic(), m.getTime(),
+                "4:2:2 image of odd width " + std::to_string(img.width));
   }
   const uint64_t row = uint64_t{img.width} * channels;
   if (img.step < row || uint64_t{img.step} * img.height > img.data.size()) {
     reader.Fail(m.getTopic(), m.getTime(),
-                "image data (" + std::to_string(img.data.size()) + " bytes, step " +
-                std::to_string(img.step) + ") too short for " + std::to_string(img.width) + "x" +
-                std::to_string(img.height) + " " + img.encoding);
+                "image data (" + std::to_string(img.data.size()) +
+                    " bytes, step " + std::to_string(img.step) +
+                    ") too short for " + std::to_string(img.width) + "x" +
+                    std::to_string(img.height) + " " + img.encoding);
   }
-  cv::Mat wrapped(static_cast<int>(img.height), static_cast<int>(img.width), CV_8UC(channels),
-                  const_cast<uint8_t*>(img.data.data()), img.step);
+  cv::Mat wrapped(static_cast<int>(img.height), static_cast<int>(img.width),
+                  CV_8UC(channels), const_cast<uint8_t*>(img.data.data()),
+                  img.step);
   cv::Mat bgr;
-  if (code < 0) bgr = wrapped.clone();
-  else cv::cvtColor(wrapped, bgr, code);
+  if (code < 0)
+    bgr = wrapped.clone();
+  else
+    cv::cvtColor(wrapped, bgr, code);
   return bgr;
 }
 
@@ -397,17 +461,20 @@ cv::Mat DepthToUnits(const RosImage& img, const BagReader& reader,
                      const rosbag::MessageInstance& m) {
   const std::string enc = Lower(img.encoding);
   if (enc != "16uc1" && enc != "mono16" && enc != "z16") {
-    reader.Fail(m.getTopic(), m.getTime(), "depth encoding \"" + img.encoding +
-                "\" is not supported (16UC1, mono16, z16)");
+    reader.Fail(m.getTopic(), m.getTime(),
+                "depth encoding \"" + img.encoding +
+                    "\" is not supported (16UC1, mono16, z16)");
   }
   const uint64_t row = uint64_t{img.width} * 2;
   if (img.step < row || uint64_t{img.step} * img.height > img.data.size()) {
     reader.Fail(m.getTopic(), m.getTime(),
-                "depth data (" + std::to_string(img.data.size()) + " bytes, step " +
-                std::to_string(img.step) + ") too short for " + std::to_string(img.width) + "x" +
-                std::to_string(img.height) + " 16-bit");
+                "depth data (" + std::to_string(img.data.size()) +
+                    " bytes, step " + std::to_string(img.step) +
+                    ") too short for " + std::to_string(img.width) + "x" +
+                    std::to_string(img.height) + " 16-bit");
   }
-  cv::Mat out(static_cast<int>(img.height), static_cast<int>(img.width), CV_16UC1);
+  cv::Mat out(static_cast<int>(img.height), static_cast<int>(img.width),
+              CV_16UC1);
   for (int r = 0; r < out.rows; ++r) {
     const uint8_t* in = img.data.data() + static_cast<size_t>(r) * img.step;
     uint16_t* o = out.ptr<uint16_t>(r);
@@ -422,7 +489,8 @@ cv::Mat DepthToUnits(const RosImage& img, const BagReader& reader,
 
 void WritePng(const std::string& path, const cv::Mat& image) {
   std::vector<uchar> buffer;
-  if (!cv::imencode(".png", image, buffer)) throw InputError(path, "cannot encode PNG");
+  if (!cv::imencode(".png", image, buffer))
+    throw InputError(path, "cannot encode PNG");
   WriteFileAtomically(path, [&](std::ostream& out) {
     out.write(reinterpret_cast<const char*>(buffer.data()),
               static_cast<std::streamsize>(buffer.size()));
@@ -450,12 +518,15 @@ class MotionEstimator {
     for (size_t i = 0; i < kps.size(); ++i) {
       const int u = static_cast<int>(std::lround(kps[i].pt.x));
       const int v = static_cast<int>(std::lround(kps[i].pt.y));
-      if (u < 0 || v < 0 || u >= depth_units.cols || v >= depth_units.rows) continue;
+      if (u < 0 || v < 0 || u >= depth_units.cols || v >= depth_units.rows)
+        continue;
       const uint16_t d = depth_units.at<uint16_t>(v, u);
       if (d == 0) continue;
       const double z = d * scale_;
-      const Eigen::Vector2d n = color_.CameraFromImage(Eigen::Vector2d(kps[i].pt.x, kps[i].pt.y));
-      ref_points_.emplace_back(static_cast<float>(n.x() * z), static_cast<float>(n.y() * z),
+      const Eigen::Vector2d n =
+          color_.CameraFromImage(Eigen::Vector2d(kps[i].pt.x, kps[i].pt.y));
+      ref_points_.emplace_back(static_cast<float>(n.x() * z),
+                               static_cast<float>(n.y() * z),
                                static_cast<float>(z));
       ref_desc_.push_back(desc.row(static_cast<int>(i)));
     }
@@ -481,8 +552,9 @@ class MotionEstimator {
     if (obj.size() < 12) return std::nullopt;
     cv::Mat rvec, tvec;
     std::vector<int> inliers;
-    const bool ok = cv::solvePnPRansac(obj, img, K_, cv::noArray(), rvec, tvec, false, 200,
-                                       2.0f, 0.999, inliers, cv::SOLVEPNP_EPNP);
+    const bool ok =
+        cv::solvePnPRansac(obj, img, K_, cv::noArray(), rvec, tvec, false, 200,
+                           2.0f, 0.999, inliers, cv::SOLVEPNP_EPNP);
     if (!ok || inliers.size() < 12) return std::nullopt;
     return cv::norm(tvec);
   }
@@ -502,21 +574,27 @@ bool SameCamera(const CameraIntrinsics& a, const CameraIntrinsics& b) {
     return false;
   }
   for (size_t i = 0; i < a.params.size(); ++i) {
-    if (std::abs(a.params[i] - b.params[i]) > 1e-6 * std::max(1.0, std::abs(a.params[i]))) return false;
+    if (std::abs(a.params[i] - b.params[i]) >
+        1e-6 * std::max(1.0, std::abs(a.params[i])))
+      return false;
   }
   return true;
 }
 
 std::string RigDifference(const Rig& a, const Rig& b) {
   if (!SameCamera(a.color, b.color)) return "the colour camera";
-  if (a.has_ir != b.has_ir || (a.has_ir && !SameCamera(a.ir, b.ir))) return "the IR camera";
-  if ((a.ir_from_color.translation - b.ir_from_color.translation).norm() > 1e-6 ||
-      a.ir_from_color.rotation.angularDistance(b.ir_from_color.rotation) > 1e-6) {
+  if (a.has_ir != b.has_ir || (a.has_ir && !SameCamera(a.ir, b.ir)))
+    return "the IR camera";
+  if ((a.ir_from_color.translation - b.ir_from_color.translation).norm() >
+          1e-6 ||
+      a.ir_from_color.rotation.angularDistance(b.ir_from_color.rotation) >
+          1e-6) {
     return "ir_from_color";
   }
   if (std::abs(a.depth_scale - b.depth_scale) > 1e-12) return "depth_scale";
   if (a.stereo_baseline_m.has_value() != b.stereo_baseline_m.has_value() ||
-      (a.stereo_baseline_m && std::abs(*a.stereo_baseline_m - *b.stereo_baseline_m) > 1e-6)) {
+      (a.stereo_baseline_m &&
+       std::abs(*a.stereo_baseline_m - *b.stereo_baseline_m) > 1e-6)) {
     return "stereo_baseline_m";
   }
   return "";
@@ -542,7 +620,8 @@ bool HasJson(const fs::path& dir) {
 int CheckSideFrames(const std::string& dir, const Rig& rig) {
   const std::vector<Frame> frames = ListFrames(dir, rig);
   for (const Frame& f : frames) {
-    ReadDepthPng(f.depth_path, rig.depth_scale, cv::Size(rig.color.width, rig.color.height));
+    ReadDepthPng(f.depth_path, rig.depth_scale,
+                 cv::Size(rig.color.width, rig.color.height));
   }
   return static_cast<int>(frames.size());
 }
@@ -550,21 +629,26 @@ int CheckSideFrames(const std::string& dir, const Rig& rig) {
 }  // namespace
 
 void ImportBagOptions::Check() const {
-  RequireOption(!bag_path.empty(), "ImportBagOptions", "bag_path", "is required");
-  RequireOption(!row_path.empty(), "ImportBagOptions", "row_path", "is required");
+  RequireOption(!bag_path.empty(), "ImportBagOptions", "bag_path",
+                "is required");
+  RequireOption(!row_path.empty(), "ImportBagOptions", "row_path",
+                "is required");
   RequireOption(side == "front" || side == "back", "ImportBagOptions", "side",
                 "must be front or back");
   RequireOption(every >= 1, "ImportBagOptions", "every", "must be >= 1");
-  RequireOption(min_motion_m >= 0 && std::isfinite(min_motion_m), "ImportBagOptions",
-                "min_motion_m", "must be >= 0");
+  RequireOption(min_motion_m >= 0 && std::isfinite(min_motion_m),
+                "ImportBagOptions", "min_motion_m", "must be >= 0");
   RequireOption(!(min_motion_m > 0 && every > 1), "ImportBagOptions", "every",
                 "and min_motion_m exclude each other");
   RequireOption(start_s >= 0, "ImportBagOptions", "start_s", "must be >= 0");
   RequireOption(end_s < 0 || end_s > start_s, "ImportBagOptions", "end_s",
                 "must be > start_s (or < 0 for the end of the bag)");
-  RequireOption(max_pair_gap_s > 0, "ImportBagOptions", "max_pair_gap_s", "must be > 0");
-  RequireOption(depth_scale >= 0, "ImportBagOptions", "depth_scale", "must be >= 0 (0 = from the bag)");
-  RequireOption(progress_interval_s > 0, "ImportBagOptions", "progress_interval_s", "must be > 0");
+  RequireOption(max_pair_gap_s > 0, "ImportBagOptions", "max_pair_gap_s",
+                "must be > 0");
+  RequireOption(depth_scale >= 0, "ImportBagOptions", "depth_scale",
+                "must be >= 0 (0 = from the bag)");
+  RequireOption(progress_interval_s > 0, "ImportBagOptions",
+                "progress_interval_s", "must be > 0");
 }
 
 ImportBagReport ImportBag(const ImportBagOptions& options) {
@@ -577,7 +661,8 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   auto last_progress = Clock::now();
   auto maybe_progress = [&](const std::function<std::string()>& line) {
     const auto now = Clock::now();
-    if (std::chrono::duration<double>(now - last_progress).count() >= options.progress_interval_s) {
+    if (std::chrono::duration<double>(now - last_progress).count() >=
+        options.progress_interval_s) {
       last_progress = now;
       progress(line());
     }
@@ -590,11 +675,15 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   const fs::path rig_path = row / "rig.json";
   if (HasEntries(side_dir / "color") || HasEntries(side_dir / "depth")) {
     if (!options.overwrite) {
-      throw InputError(side_dir.string(), "already holds frames; pass --overwrite 1 to replace its color/ and depth/");
+      throw InputError(side_dir.string(),
+                       "already holds frames; pass --overwrite 1 to replace "
+                       "its color/ and depth/");
     }
     if (HasJson(side_dir / "annotations")) {
-      throw InputError((side_dir / "annotations").string(),
-                       "holds annotations of the frames that --overwrite would replace (their stems would name other images); move them away first");
+      throw InputError(
+          (side_dir / "annotations").string(),
+          "holds annotations of the frames that --overwrite would replace "
+          "(their stems would name other images); move them away first");
     }
   }
 
@@ -606,17 +695,22 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   report.depth_topic = s.depth_topic;
 
   // Pass 1: stamps of every colour and depth frame.
-  auto since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
+  auto since = [](Clock::time_point t) {
+    return std::chrono::duration<double>(Clock::now() - t).count();
+  };
   auto phase = Clock::now();
   std::vector<rosbag::MessageInstance> instances;
   std::vector<Stamped> color_times, depth_times;
   try {
-    rosbag::View view(reader.bag(), rosbag::TopicQuery(std::vector<std::string>{s.color_topic, s.depth_topic}));
+    rosbag::View view(reader.bag(), rosbag::TopicQuery(std::vector<std::string>{
+                                        s.color_topic, s.depth_topic}));
     const size_t total = view.size();
     size_t done = 0;
     for (const rosbag::MessageInstance& m : view) {
       if (instances.empty()) reader.set_time_origin(m.getTime().toSec());
-      const RosHeader h = reader.Decode(m, [](const uint8_t* b, size_t n) { return DecodeHeaderPrefix(b, n); });
+      const RosHeader h = reader.Decode(m, [](const uint8_t* b, size_t n) {
+        return DecodeHeaderPrefix(b, n);
+      });
       Stamped st;
       st.t = h.stamp.IsZero() ? m.getTime().toSec() : h.stamp.Seconds();
       st.index = instances.size();
@@ -624,14 +718,17 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
       (m.getTopic() == s.color_topic ? color_times : depth_times).push_back(st);
       ++done;
       maybe_progress([&] {
-        return "import_bag: scanning " + std::to_string(done) + "/" + std::to_string(total) +
-               " messages (" + std::to_string(100 * done / std::max<size_t>(total, 1)) + " %)";
+        return "import_bag: scanning " + std::to_string(done) + "/" +
+               std::to_string(total) + " messages (" +
+               std::to_string(100 * done / std::max<size_t>(total, 1)) + " %)";
       });
     }
   } catch (const InputError&) {
     throw;
   } catch (const std::exception& e) {
-    throw InputError(reader.path(), std::string("cannot read the frames (corrupt bag?): ") + e.what());
+    throw InputError(
+        reader.path(),
+        std::string("cannot read the frames (corrupt bag?): ") + e.what());
   }
   report.seconds_scan = since(phase);
   report.color_frames = static_cast<int>(color_times.size());
@@ -645,18 +742,27 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   reader.set_time_origin(t0);
 
   auto info_of = [&](const std::string& topic, const std::string& image_topic) {
-    auto info = reader.First(topic, kCameraInfoType, [](const uint8_t* b, size_t n) { return DecodeCameraInfo(b, n); });
-    if (!info) reader.Fail(image_topic, "no camera_info (expected on " + topic + ")");
+    auto info = reader.First(
+        topic, kCameraInfoType,
+        [](const uint8_t* b, size_t n) { return DecodeCameraInfo(b, n); });
+    if (!info)
+      reader.Fail(image_topic, "no camera_info (expected on " + topic + ")");
     return *info;
   };
   const RosCameraInfo color_info = info_of(s.color_info_topic, s.color_topic);
   const RosCameraInfo depth_info = info_of(s.depth_info_topic, s.depth_topic);
-  const CameraIntrinsics color_cam = FromCameraInfo(color_info, reader, s.color_info_topic);
-  const CameraIntrinsics depth_cam = FromCameraInfo(depth_info, reader, s.depth_info_topic);
-  if (s.depth_aligned && (depth_cam.width != color_cam.width || depth_cam.height != color_cam.height)) {
-    reader.Fail(s.depth_topic, "aligned depth is " + std::to_string(depth_cam.width) + "x" +
-                std::to_string(depth_cam.height) + " but the colour frames are " +
-                std::to_string(color_cam.width) + "x" + std::to_string(color_cam.height));
+  const CameraIntrinsics color_cam =
+      FromCameraInfo(color_info, reader, s.color_info_topic);
+  const CameraIntrinsics depth_cam =
+      FromCameraInfo(depth_info, reader, s.depth_info_topic);
+  if (s.depth_aligned && (depth_cam.width != color_cam.width ||
+                          depth_cam.height != color_cam.height)) {
+    reader.Fail(s.depth_topic, "aligned depth is " +
+                                   std::to_string(depth_cam.width) + "x" +
+                                   std::to_string(depth_cam.height) +
+                                   " but the colour frames are " +
+                                   std::to_string(color_cam.width) + "x" +
+                                   std::to_string(color_cam.height));
   }
 
   // Extrinsics: depth_from_color.
@@ -664,7 +770,9 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   std::optional<CameraIntrinsics> ir_cam;
   std::optional<double> baseline;
   auto transform_of = [&](const std::string& topic) {
-    return reader.First(topic, kTransformType, [](const uint8_t* b, size_t n) { return DecodeTransform(b, n); });
+    return reader.First(topic, kTransformType, [](const uint8_t* b, size_t n) {
+      return DecodeTransform(b, n);
+    });
   };
   auto rigid = [](const RosTransform& t) {
     return Rigid3d(t.rotation.normalized(), t.translation);
@@ -675,27 +783,38 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     const auto depth_tf = transform_of(s.rs_depth_prefix + "/tf/0");
     if (color_tf) {
       const Rigid3d depth_from_ref = depth_tf ? rigid(*depth_tf) : Rigid3d();
-      if (!depth_tf) report.notes.push_back(s.rs_depth_prefix + "/tf/0 missing: the depth stream taken as the extrinsic reference");
+      if (!depth_tf)
+        report.notes.push_back(
+            s.rs_depth_prefix +
+            "/tf/0 missing: the depth stream taken as the extrinsic reference");
       depth_from_color = depth_from_ref * rigid(*color_tf).Inverse();
     }
     // Left IR intrinsics (on D4xx the depth stream has the left IR's geometry).
-    if (auto ir = reader.First(s.rs_depth_sensor + "/Infrared_1/info/camera_info", kCameraInfoType,
-                               [](const uint8_t* b, size_t n) { return DecodeCameraInfo(b, n); })) {
-      ir_cam = FromCameraInfo(*ir, reader, s.rs_depth_sensor + "/Infrared_1/info/camera_info");
+    if (auto ir =
+            reader.First(s.rs_depth_sensor + "/Infrared_1/info/camera_info",
+                         kCameraInfoType, [](const uint8_t* b, size_t n) {
+                           return DecodeCameraInfo(b, n);
+                         })) {
+      ir_cam = FromCameraInfo(
+          *ir, reader, s.rs_depth_sensor + "/Infrared_1/info/camera_info");
     } else {
       ir_cam = depth_cam;
-      report.notes.push_back("ir = the depth stream's intrinsics (no Infrared_1 stream in the bag; on D4xx depth has the left IR camera's geometry)");
+      report.notes.push_back(
+          "ir = the depth stream's intrinsics (no Infrared_1 stream in the "
+          "bag; on D4xx depth has the left IR camera's geometry)");
     }
     const auto ir2 = transform_of(s.rs_depth_sensor + "/Infrared_2/tf/0");
     const auto ir1 = transform_of(s.rs_depth_sensor + "/Infrared_1/tf/0");
     if (ir2) {
       const Rigid3d ir1_from_ref = ir1 ? rigid(*ir1) : Rigid3d();
-      const double b = (rigid(*ir2) * ir1_from_ref.Inverse()).translation.norm();
+      const double b =
+          (rigid(*ir2) * ir1_from_ref.Inverse()).translation.norm();
       if (b > 0) baseline = b;
     }
     if (!baseline) {
-      if (auto mm = reader.First(s.rs_depth_sensor + "/option/Stereo Baseline/value", kFloat32Type,
-                                 [](const uint8_t* b, size_t n) { return DecodeFloat32(b, n); })) {
+      if (auto mm = reader.First(
+              s.rs_depth_sensor + "/option/Stereo Baseline/value", kFloat32Type,
+              [](const uint8_t* b, size_t n) { return DecodeFloat32(b, n); })) {
         if (*mm > 0 && std::isfinite(*mm)) baseline = *mm * 1e-3;
       }
     }
@@ -708,14 +827,17 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
       try {
         rosbag::View view(reader.bag(), rosbag::TopicQuery(topic));
         for (const rosbag::MessageInstance& m : view) {
-          for (const auto& t : reader.Decode(m, [](const uint8_t* b, size_t n) { return DecodeTfMessage(b, n); })) {
+          for (const auto& t : reader.Decode(m, [](const uint8_t*b, size_t n) {
+                 return DecodeTfMessage(b, n);
+               })) {
             tf.Add(t);
           }
         }
       } catch (const InputError&) {
         throw;
       } catch (const std::exception& e) {
-        reader.Fail(topic, std::string("cannot read (corrupt bag?): ") + e.what());
+        reader.Fail(topic,
+                    std::string("cannot read (corrupt bag?): ") + e.what());
       }
     }
     // The unaligned depth's camera_info names the IR (depth) frame.
@@ -725,8 +847,11 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
       raw_depth_info = depth_info;
       raw_depth_topic = s.depth_info_topic;
     } else {
-      for (const std::string& t : {s.ros_namespace + "/depth/camera_info", s.ros_namespace + "/infra1/camera_info"}) {
-        raw_depth_info = reader.First(t, kCameraInfoType, [](const uint8_t* b, size_t n) { return DecodeCameraInfo(b, n); });
+      for (const std::string& t : {s.ros_namespace + "/depth/camera_info",
+                                   s.ros_namespace + "/infra1/camera_info"}) {
+        raw_depth_info = reader.First(
+            t, kCameraInfoType,
+            [](const uint8_t* b, size_t n) { return DecodeCameraInfo(b, n); });
         if (raw_depth_info) {
           raw_depth_topic = t;
           break;
@@ -735,52 +860,74 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     }
     if (raw_depth_info) {
       ir_cam = FromCameraInfo(*raw_depth_info, reader, raw_depth_topic);
-      depth_from_color = tf.Find(raw_depth_info->header.frame_id, color_info.header.frame_id);
+      depth_from_color =
+          tf.Find(raw_depth_info->header.frame_id, color_info.header.frame_id);
       if (!depth_from_color && s.depth_aligned) {
-        report.notes.push_back("ir_from_color unknown: no /tf_static path between " +
-                               color_info.header.frame_id + " and " + raw_depth_info->header.frame_id);
+        report.notes.push_back(
+            "ir_from_color unknown: no /tf_static path between " +
+            color_info.header.frame_id + " and " +
+            raw_depth_info->header.frame_id);
       }
     }
-    if (auto ir2 = reader.First(s.ros_namespace + "/infra2/camera_info", kCameraInfoType,
-                                [](const uint8_t* b, size_t n) { return DecodeCameraInfo(b, n); })) {
+    if (auto ir2 =
+            reader.First(s.ros_namespace + "/infra2/camera_info",
+                         kCameraInfoType, [](const uint8_t* b, size_t n) {
+                           return DecodeCameraInfo(b, n);
+                         })) {
       if (ir2->P[0] > 0 && ir2->P[3] < 0) baseline = -ir2->P[3] / ir2->P[0];
     }
   }
   if (!s.depth_aligned && !depth_from_color) {
-    reader.Fail(s.depth_topic, s.rs_color_prefix.empty()
-                                   ? "depth is not aligned to colour and /tf_static holds no transform between the frames " +
-                                         color_info.header.frame_id + " and " + depth_info.header.frame_id
-                                   : "depth is not aligned to colour and the bag has no extrinsics " + s.rs_color_prefix + "/tf/0");
+    reader.Fail(
+        s.depth_topic,
+        s.rs_color_prefix.empty()
+            ? "depth is not aligned to colour and /tf_static holds no "
+              "transform between the frames " +
+                  color_info.header.frame_id + " and " +
+                  depth_info.header.frame_id
+            : "depth is not aligned to colour and the bag has no extrinsics " +
+                  s.rs_color_prefix + "/tf/0");
   }
 
   // Depth units.
   double depth_scale = 0.001;
   if (options.depth_scale > 0) {
     depth_scale = options.depth_scale;
-    report.notes.push_back("depth_scale " + Fixed(depth_scale, 6) + " m from --depth_scale");
+    report.notes.push_back("depth_scale " + Fixed(depth_scale, 6) +
+                           " m from --depth_scale");
   } else if (!s.rs_depth_sensor.empty()) {
     const std::string topic = s.rs_depth_sensor + "/option/Depth Units/value";
-    auto units = reader.First(topic, kFloat32Type, [](const uint8_t* b, size_t n) { return DecodeFloat32(b, n); });
+    auto units = reader.First(
+        topic, kFloat32Type,
+        [](const uint8_t* b, size_t n) { return DecodeFloat32(b, n); });
     if (units) {
-      if (!(*units > 0) || !std::isfinite(*units)) reader.Fail(topic, "depth units " + std::to_string(*units) + " are not positive");
+      if (!(*units > 0) || !std::isfinite(*units))
+        reader.Fail(topic, "depth units " + std::to_string(*units) +
+                               " are not positive");
       // A float32 in the bag: 0.001f is 0.0010000000475; keep 7 digits.
       char digits[32];
-      std::snprintf(digits, sizeof(digits), "%.7g", static_cast<double>(*units));
+      std::snprintf(digits, sizeof(digits), "%.7g",
+                    static_cast<double>(*units));
       depth_scale = std::stod(digits);
     } else {
-      report.notes.push_back("depth units not in the bag (" + topic + "): 0.001 m assumed");
+      report.notes.push_back("depth units not in the bag (" + topic +
+                             "): 0.001 m assumed");
     }
   } else {
-    report.notes.push_back("depth units not in the bag: 0.001 m assumed (ROS 16UC1 depth is in millimetres; --depth_scale overrides)");
+    report.notes.push_back(
+        "depth units not in the bag: 0.001 m assumed (ROS 16UC1 depth is in "
+        "millimetres; --depth_scale overrides)");
   }
 
   // fps from the colour stamps.
   std::optional<double> fps;
   if (color_times.size() >= 2) {
     std::vector<double> dt;
-    for (size_t i = 1; i < color_times.size(); ++i) dt.push_back(color_times[i].t - color_times[i - 1].t);
+    for (size_t i = 1; i < color_times.size(); ++i)
+      dt.push_back(color_times[i].t - color_times[i - 1].t);
     std::nth_element(dt.begin(), dt.begin() + dt.size() / 2, dt.end());
-    if (dt[dt.size() / 2] > 0) fps = std::round(100.0 / dt[dt.size() / 2]) / 100.0;
+    if (dt[dt.size() / 2] > 0)
+      fps = std::round(100.0 / dt[dt.size() / 2]) / 100.0;
   }
 
   Rig rig;
@@ -793,14 +940,19 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     rig.has_ir = true;
   } else {
     rig.ir = rig.color;
-    report.notes.push_back("no IR camera intrinsics in the bag: rig.json has no \"ir\"");
+    report.notes.push_back(
+        "no IR camera intrinsics in the bag: rig.json has no \"ir\"");
   }
   if (depth_from_color) rig.ir_from_color = *depth_from_color;
-  if (!baseline) report.notes.push_back("stereo baseline not in the bag: rig.json has no stereo_baseline_m");
+  if (!baseline)
+    report.notes.push_back(
+        "stereo baseline not in the bag: rig.json has no stereo_baseline_m");
   try {
     rig.Check(rig_path.string());
   } catch (const InputError& e) {
-    throw InputError(reader.path(), "the bag's cameras do not make a valid rig.json: " + e.problem());
+    throw InputError(
+        reader.path(),
+        "the bag's cameras do not make a valid rig.json: " + e.problem());
   }
   report.rig = rig;
   report.registered = !s.depth_aligned;
@@ -811,8 +963,11 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     const Rig existing = ReadRig(rig_path.string());
     const std::string diff = RigDifference(existing, rig);
     if (!diff.empty()) {
-      throw InputError(rig_path.string(), "describes another camera than " + reader.path() + " (" + diff +
-                       " differs), and " + other_side + "/ was recorded with it; a row has one rig.json: record both sides with the same camera settings");
+      throw InputError(rig_path.string(),
+                       "describes another camera than " + reader.path() + " (" +
+                           diff + " differs), and " + other_side +
+                           "/ was recorded with it; a row has one rig.json: "
+                           "record both sides with the same camera settings");
     }
     rig.fps = existing.fps;  // keep the file as the other side wrote it
   }
@@ -829,10 +984,14 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     if (rel < options.start_s - 1e-9) continue;
     if (options.end_s >= 0 && rel > options.end_s + 1e-9) continue;
     ++report.candidates;
-    auto it = std::lower_bound(depth_times.begin(), depth_times.end(), color_times[i],
-                               [](const Stamped& a, const Stamped& b) { return a.t < b.t; });
-    size_t best = it == depth_times.end() ? depth_times.size() - 1 : static_cast<size_t>(it - depth_times.begin());
-    if (best > 0 && std::abs(depth_times[best - 1].t - color_times[i].t) <= std::abs(depth_times[best].t - color_times[i].t)) {
+    auto it = std::lower_bound(
+        depth_times.begin(), depth_times.end(), color_times[i],
+        [](const Stamped& a, const Stamped& b) { return a.t < b.t; });
+    size_t best = it == depth_times.end()
+                      ? depth_times.size() - 1
+                      : static_cast<size_t>(it - depth_times.begin());
+    if (best > 0 && std::abs(depth_times[best - 1].t - color_times[i].t) <=
+                        std::abs(depth_times[best].t - color_times[i].t)) {
       --best;
     }
     const double gap = std::abs(depth_times[best].t - color_times[i].t);
@@ -844,8 +1003,12 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     pairs.push_back({i, best, gap});
   }
   if (report.candidates == 0) {
-    throw InputError(reader.path(), "no colour frame between --start_s " + Fixed(options.start_s, 3) + " and --end_s " +
-                     Fixed(options.end_s, 3) + " (the colour stream lasts " + Fixed(color_times.back().t - t0, 3) + " s)");
+    throw InputError(reader.path(),
+                     "no colour frame between --start_s " +
+                         Fixed(options.start_s, 3) + " and --end_s " +
+                         Fixed(options.end_s, 3) +
+                         " (the colour stream lasts " +
+                         Fixed(color_times.back().t - t0, 3) + " s)");
   }
   if (!gaps.empty()) {
     double sum = 0;
@@ -853,13 +1016,18 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     report.gap_mean_s = sum / gaps.size();
     report.gap_max_s = *std::max_element(gaps.begin(), gaps.end());
     std::vector<double> sorted = gaps;
-    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2,
+                     sorted.end());
     report.gap_median_s = sorted[sorted.size() / 2];
   }
   if (pairs.empty()) {
-    throw InputError(reader.path(), "no colour frame of " + s.color_topic + " has a depth frame within --max_pair_gap_s " +
-                     Fixed(options.max_pair_gap_s, 3) + " s (nearest depth: median " + Fixed(report.gap_median_s, 3) +
-                     " s, max " + Fixed(report.gap_max_s, 3) + " s away)");
+    throw InputError(reader.path(),
+                     "no colour frame of " + s.color_topic +
+                         " has a depth frame within --max_pair_gap_s " +
+                         Fixed(options.max_pair_gap_s, 3) +
+                         " s (nearest depth: median " +
+                         Fixed(report.gap_median_s, 3) + " s, max " +
+                         Fixed(report.gap_max_s, 3) + " s away)");
   }
 
   // --- Frames into a temporary folder beside SIDE.
@@ -867,7 +1035,8 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   const fs::path tmp = row / (tmp_prefix + std::to_string(::getpid()));
   std::error_code ec;
   fs::create_directories(row, ec);
-  if (ec) throw InputError(row.string(), "cannot create the folder: " + ec.message());
+  if (ec)
+    throw InputError(row.string(), "cannot create the folder: " + ec.message());
   // Temporary folders of killed runs (their process is gone).
   for (const auto& e : fs::directory_iterator(row, ec)) {
     const std::string name = e.path().filename().string();
@@ -889,24 +1058,31 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   } guard{tmp};
   fs::create_directories(tmp / "color", ec);
   fs::create_directories(tmp / "depth", ec);
-  if (ec) throw InputError(tmp.string(), "cannot create the folder: " + ec.message());
+  if (ec)
+    throw InputError(tmp.string(), "cannot create the folder: " + ec.message());
 
   std::optional<DepthRegistration> registration;
   if (!s.depth_aligned) {
-    registration.emplace(depth_cam, color_cam, depth_from_color->Inverse(), depth_scale);
+    registration.emplace(depth_cam, color_cam, depth_from_color->Inverse(),
+                         depth_scale);
   }
   std::optional<MotionEstimator> motion;
   if (options.min_motion_m > 0) motion.emplace(color_cam, depth_scale);
 
   auto decode_image = [&](const rosbag::MessageInstance& m) {
-    return reader.Decode(m, [](const uint8_t* b, size_t n) { return DecodeImage(b, n); });
+    return reader.Decode(
+        m, [](const uint8_t* b, size_t n) { return DecodeImage(b, n); });
   };
-  auto check_size = [&](const RosImage& img, const rosbag::MessageInstance& m, const CameraIntrinsics& cam,
+  auto check_size = [&](const RosImage& img, const rosbag::MessageInstance& m,
+                        const CameraIntrinsics& cam,
                         const std::string& info_topic) {
-    if (static_cast<int>(img.width) != cam.width || static_cast<int>(img.height) != cam.height) {
-      reader.Fail(m.getTopic(), m.getTime(), "image is " + std::to_string(img.width) + "x" +
-                  std::to_string(img.height) + " but " + info_topic + " says " + std::to_string(cam.width) +
-                  "x" + std::to_string(cam.height));
+    if (static_cast<int>(img.width) != cam.width ||
+        static_cast<int>(img.height) != cam.height) {
+      reader.Fail(m.getTopic(), m.getTime(),
+                  "image is " + std::to_string(img.width) + "x" +
+                      std::to_string(img.height) + " but " + info_topic +
+                      " says " + std::to_string(cam.width) + "x" +
+                      std::to_string(cam.height));
     }
   };
   int written = 0;
@@ -949,8 +1125,10 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
     report.kept_times_s.push_back(color_times[p.color].t - t0);
     ++written;
     maybe_progress([&] {
-      return "import_bag: " + std::to_string(k + 1) + "/" + std::to_string(pairs.size()) + " paired frames (" +
-             std::to_string(100 * (k + 1) / pairs.size()) + " %), " + std::to_string(written) + " written";
+      return "import_bag: " + std::to_string(k + 1) + "/" +
+             std::to_string(pairs.size()) + " paired frames (" +
+             std::to_string(100 * (k + 1) / pairs.size()) + " %), " +
+             std::to_string(written) + " written";
     });
   }
   report.written = written;
@@ -960,8 +1138,11 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   phase = Clock::now();
   const int checked = CheckSideFrames(tmp.string(), rig);
   fs::create_directories(side_dir, ec);
-  if (ec) throw InputError(side_dir.string(), "cannot create the folder: " + ec.message());
-  const fs::path old = row / ("." + options.side + ".old." + std::to_string(::getpid()));
+  if (ec)
+    throw InputError(side_dir.string(),
+                     "cannot create the folder: " + ec.message());
+  const fs::path old =
+      row / ("." + options.side + ".old." + std::to_string(::getpid()));
   fs::remove_all(old, ec);
   try {
     for (const char* sub : {"color", "depth"}) {
@@ -975,9 +1156,12 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
   } catch (const fs::filesystem_error& e) {
     // Put the old frames back.
     for (const char* sub : {"color", "depth"}) {
-      if (fs::exists(old / sub) && !fs::exists(side_dir / sub)) fs::rename(old / sub, side_dir / sub, ec);
+      if (fs::exists(old / sub) && !fs::exists(side_dir / sub))
+        fs::rename(old / sub, side_dir / sub, ec);
     }
-    throw InputError(side_dir.string(), std::string("cannot move the frames into place: ") + e.what());
+    throw InputError(
+        side_dir.string(),
+        std::string("cannot move the frames into place: ") + e.what());
   }
   fs::remove_all(old, ec);
   WriteRig(rig_path.string(), rig);  // last
@@ -993,20 +1177,29 @@ ImportBagReport ImportBag(const ImportBagOptions& options) {
         ++counts[sd == Side::kFront ? 0 : 1];
       }
     }
-    report.validation = "validate_row's checks passed on " + row.string() + " (front " + std::to_string(counts[0]) +
-                        " frames, back " + std::to_string(counts[1]) + " frames)";
+    report.validation = "validate_row's checks passed on " + row.string() +
+                        " (front " + std::to_string(counts[0]) +
+                        " frames, back " + std::to_string(counts[1]) +
+                        " frames)";
   } else {
     // The frames were decoded in the temporary folder; here the listing
     // against the rig.json as written.
-    const int n = static_cast<int>(ListFrames(side_dir.string(), ReadRig(rig_path.string())).size());
-    if (n != checked) throw InputError(side_dir.string(), "holds " + std::to_string(n) + " frames, " + std::to_string(checked) + " were written");
-    report.validation = "validate_row's checks passed on " + options.side + "/ (" + std::to_string(n) +
-                        " frames, each with depth); validate_row --row_path " + row.string() +
-                        " passes once " + other_side + "/ is imported too";
+    const int n = static_cast<int>(
+        ListFrames(side_dir.string(), ReadRig(rig_path.string())).size());
+    if (n != checked)
+      throw InputError(side_dir.string(),
+                       "holds " + std::to_string(n) + " frames, " +
+                           std::to_string(checked) + " were written");
+    report.validation = "validate_row's checks passed on " + options.side +
+                        "/ (" + std::to_string(n) +
+                        " frames, each with depth); validate_row --row_path " +
+                        row.string() + " passes once " + other_side +
+                        "/ is imported too";
   }
   report.seconds_check = since(phase);
   report.rig = rig;
-  report.seconds = std::chrono::duration<double>(Clock::now() - wall_start).count();
+  report.seconds =
+      std::chrono::duration<double>(Clock::now() - wall_start).count();
   return report;
 }
 

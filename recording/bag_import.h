@@ -38,15 +38,15 @@ namespace treemorph::recording {
 struct ImportBagOptions {
   std::string bag_path;
   std::string row_path;
-  std::string side = "front";  // front | back
+  std::string side = "front";            // front | back
   std::string color_topic, depth_topic;  // empty: found by layout
-  int every = 1;                // keep every N-th pair
-  double min_motion_m = 0;      // > 0: keep by motion instead (with every 1)
-  double start_s = 0;           // seconds from the first colour frame
-  double end_s = -1;            // < 0: to the end
-  double max_pair_gap_s = 0.02; // colour-depth stamp difference allowed
-  double depth_scale = 0;       // > 0 overrides the bag's depth units
-  bool overwrite = false;       // replace ROW/SIDE's frames
+  int every = 1;                         // keep every N-th pair
+  double min_motion_m = 0;       // > 0: keep by motion instead (with every 1)
+  double start_s = 0;            // seconds from the first colour frame
+  double end_s = -1;             // < 0: to the end
+  double max_pair_gap_s = 0.02;  // colour-depth stamp difference allowed
+  double depth_scale = 0;        // > 0 overrides the bag's depth units
+  bool overwrite = false;        // replace ROW/SIDE's frames
   // Progress lines (nullptr: none), at most one per progress_interval_s.
   std::function<void(const std::string&)> progress;
   double progress_interval_s = 5;
@@ -58,13 +58,13 @@ struct ImportBagReport {
   std::string color_topic, depth_topic;
   bool registered = false;  // depth registered here (false: already aligned)
   int color_frames = 0, depth_frames = 0;  // in the bag
-  int candidates = 0;        // colour frames in [start_s, end_s]
-  int skipped_gap = 0;       // no depth within max_pair_gap_s
+  int candidates = 0;                      // colour frames in [start_s, end_s]
+  int skipped_gap = 0;                     // no depth within max_pair_gap_s
   int written = 0;
-  int motion_failures = 0;   // min_motion: frames kept because odometry failed
+  int motion_failures = 0;  // min_motion: frames kept because odometry failed
   // |colour stamp - paired depth stamp| over the candidates, seconds.
   double gap_mean_s = 0, gap_median_s = 0, gap_max_s = 0;
-  double seconds = 0;        // wall time, and its parts:
+  double seconds = 0;           // wall time, and its parts:
   double seconds_scan = 0;      // pass 1: every frame's stamp
   double seconds_decode = 0;    // reading and decoding the kept frames (and
                                 // the candidates' colour for min_motion_m)
@@ -75,7 +75,8 @@ struct ImportBagReport {
   Rig rig;
   std::vector<std::string> notes;  // what the bag did not say, and defaults
   std::string validation;          // what was checked at the end
-  std::vector<double> kept_times_s;  // per written frame, from the first colour frame
+  std::vector<double>
+      kept_times_s;  // per written frame, from the first colour frame
 };
 
 ImportBagReport ImportBag(const ImportBagOptions& options);

@@ -37,7 +37,9 @@ class BuildTempDir {
       fs::remove_all(path_, ec);
     }
   }
-  std::string operator/(const std::string& name) const { return (path_ / name).string(); }
+  std::string operator/(const std::string& name) const {
+    return (path_ / name).string();
+  }
 
  private:
   fs::path path_;
@@ -52,7 +54,8 @@ CameraIntrinsics Pinhole(int w, int h, double f, double cx, double cy) {
   return c;
 }
 
-// Small cameras for the fast tests (the 640x480 defaults in the known-answer ones).
+// Small cameras for the fast tests (the 640x480 defaults in the known-answer
+// ones).
 SyntheticBagOptions Small(BagLayout layout, int frames) {
   SyntheticBagOptions o;
   o.layout = layout;
@@ -62,7 +65,8 @@ SyntheticBagOptions Small(BagLayout layout, int frames) {
   return o;
 }
 
-ImportBagOptions Import(const std::string& bag, const std::string& row, const std::string& side = "front") {
+ImportBagOptions Import(const std::string& bag, const std::string& row,
+                        const std::string& side = "front") {
   ImportBagOptions o;
   o.bag_path = bag;
   o.row_path = row;
@@ -118,17 +122,20 @@ int OutsideReference(const cv::Mat& a, const cv::Mat& g, int* compared) {
 }
 
 void ExpectRowMatchesRendering(const std::string& row, const std::string& side,
-                               const SyntheticBagOptions& o, const std::vector<int>& frames,
+                               const SyntheticBagOptions& o,
+                               const std::vector<int>& frames,
                                bool exact_depth) {
   for (size_t k = 0; k < frames.size(); ++k) {
     char stem[32];
     std::snprintf(stem, sizeof(stem), "%06d", static_cast<int>(k));
     const Rigid3d pose = SyntheticWorldFromColor(o, frames[k]);
-    const cv::Mat color = cv::imread(row + "/" + side + "/color/" + stem + ".png", cv::IMREAD_COLOR);
+    const cv::Mat color = cv::imread(
+        row + "/" + side + "/color/" + stem + ".png", cv::IMREAD_COLOR);
     ASSERT_FALSE(color.empty()) << stem;
     const cv::Mat expected = RenderColor(o.color, pose);
     EXPECT_EQ(cv::norm(color, expected, cv::NORM_INF), 0) << stem;
-    const cv::Mat depth = cv::imread(row + "/" + side + "/depth/" + stem + ".png", cv::IMREAD_UNCHANGED);
+    const cv::Mat depth = cv::imread(
+        row + "/" + side + "/depth/" + stem + ".png", cv::IMREAD_UNCHANGED);
     ASSERT_EQ(depth.type(), CV_16UC1) << stem;
     const cv::Mat g = RenderDepth(o.color, pose, o.depth_scale);
     if (exact_depth) {
@@ -161,9 +168,14 @@ TEST(ImportBag, LibrealsenseBagKnownAnswer) {
   EXPECT_EQ(rig.color.params, o.color.params);
   ASSERT_TRUE(rig.has_ir);
   EXPECT_EQ(rig.ir.width, 640);
-  for (size_t i = 0; i < 4; ++i) EXPECT_NEAR(rig.ir.params[i], o.depth.params[i], 1e-9);
-  EXPECT_NEAR((rig.ir_from_color.translation - o.depth_from_color.translation).norm(), 0, 1e-9);
-  EXPECT_NEAR(rig.ir_from_color.rotation.angularDistance(o.depth_from_color.rotation), 0, 1e-9);
+  for (size_t i = 0; i < 4; ++i)
+    EXPECT_NEAR(rig.ir.params[i], o.depth.params[i], 1e-9);
+  EXPECT_NEAR(
+      (rig.ir_from_color.translation - o.depth_from_color.translation).norm(),
+      0, 1e-9);
+  EXPECT_NEAR(
+      rig.ir_from_color.rotation.angularDistance(o.depth_from_color.rotation),
+      0, 1e-9);
   EXPECT_EQ(rig.depth_scale, 0.001);  // float32 0.001f in the bag
   ASSERT_TRUE(rig.stereo_baseline_m.has_value());
   EXPECT_NEAR(*rig.stereo_baseline_m, 0.05, 1e-9);
@@ -176,8 +188,11 @@ TEST(ImportBag, LibrealsenseBagKnownAnswer) {
   back.num_frames = 3;
   back.start_time_s += 100;
   WriteSyntheticBag(dir / "back.bag", back);
-  const ImportBagReport rb = ImportBag(Import(dir / "back.bag", dir / "row", "back"));
-  EXPECT_NE(rb.validation.find("front 4 frames, back 3 frames"), std::string::npos) << rb.validation;
+  const ImportBagReport rb =
+      ImportBag(Import(dir / "back.bag", dir / "row", "back"));
+  EXPECT_NE(rb.validation.find("front 4 frames, back 3 frames"),
+            std::string::npos)
+      << rb.validation;
   const RowDataset ds = RowDataset::Load(dir / "row");
   ASSERT_EQ(ds.frames(Side::kFront).size(), 4u);
   ASSERT_EQ(ds.frames(Side::kBack).size(), 3u);
@@ -199,13 +214,16 @@ TEST(ImportBag, RealsenseRosUnalignedAndAlignedDepth) {
   EXPECT_TRUE(r.registered);
   ExpectRowMatchesRendering(dir / "row", "front", o, {0, 1, 2}, false);
   Rig rig = ReadRig(dir / "row/rig.json");
-  EXPECT_NEAR((rig.ir_from_color.translation - o.depth_from_color.translation).norm(), 0, 1e-9);
+  EXPECT_NEAR(
+      (rig.ir_from_color.translation - o.depth_from_color.translation).norm(),
+      0, 1e-9);
   ASSERT_TRUE(rig.stereo_baseline_m.has_value());
   EXPECT_NEAR(*rig.stereo_baseline_m, 0.05, 1e-9);
   // realsense-ros has no depth units topic: 0.001 m, said in a note.
   EXPECT_EQ(rig.depth_scale, 0.001);
   bool noted = false;
-  for (const auto& n : r.notes) noted |= n.find("0.001 m assumed") != std::string::npos;
+  for (const auto& n : r.notes)
+    noted |= n.find("0.001 m assumed") != std::string::npos;
   EXPECT_TRUE(noted);
   // Header stamps pair the frames, not the (later) bag times.
   EXPECT_LT(r.gap_max_s, 1e-6);
@@ -221,7 +239,9 @@ TEST(ImportBag, RealsenseRosUnalignedAndAlignedDepth) {
   rig = ReadRig(dir / "row/rig.json");
   ASSERT_TRUE(rig.has_ir);  // from /camera/depth/camera_info and /tf_static
   EXPECT_NEAR(rig.ir.params[0], o.depth.params[0], 1e-9);
-  EXPECT_NEAR((rig.ir_from_color.translation - o.depth_from_color.translation).norm(), 0, 1e-9);
+  EXPECT_NEAR(
+      (rig.ir_from_color.translation - o.depth_from_color.translation).norm(),
+      0, 1e-9);
 }
 
 TEST(ImportBag, TopicsGivenOnTheCommandLine) {
@@ -237,10 +257,12 @@ TEST(ImportBag, TopicsGivenOnTheCommandLine) {
   ExpectRowMatchesRendering(dir / "row", "front", o, {0, 1}, false);
   given.row_path = dir / "row2";
   given.depth_topic = "/camera/depth/image_raw";
-  test::ExpectInputError([&] { ImportBag(given); }, {"topic /camera/depth/image_raw: not in the bag"});
-  given.depth_topic = "/camera/color/camera_info";
   test::ExpectInputError([&] { ImportBag(given); },
-                         {"holds sensor_msgs/CameraInfo, expected sensor_msgs/Image"});
+                         {"topic /camera/depth/image_raw: not in the bag"});
+  given.depth_topic = "/camera/color/camera_info";
+  test::ExpectInputError(
+      [&] { ImportBag(given); },
+      {"holds sensor_msgs/CameraInfo, expected sensor_msgs/Image"});
   given.depth_topic.clear();
   test::ExpectInputError([&] { ImportBag(given); }, {"give both or neither"});
   ExpectNothingWritten(dir / "row2");
@@ -249,7 +271,8 @@ TEST(ImportBag, TopicsGivenOnTheCommandLine) {
 TEST(ImportBag, EveryColourAndDepthEncoding) {
   BuildTempDir dir;
   int n = 0;
-  for (const std::string enc : {"rgb8", "bgr8", "rgba8", "bgra8", "yuyv", "yuv422"}) {
+  for (const std::string enc :
+       {"rgb8", "bgr8", "rgba8", "bgra8", "yuyv", "yuv422"}) {
     SyntheticBagOptions o = Small(BagLayout::kRealsenseRos, 1);
     o.aligned_depth = true;
     o.color_encoding = enc;
@@ -257,7 +280,8 @@ TEST(ImportBag, EveryColourAndDepthEncoding) {
     WriteSyntheticBag(bag, o);
     const std::string row = dir / ("row" + std::to_string(n++));
     ImportBag(Import(bag, row));
-    const cv::Mat got = cv::imread(row + "/front/color/000000.png", cv::IMREAD_COLOR);
+    const cv::Mat got =
+        cv::imread(row + "/front/color/000000.png", cv::IMREAD_COLOR);
     const cv::Mat want = RenderColor(o.color, SyntheticWorldFromColor(o, 0));
     ASSERT_EQ(got.size(), want.size()) << enc;
     cv::Mat diff;
@@ -268,7 +292,8 @@ TEST(ImportBag, EveryColourAndDepthEncoding) {
       int pairs = 0, same = 0, bad = 0;
       for (int r = 0; r < want.rows; ++r) {
         for (int c = 0; c + 1 < want.cols; c += 2, ++pairs) {
-          if (want.at<cv::Vec3b>(r, c) != want.at<cv::Vec3b>(r, c + 1)) continue;
+          if (want.at<cv::Vec3b>(r, c) != want.at<cv::Vec3b>(r, c + 1))
+            continue;
           ++same;
           for (int k = 0; k < 2; ++k)
             for (int ch = 0; ch < 3; ++ch)
@@ -301,7 +326,8 @@ TEST(ImportBag, DepthUnitsComeFromTheBag) {
   ImportBag(Import(dir / "a.bag", dir / "row"));
   EXPECT_EQ(ReadRig(dir / "row/rig.json").depth_scale, 0.0001);
   ExpectRowMatchesRendering(dir / "row", "front", o, {0, 1}, false);
-  const cv::Mat d = cv::imread(dir / "row/front/depth/000001.png", cv::IMREAD_UNCHANGED);
+  const cv::Mat d =
+      cv::imread(dir / "row/front/depth/000001.png", cv::IMREAD_UNCHANGED);
   EXPECT_NEAR(d.at<uint16_t>(10, 80), 35000, 2);
 }
 
@@ -318,7 +344,9 @@ TEST(ImportBag, PairsNearestDepthAndReportsTheGap) {
   // Stricter than the gap: nothing pairs, a clean error, nothing written.
   ImportBagOptions strict = Import(dir / "late.bag", dir / "row2");
   strict.max_pair_gap_s = 0.005;
-  test::ExpectInputError([&] { ImportBag(strict); }, {"late.bag", "within --max_pair_gap_s", "median 0.010"});
+  test::ExpectInputError(
+      [&] { ImportBag(strict); },
+      {"late.bag", "within --max_pair_gap_s", "median 0.010"});
   ExpectNothingWritten(dir / "row2");
 
   // Depth at half the colour rate: every other colour frame has depth at the
@@ -355,7 +383,8 @@ TEST(ImportBag, EveryNthFrameAndTimeWindow) {
 
   ImportBagOptions none = Import(dir / "a.bag", dir / "row3");
   none.start_s = 5;
-  test::ExpectInputError([&] { ImportBag(none); }, {"a.bag", "no colour frame between --start_s"});
+  test::ExpectInputError([&] { ImportBag(none); },
+                         {"a.bag", "no colour frame between --start_s"});
   ExpectNothingWritten(dir / "row3");
 }
 
@@ -378,7 +407,8 @@ TEST(ImportBag, MinMotionKeepsAFramePerDistanceMoved) {
     const int a = static_cast<int>(std::lround(r.kept_times_s[k - 1] * o.fps));
     const int b = static_cast<int>(std::lround(r.kept_times_s[k] * o.fps));
     const double moved = (SyntheticWorldFromColor(o, b).translation -
-                          SyntheticWorldFromColor(o, a).translation).norm();
+                          SyntheticWorldFromColor(o, a).translation)
+                             .norm();
     EXPECT_GE(moved, 0.09) << k;  // the odometry's error is well below 1 cm
     EXPECT_LE(moved, 0.13) << k;
   }
@@ -400,13 +430,15 @@ TEST(ImportBag, SecondRunRefusesUnlessOverwrite) {
   // Annotations of the old frames: refused even with --overwrite.
   fs::create_directories(dir / "row/front/annotations");
   std::ofstream(dir / "row/front/annotations/000000.json") << "{}";
-  test::ExpectInputError([&] { ImportBag(again); }, {"annotations", "move them away"});
+  test::ExpectInputError([&] { ImportBag(again); },
+                         {"annotations", "move them away"});
   // Another camera on the other side: refused, nothing written.
   SyntheticBagOptions other = o;
   other.color = Pinhole(160, 120, 150.0, 79.5, 59.5);
   WriteSyntheticBag(dir / "b.bag", other);
-  test::ExpectInputError([&] { ImportBag(Import(dir / "b.bag", dir / "row", "back")); },
-                         {"rig.json", "the colour camera differs"});
+  test::ExpectInputError(
+      [&] { ImportBag(Import(dir / "b.bag", dir / "row", "back")); },
+      {"rig.json", "the colour camera differs"});
   EXPECT_EQ(CountPngs(dir / "row/back"), 0);
 }
 
@@ -419,22 +451,40 @@ struct BadBag {
 TEST(ImportBag, BadBagsGiveOneCleanErrorAndWriteNothing) {
   BuildTempDir dir;
   const std::vector<BadBag> cases = {
-      {"no_depth", [](SyntheticBagOptions* o) { o->write_depth = false; },
+      {"no_depth",
+       [](SyntheticBagOptions* o) { o->write_depth = false; },
        {"no depth stream"}},
-      {"no_color", [](SyntheticBagOptions* o) { o->write_color = false; },
+      {"no_color",
+       [](SyntheticBagOptions* o) { o->write_color = false; },
        {"no colour stream"}},
-      {"ros_no_color", [](SyntheticBagOptions* o) { o->layout = BagLayout::kRealsenseRos; o->write_color = false; },
+      {"ros_no_color",
+       [](SyntheticBagOptions* o) {
+         o->layout = BagLayout::kRealsenseRos;
+         o->write_color = false;
+       },
        {"no colour topic"}},
-      {"ros_no_depth", [](SyntheticBagOptions* o) { o->layout = BagLayout::kRealsenseRos; o->write_depth = false; },
+      {"ros_no_depth",
+       [](SyntheticBagOptions* o) {
+         o->layout = BagLayout::kRealsenseRos;
+         o->write_depth = false;
+       },
        {"no depth topic beside /camera/color/image_raw"}},
-      {"no_color_info", [](SyntheticBagOptions* o) { o->write_color_info = false; },
+      {"no_color_info",
+       [](SyntheticBagOptions* o) { o->write_color_info = false; },
        {"topic /device_0/sensor_1/Color_0/image/data", "no camera_info"}},
-      {"no_extrinsics", [](SyntheticBagOptions* o) { o->write_extrinsics = false; },
+      {"no_extrinsics",
+       [](SyntheticBagOptions* o) { o->write_extrinsics = false; },
        {"no extrinsics /device_0/sensor_1/Color_0/tf/0"}},
-      {"ros_no_tf", [](SyntheticBagOptions* o) { o->layout = BagLayout::kRealsenseRos; o->write_extrinsics = false; },
+      {"ros_no_tf",
+       [](SyntheticBagOptions* o) {
+         o->layout = BagLayout::kRealsenseRos;
+         o->write_extrinsics = false;
+       },
        {"/tf_static holds no transform"}},
-      {"size_mismatch", [](SyntheticBagOptions* o) { o->color_info_width_delta = 2; },
-       {"topic /device_0/sensor_1/Color_0/image/data at t=0.000 s", "image is 160x120 but", "says 162x120"}},
+      {"size_mismatch",
+       [](SyntheticBagOptions* o) { o->color_info_width_delta = 2; },
+       {"topic /device_0/sensor_1/Color_0/image/data at t=0.000 s",
+        "image is 160x120 but", "says 162x120"}},
       {"aligned_size_mismatch",
        [](SyntheticBagOptions* o) {
          o->layout = BagLayout::kRealsenseRos;
@@ -442,10 +492,13 @@ TEST(ImportBag, BadBagsGiveOneCleanErrorAndWriteNothing) {
          o->color_info_width_delta = 2;
        },
        {"aligned depth is 160x120 but the colour frames are 162x120"}},
-      {"bad_encoding", [](SyntheticBagOptions* o) { o->color_encoding_label = "bayer_rggb8"; },
+      {"bad_encoding",
+       [](SyntheticBagOptions* o) { o->color_encoding_label = "bayer_rggb8"; },
        {"at t=0.000 s", "colour encoding \"bayer_rggb8\" is not supported"}},
-      {"bad_depth_encoding", [](SyntheticBagOptions* o) { o->depth_encoding = "32FC1"; },
-       {"topic /device_0/sensor_0/Depth_0/image/data at t=0.000 s", "depth encoding \"32FC1\""}},
+      {"bad_depth_encoding",
+       [](SyntheticBagOptions* o) { o->depth_encoding = "32FC1"; },
+       {"topic /device_0/sensor_0/Depth_0/image/data at t=0.000 s",
+        "depth encoding \"32FC1\""}},
   };
   for (const BadBag& c : cases) {
     SCOPED_TRACE(c.name);
@@ -455,14 +508,17 @@ TEST(ImportBag, BadBagsGiveOneCleanErrorAndWriteNothing) {
     WriteSyntheticBag(bag, o);
     std::vector<std::string> needles = {bag};
     needles.insert(needles.end(), c.needles.begin(), c.needles.end());
-    test::ExpectInputError([&] { ImportBag(Import(bag, dir / c.name)); }, needles);
+    test::ExpectInputError([&] { ImportBag(Import(bag, dir / c.name)); },
+                           needles);
     ExpectNothingWritten(dir / c.name);
   }
-  test::ExpectInputError([&] { ImportBag(Import(dir / "missing.bag", dir / "x")); },
-                         {"missing.bag", "does not exist"});
+  test::ExpectInputError(
+      [&] { ImportBag(Import(dir / "missing.bag", dir / "x")); },
+      {"missing.bag", "does not exist"});
   std::ofstream(dir / "text.bag") << "not a bag\n";
-  test::ExpectInputError([&] { ImportBag(Import(dir / "text.bag", dir / "x")); },
-                         {"text.bag", "cannot be read as a ROS1 bag"});
+  test::ExpectInputError(
+      [&] { ImportBag(Import(dir / "text.bag", dir / "x")); },
+      {"text.bag", "cannot be read as a ROS1 bag"});
   ExpectNothingWritten(dir / "x");
 }
 
@@ -484,10 +540,13 @@ TEST(ImportBag, TruncatedAndCorruptedBagsNeverCrashOrHalfWrite) {
     // Truncations: inside the file header, in the first chunk, mid-file,
     // in the index at the end, one byte short.
     for (const double f : {0.001, 0.02, 0.3, 0.5, 0.9, 0.99}) {
-      for (const size_t cut : {static_cast<size_t>(f * bytes.size()), bytes.size() - 1}) {
-        const std::string bag = dir / ("cut" + compression + std::to_string(case_id) + ".bag");
+      for (const size_t cut :
+           {static_cast<size_t>(f * bytes.size()), bytes.size() - 1}) {
+        const std::string bag =
+            dir / ("cut" + compression + std::to_string(case_id) + ".bag");
         std::ofstream(bag, std::ios::binary) << bytes.substr(0, cut);
-        const std::string row = dir / ("cutrow" + compression + std::to_string(case_id++));
+        const std::string row =
+            dir / ("cutrow" + compression + std::to_string(case_id++));
         test::ExpectInputError([&] { ImportBag(Import(bag, row)); }, {bag});
         ExpectNothingWritten(row);
       }
@@ -498,14 +557,20 @@ TEST(ImportBag, TruncatedAndCorruptedBagsNeverCrashOrHalfWrite) {
     std::mt19937 rng(7);
     int errors = 0, imported = 0;
     // TREEMORPH_FUZZ_TRIALS=N runs more (a one-off search for crashes).
-    const int trials = std::getenv("TREEMORPH_FUZZ_TRIALS") ? std::atoi(std::getenv("TREEMORPH_FUZZ_TRIALS")) : 60;
+    const int trials = std::getenv("TREEMORPH_FUZZ_TRIALS")
+                           ? std::atoi(std::getenv("TREEMORPH_FUZZ_TRIALS"))
+                           : 60;
     for (int trial = 0; trial < trials; ++trial) {
       std::string b = bytes;
-      const size_t at = std::uniform_int_distribution<size_t>(0, b.size() - 8)(rng);
-      for (int k = 0; k < 8; ++k) b[at + k] = static_cast<char>(b[at + k] ^ 0xA5);
-      const std::string bag = dir / ("flip" + compression + std::to_string(case_id) + ".bag");
+      const size_t at =
+          std::uniform_int_distribution<size_t>(0, b.size() - 8)(rng);
+      for (int k = 0; k < 8; ++k)
+        b[at + k] = static_cast<char>(b[at + k] ^ 0xA5);
+      const std::string bag =
+          dir / ("flip" + compression + std::to_string(case_id) + ".bag");
       std::ofstream(bag, std::ios::binary) << b;
-      const std::string row = dir / ("fliprow" + compression + std::to_string(case_id++));
+      const std::string row =
+          dir / ("fliprow" + compression + std::to_string(case_id++));
       try {
         ImportBag(Import(bag, row));
         ++imported;
@@ -513,14 +578,17 @@ TEST(ImportBag, TruncatedAndCorruptedBagsNeverCrashOrHalfWrite) {
         EXPECT_TRUE(fs::exists(row + "/rig.json"));
       } catch (const InputError& e) {
         ++errors;
-        EXPECT_NE(std::string(e.what()).find(bag), std::string::npos) << e.what();
-        EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos) << e.what();
+        EXPECT_NE(std::string(e.what()).find(bag), std::string::npos)
+            << e.what();
+        EXPECT_EQ(std::string(e.what()).find('\n'), std::string::npos)
+            << e.what();
         ExpectNothingWritten(row);
       }
       fs::remove(bag);
     }
     EXPECT_EQ(errors + imported, trials);
-    std::printf("%s: %d flips, %d errors, %d complete imports\n", compression.c_str(), trials, errors, imported);
+    std::printf("%s: %d flips, %d errors, %d complete imports\n",
+                compression.c_str(), trials, errors, imported);
   }
 }
 
@@ -532,27 +600,36 @@ TEST(ImportBag, CommandLineImportsAndValidateRowPasses) {
   WriteSyntheticBag(dir / "back.bag", o);
   const std::string exe = test::ShellQuote(test::TreemorphExecutable());
   const std::string row = test::ShellQuote(dir / "row");
-  test::CommandResult r = test::RunCommand(exe + " import_bag --bag " + test::ShellQuote(dir / "front.bag") +
-                                           " --row_path " + row + " --side front --every 2");
+  test::CommandResult r = test::RunCommand(
+      exe + " import_bag --bag " + test::ShellQuote(dir / "front.bag") +
+      " --row_path " + row + " --side front --every 2");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("wrote 2 frames"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("validate_row's checks passed on front/"), std::string::npos) << r.output;
-  r = test::RunCommand(exe + " import_bag --bag " + test::ShellQuote(dir / "back.bag") + " --row_path " + row +
-                       " --side back");
+  EXPECT_NE(r.output.find("validate_row's checks passed on front/"),
+            std::string::npos)
+      << r.output;
+  r = test::RunCommand(exe + " import_bag --bag " +
+                       test::ShellQuote(dir / "back.bag") + " --row_path " +
+                       row + " --side back");
   ASSERT_EQ(r.exit_code, 0) << r.output;
   r = test::RunCommand(exe + " validate_row --row_path " + row);
   EXPECT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("front: 2 frames (2 with depth)"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("back: 4 frames (4 with depth)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("front: 2 frames (2 with depth)"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("back: 4 frames (4 with depth)"), std::string::npos)
+      << r.output;
   // run_row.sh's own validate stage accepts the row (the stages after it
   // need COLMAP and minutes; they read the row through RowDataset, which
   // LibrealsenseBagKnownAnswer loads).
-  r = test::RunCommand("TREEMORPH=" + exe + " " + test::ShellQuote(test::SourceDir() + "/scripts/run_row.sh") +
-                       " " + row + " " + test::ShellQuote(dir / "ws") + " --only validate");
+  r = test::RunCommand(
+      "TREEMORPH=" + exe + " " +
+      test::ShellQuote(test::SourceDir() + "/scripts/run_row.sh") + " " + row +
+      " " + test::ShellQuote(dir / "ws") + " --only validate");
   EXPECT_EQ(r.exit_code, 0) << r.output;
   // A second run: one error line, exit 1.
-  r = test::RunCommand(exe + " import_bag --bag " + test::ShellQuote(dir / "back.bag") + " --row_path " + row +
-                       " --side back");
+  r = test::RunCommand(exe + " import_bag --bag " +
+                       test::ShellQuote(dir / "back.bag") + " --row_path " +
+                       row + " --side back");
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_EQ(r.output.rfind("error: ", 0), 0u) << r.output;
   EXPECT_NE(r.output.find("--overwrite 1"), std::string::npos) << r.output;

@@ -59,19 +59,21 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
   const int w = depth_.width, h = depth_.height;
   const int cw = color_.width, ch = color_.height;
   // z-buffer in metres along the colour axis.
-  cv::Mat zbuf(ch, cw, CV_32F, cv::Scalar(std::numeric_limits<float>::infinity()));
+  cv::Mat zbuf(ch, cw, CV_32F,
+               cv::Scalar(std::numeric_limits<float>::infinity()));
   const Eigen::Matrix3d& R = R_;
   const bool pinhole = color_.model == CameraModelId::kPinhole;
   const double fx = color_.FocalX(), fy = color_.FocalY();
   const double cx = color_.PrincipalX(), cy = color_.PrincipalY();
-  auto to_color = [&](const Eigen::Vector2f& ray, double z,
-                      Eigen::Vector2d* px, double* zc) {
+  auto to_color = [&](const Eigen::Vector2f& ray, double z, Eigen::Vector2d* px,
+                      double* zc) {
     const Eigen::Vector3d x_d(ray.x() * z, ray.y() * z, z);
     const Eigen::Vector3d x_c = R * x_d + t_;
     *zc = x_c.z();
     if (pinhole) {  // the common case, without the model dispatch
       if (!(x_c.z() > 0)) return false;
-      *px = Eigen::Vector2d(fx * x_c.x() / x_c.z() + cx, fy * x_c.y() / x_c.z() + cy);
+      *px = Eigen::Vector2d(fx * x_c.x() / x_c.z() + cx,
+                            fy * x_c.y() / x_c.z() + cy);
       return true;
     }
     return color_.ImageFromCamera(x_c, px);
@@ -84,7 +86,9 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
       Eigen::Vector2d c;
       double zc = 0;
       auto centre = [&]() {
-        return to_color(center_rays_[static_cast<size_t>(v) * w + u], z, &c, &zc) && zc > 0;
+        return to_color(center_rays_[static_cast<size_t>(v) * w + u], z, &c,
+                        &zc) &&
+               zc > 0;
       };
       int x0, x1, y0, y1;
       if (options_.splat_footprint) {
@@ -94,9 +98,9 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
         double za, zb;
         const bool ok_a = to_color(
             corner_rays_[static_cast<size_t>(v) * (w + 1) + u], z, &a, &za);
-        const bool ok_b = to_color(
-            corner_rays_[static_cast<size_t>(v + 1) * (w + 1) + u + 1], z, &b,
-            &zb);
+        const bool ok_b =
+            to_color(corner_rays_[static_cast<size_t>(v + 1) * (w + 1) + u + 1],
+                     z, &b, &zb);
         if (!ok_a || !ok_b || !(za > 0) || !(zb > 0)) continue;
         zc = 0.5 * (za + zb);  // the centre's depth (the corners share z_d)
         // Colour pixel centres (integers, OpenCV convention) inside
@@ -104,10 +108,14 @@ cv::Mat DepthRegistration::Register(const cv::Mat& depth) const {
         // neighbours on one smooth surface have slightly different depths,
         // so their footprints (each at its own depth) can leave slivers
         // between them that would let the background show through.
-        x0 = static_cast<int>(std::ceil(std::min(a.x(), b.x()) - kFootprintMargin));
-        x1 = static_cast<int>(std::floor(std::max(a.x(), b.x()) + kFootprintMargin));
-        y0 = static_cast<int>(std::ceil(std::min(a.y(), b.y()) - kFootprintMargin));
-        y1 = static_cast<int>(std::floor(std::max(a.y(), b.y()) + kFootprintMargin));
+        x0 = static_cast<int>(
+            std::ceil(std::min(a.x(), b.x()) - kFootprintMargin));
+        x1 = static_cast<int>(
+            std::floor(std::max(a.x(), b.x()) + kFootprintMargin));
+        y0 = static_cast<int>(
+            std::ceil(std::min(a.y(), b.y()) - kFootprintMargin));
+        y1 = static_cast<int>(
+            std::floor(std::max(a.y(), b.y()) + kFootprintMargin));
         if (x1 < x0 || y1 < y0 || x1 - x0 > 8 || y1 - y0 > 8) {
           if (!centre()) continue;
           x0 = x1 = static_cast<int>(std::lround(c.x()));

@@ -33,19 +33,22 @@ Agreement Compare(const cv::Mat& a, const cv::Mat& g, const cv::Mat& d,
                   const CameraIntrinsics& color, const CameraIntrinsics& depth,
                   const Rigid3d& depth_from_color, double scale) {
   Agreement r;
-  const int rad = static_cast<int>(std::ceil(color.FocalX() / depth.FocalX() - 1e-9));
+  const int rad =
+      static_cast<int>(std::ceil(color.FocalX() / depth.FocalX() - 1e-9));
   for (int y = rad; y + rad < g.rows; ++y) {
     for (int x = rad; x + rad < g.cols; ++x) {
       const int gv = g.at<uint16_t>(y, x);
       if (gv == 0) continue;
       // Does the depth camera see G's point?
       const Eigen::Vector2d n = color.CameraFromImage(Eigen::Vector2d(x, y));
-      const Eigen::Vector3d xc(n.x() * gv * scale, n.y() * gv * scale, gv * scale);
+      const Eigen::Vector3d xc(n.x() * gv * scale, n.y() * gv * scale,
+                               gv * scale);
       Eigen::Vector2d q;
       const Eigen::Vector3d xd = depth_from_color * xc;
       bool seen = false;
       if (depth.ImageFromCamera(xd, &q)) {
-        const int qu = static_cast<int>(std::lround(q.x())), qv = static_cast<int>(std::lround(q.y()));
+        const int qu = static_cast<int>(std::lround(q.x())),
+                  qv = static_cast<int>(std::lround(q.y()));
         // The point's depth within the range of the 3x3 depth pixels
         // around q (+- 1 cm): the depth camera sees it, not something nearer.
         double lo = 1e9, hi = -1;
@@ -77,18 +80,23 @@ Agreement Compare(const cv::Mat& a, const cv::Mat& g, const cv::Mat& d,
       ++r.compared;
       if (av < lo - 1 || av > hi + 1) {
         ++r.outside;
-        if (r.outside <= 5) std::printf("outside at (%d, %d): %d vs [%d, %d]\n", x, y, av, lo, hi);
+        if (r.outside <= 5)
+          std::printf("outside at (%d, %d): %d vs [%d, %d]\n", x, y, av, lo,
+                      hi);
       }
     }
   }
   return r;
 }
 
-void ExpectAgreement(const CameraIntrinsics& color, const CameraIntrinsics& depth,
+void ExpectAgreement(const CameraIntrinsics& color,
+                     const CameraIntrinsics& depth,
                      const Rigid3d& depth_from_color, double min_coverage) {
   const double scale = 0.001;
-  const Rigid3d world_from_color(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.4, 0, 0));
-  const cv::Mat d = RenderDepth(depth, world_from_color * depth_from_color.Inverse(), scale);
+  const Rigid3d world_from_color(Eigen::Quaterniond::Identity(),
+                                 Eigen::Vector3d(0.4, 0, 0));
+  const cv::Mat d =
+      RenderDepth(depth, world_from_color * depth_from_color.Inverse(), scale);
   const cv::Mat g = RenderDepth(color, world_from_color, scale);
   const DepthRegistration reg(depth, color, depth_from_color.Inverse(), scale);
   const cv::Mat a = reg.Register(d);
@@ -98,11 +106,13 @@ void ExpectAgreement(const CameraIntrinsics& color, const CameraIntrinsics& dept
   EXPECT_EQ(r.outside, 0) << "of " << r.compared;
   EXPECT_LT(r.shadow, 0.02 * color.width * color.height);
   // Where the depth camera sees the point, the registered depth has it.
-  EXPECT_GE(r.covered, min_coverage * r.reference) << r.covered << " of " << r.reference;
+  EXPECT_GE(r.covered, min_coverage * r.reference)
+      << r.covered << " of " << r.reference;
 }
 
 TEST(DepthRegistration, AgreesWithDepthRenderedFromTheColourCamera) {
-  ExpectAgreement(SyntheticBagOptions::DefaultColor(), SyntheticBagOptions::DefaultDepth(),
+  ExpectAgreement(SyntheticBagOptions::DefaultColor(),
+                  SyntheticBagOptions::DefaultDepth(),
                   SyntheticBagOptions::DefaultDepthFromColor(), 0.995);
 }
 
@@ -118,14 +128,18 @@ TEST(DepthRegistration, CoarseDepthIntoFinerDistortedColourHasNoPinholes) {
   depth.width = 320;
   depth.height = 240;
   depth.params = {192.0, 192.0, 160.1, 119.4};
-  ExpectAgreement(color, depth, SyntheticBagOptions::DefaultDepthFromColor(), 0.97);
+  ExpectAgreement(color, depth, SyntheticBagOptions::DefaultDepthFromColor(),
+                  0.97);
   // Centre-only splatting leaves about 3 of 4 colour pixels empty.
-  const cv::Mat d = RenderDepth(depth, SyntheticBagOptions::DefaultDepthFromColor().Inverse(), 0.001);
+  const cv::Mat d = RenderDepth(
+      depth, SyntheticBagOptions::DefaultDepthFromColor().Inverse(), 0.001);
   DepthRegistrationOptions centre_only;
   centre_only.splat_footprint = false;
-  const cv::Mat a = DepthRegistration(depth, color, SyntheticBagOptions::DefaultDepthFromColor().Inverse(),
-                                      0.001, centre_only)
-                        .Register(d);
+  const cv::Mat a =
+      DepthRegistration(depth, color,
+                        SyntheticBagOptions::DefaultDepthFromColor().Inverse(),
+                        0.001, centre_only)
+          .Register(d);
   EXPECT_LT(cv::countNonZero(a), 0.5 * a.total());
 }
 
@@ -145,7 +159,8 @@ TEST(DepthRegistration, NearestWinsWhereTwoPixelsLand) {
   c.width = 41;
   c.height = 1;
   c.params = {10, 10, 20, 0};
-  const Rigid3d color_from_depth(Eigen::Quaterniond::Identity(), Eigen::Vector3d(-0.5, 0, 0));
+  const Rigid3d color_from_depth(Eigen::Quaterniond::Identity(),
+                                 Eigen::Vector3d(-0.5, 0, 0));
   cv::Mat d(1, 41, CV_16UC1, cv::Scalar(0));
   // colour pixel uc: x_c / z = (uc - 20) / 10 -> x_d = x_c + 0.5.
   // uc = 18: far z = 5: x_c = -1, x_d = -0.5 -> u_d = 20 - 1 = 19.
@@ -154,7 +169,8 @@ TEST(DepthRegistration, NearestWinsWhereTwoPixelsLand) {
   d.at<uint16_t>(0, 28) = 500;
   DepthRegistrationOptions centre_only;
   centre_only.splat_footprint = false;
-  const cv::Mat a = DepthRegistration(c, c, color_from_depth, 0.001, centre_only).Register(d);
+  const cv::Mat a =
+      DepthRegistration(c, c, color_from_depth, 0.001, centre_only).Register(d);
   EXPECT_EQ(a.at<uint16_t>(0, 18), 500);
 }
 

@@ -297,7 +297,8 @@ std::vector<uint8_t> EncodeString(const std::string& v) {
 // packages (std_msgs 0.5, sensor_msgs 1.13, geometry_msgs 1.13, tf2_msgs).
 namespace {
 constexpr const char* kSep =
-    "================================================================================\n";
+    "=========================================================================="
+    "======\n";
 const std::string kHeaderDef = std::string(kSep) +
                                "MSG: std_msgs/Header\n"
                                "uint32 seq\ntime stamp\nstring frame_id\n";
@@ -314,8 +315,10 @@ const std::string kCameraInfoDef =
     "MSG: sensor_msgs/RegionOfInterest\nuint32 x_offset\nuint32 y_offset\n"
     "uint32 height\nuint32 width\nbool do_rectify\n";
 const std::string kVectorQuatDef =
-    std::string(kSep) + "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n" +
-    kSep + "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n";
+    std::string(kSep) +
+    "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n" + kSep +
+    "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 "
+    "w\n";
 const std::string kTransformDef =
     "Vector3 translation\nQuaternion rotation\n" + kVectorQuatDef;
 const std::string kTfMessageDef =
@@ -325,9 +328,8 @@ const std::string kTfMessageDef =
     kHeaderDef + kSep + "MSG: geometry_msgs/Transform\n" + kTransformDef;
 }  // namespace
 
-const MessageType kImageType{"sensor_msgs/Image",
-                             "060021388200f6f0f447d0fcd9c64743",
-                             kImageDef.c_str()};
+const MessageType kImageType{
+    "sensor_msgs/Image", "060021388200f6f0f447d0fcd9c64743", kImageDef.c_str()};
 const MessageType kCameraInfoType{"sensor_msgs/CameraInfo",
                                   "c9a58c1b0b154e0e6da7578cb991d214",
                                   kCameraInfoDef.c_str()};
@@ -337,14 +339,11 @@ const MessageType kTransformType{"geometry_msgs/Transform",
 const MessageType kTfMessageType{"tf2_msgs/TFMessage",
                                  "94810edda583a504dfda3829e70d7eec",
                                  kTfMessageDef.c_str()};
-const MessageType kFloat32Type{"std_msgs/Float32",
-                               "73fcbf46b49191e672908e50842a83d4",
-                               "float32 data\n"};
-const MessageType kUInt32Type{"std_msgs/UInt32",
-                              "304a39449588c7f8ce2df6e8001c5fce",
-                              "uint32 data\n"};
-const MessageType kStringType{"std_msgs/String",
-                              "992ce8a1687cec8c8bd883ec73ca41d1",
-                              "string data\n"};
+const MessageType kFloat32Type{
+    "std_msgs/Float32", "73fcbf46b49191e672908e50842a83d4", "float32 data\n"};
+const MessageType kUInt32Type{
+    "std_msgs/UInt32", "304a39449588c7f8ce2df6e8001c5fce", "uint32 data\n"};
+const MessageType kStringType{
+    "std_msgs/String", "992ce8a1687cec8c8bd883ec73ca41d1", "string data\n"};
 
 }  // namespace treemorph::recording

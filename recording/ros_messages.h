@@ -82,7 +82,8 @@ struct RosTransformStamped {
 
 // Decoders: `bytes` is one whole serialized message. Trailing bytes after
 // the last field are an error (a sign of a wrong type or a corrupt length).
-RosHeader DecodeHeaderPrefix(const uint8_t* bytes, size_t size);  // only the header
+RosHeader DecodeHeaderPrefix(const uint8_t* bytes,
+                             size_t size);  // only the header
 RosImage DecodeImage(const uint8_t* bytes, size_t size);
 RosCameraInfo DecodeCameraInfo(const uint8_t* bytes, size_t size);
 RosTransform DecodeTransform(const uint8_t* bytes, size_t size);

@@ -23,7 +23,8 @@ RosImage SampleImage() {
 TEST(RosMessages, ImageRoundTripsAndHasTheRosLayout) {
   const RosImage m = SampleImage();
   const std::vector<uint8_t> b = EncodeImage(m);
-  // header 4+8+4+26, height, width, encoding 4+4, is_bigendian, step, data 4+18.
+  // header 4+8+4+26, height, width, encoding 4+4, is_bigendian, step, data
+  // 4+18.
   EXPECT_EQ(b.size(), 4u + 8 + 4 + 26 + 4 + 4 + 8 + 1 + 4 + 4 + 18);
   uint32_t sec;
   std::memcpy(&sec, b.data() + 4, 4);
@@ -60,7 +61,8 @@ TEST(RosMessages, AHugeLengthFieldIsRejectedBeforeAllocating) {
     DecodeImage(b.data(), b.size());
     FAIL() << "no error";
   } catch (const MessageError& e) {
-    EXPECT_NE(std::string(e.what()).find("data"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("data"), std::string::npos)
+        << e.what();
   }
   // A frame_id claiming 3 GB.
   std::vector<uint8_t> c = EncodeImage(SampleImage());
@@ -88,13 +90,15 @@ TEST(RosMessages, CameraInfoRoundTrips) {
   for (int i = 0; i < 9; ++i) EXPECT_EQ(d.K[i], K[i]);
   EXPECT_EQ(d.P[3], -30.0);
   EXPECT_EQ(d.roi_do_rectify, 1);
-  for (size_t n = 0; n < b.size(); ++n) EXPECT_THROW(DecodeCameraInfo(b.data(), n), MessageError);
+  for (size_t n = 0; n < b.size(); ++n)
+    EXPECT_THROW(DecodeCameraInfo(b.data(), n), MessageError);
 }
 
 TEST(RosMessages, TransformsAndScalarsRoundTrip) {
   RosTransform t;
   t.translation = Eigen::Vector3d(0.015, -0.0002, 0.0004);
-  t.rotation = Eigen::Quaterniond(Eigen::AngleAxisd(0.01, Eigen::Vector3d::UnitY()));
+  t.rotation =
+      Eigen::Quaterniond(Eigen::AngleAxisd(0.01, Eigen::Vector3d::UnitY()));
   std::vector<uint8_t> b = EncodeTransform(t);
   ASSERT_EQ(b.size(), 56u);
   const RosTransform d = DecodeTransform(b.data(), b.size());
@@ -112,7 +116,8 @@ TEST(RosMessages, TransformsAndScalarsRoundTrip) {
   ASSERT_EQ(dt.size(), 2u);
   EXPECT_EQ(dt[1].child_frame_id, "b");
   EXPECT_EQ(dt[1].transform.translation, t.translation);
-  for (size_t n = 0; n < b.size(); ++n) EXPECT_THROW(DecodeTfMessage(b.data(), n), MessageError);
+  for (size_t n = 0; n < b.size(); ++n)
+    EXPECT_THROW(DecodeTfMessage(b.data(), n), MessageError);
 
   b = EncodeFloat32(0.0001f);
   EXPECT_EQ(DecodeFloat32(b.data(), b.size()), 0.0001f);
@@ -127,7 +132,8 @@ TEST(RosMessages, TypesCarryTheRosMd5Sums) {
   EXPECT_STREQ(kImageType.md5sum, "060021388200f6f0f447d0fcd9c64743");
   EXPECT_STREQ(kCameraInfoType.md5sum, "c9a58c1b0b154e0e6da7578cb991d214");
   EXPECT_STREQ(kTransformType.datatype, "geometry_msgs/Transform");
-  EXPECT_NE(std::string(kImageType.definition).find("MSG: std_msgs/Header"), std::string::npos);
+  EXPECT_NE(std::string(kImageType.definition).find("MSG: std_msgs/Header"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -14,9 +14,9 @@
 namespace treemorph::recording {
 namespace {
 
-constexpr double kGroundY = 1.1;   // ground plane, below the camera
-constexpr double kWallZ = 3.5;     // wall behind the trunks
-constexpr double kTrunkZ = 1.5;    // trunk axes (vertical)
+constexpr double kGroundY = 1.1;  // ground plane, below the camera
+constexpr double kWallZ = 3.5;    // wall behind the trunks
+constexpr double kTrunkZ = 1.5;   // trunk axes (vertical)
 constexpr double kTrunkSpacing = 1.2;
 constexpr double kTrunkRadius = 0.1;
 
@@ -75,9 +75,9 @@ double Trace(const Eigen::Vector3d& o, const Eigen::Vector3d& d,
                            static_cast<int>(std::floor(hit.y() / 0.08)));
     } else {
       const double angle = std::atan2(hit.z() - kTrunkZ, hit.x() - trunk_cx);
-      *colour = CellColour(2 + trunk,
-                           static_cast<int>(std::floor(angle * kTrunkRadius / 0.03)),
-                           static_cast<int>(std::floor(hit.y() / 0.05)));
+      *colour = CellColour(
+          2 + trunk, static_cast<int>(std::floor(angle * kTrunkRadius / 0.03)),
+          static_cast<int>(std::floor(hit.y() / 0.05)));
     }
   }
   return best;
@@ -102,11 +102,14 @@ void Render(const CameraIntrinsics& camera,
             cv::Mat* depth, cv::Mat* bgr) {
   const Eigen::Matrix3d R = world_from_camera.RotationMatrix();
   const Eigen::Vector3d o = world_from_camera.translation;
-  if (depth) *depth = cv::Mat(camera.height, camera.width, CV_16UC1, cv::Scalar(0));
-  if (bgr) *bgr = cv::Mat(camera.height, camera.width, CV_8UC3, cv::Scalar(0, 0, 0));
+  if (depth)
+    *depth = cv::Mat(camera.height, camera.width, CV_16UC1, cv::Scalar(0));
+  if (bgr)
+    *bgr = cv::Mat(camera.height, camera.width, CV_8UC3, cv::Scalar(0, 0, 0));
   for (int v = 0; v < camera.height; ++v) {
     for (int u = 0; u < camera.width; ++u) {
-      const Eigen::Vector3d& ray = rays[static_cast<size_t>(v) * camera.width + u];
+      const Eigen::Vector3d& ray =
+          rays[static_cast<size_t>(v) * camera.width + u];
       cv::Vec3b colour(0, 0, 0);
       // The ray has z = 1 in the camera frame, so t is the camera z.
       const double t = Trace(o, R * ray, bgr ? &colour : nullptr);
@@ -173,25 +176,31 @@ CameraIntrinsics SyntheticBagOptions::DefaultDepth() {
 }
 Rigid3d SyntheticBagOptions::DefaultDepthFromColor() {
   const double yaw = 0.5 * M_PI / 180.0;
-  return Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY())),
-                 Eigen::Vector3d(-0.015, 0.0002, 0.0005));
+  return Rigid3d(
+      Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY())),
+      Eigen::Vector3d(-0.015, 0.0002, 0.0005));
 }
 
 void SyntheticBagOptions::Check() const {
-  RequireOption(num_frames >= 1, "SyntheticBagOptions", "num_frames", "must be >= 1");
+  RequireOption(num_frames >= 1, "SyntheticBagOptions", "num_frames",
+                "must be >= 1");
   RequireOption(fps > 0, "SyntheticBagOptions", "fps", "must be > 0");
-  RequireOption(depth_fps >= 0, "SyntheticBagOptions", "depth_fps", "must be >= 0");
-  RequireOption(depth_scale > 0, "SyntheticBagOptions", "depth_scale", "must be > 0");
-  RequireOption(compression == "none" || compression == "lz4" || compression == "bz2",
-                "SyntheticBagOptions", "compression", "must be none, lz4 or bz2");
+  RequireOption(depth_fps >= 0, "SyntheticBagOptions", "depth_fps",
+                "must be >= 0");
+  RequireOption(depth_scale > 0, "SyntheticBagOptions", "depth_scale",
+                "must be > 0");
+  RequireOption(
+      compression == "none" || compression == "lz4" || compression == "bz2",
+      "SyntheticBagOptions", "compression", "must be none, lz4 or bz2");
   RequireOption(color.width > 0 && depth.width > 0, "SyntheticBagOptions",
                 "color/depth", "need a size");
 }
 
 Rigid3d SyntheticWorldFromColor(const SyntheticBagOptions& options, int i) {
   const int moving = std::max(0, i - options.still_frames);
-  return Rigid3d(Eigen::Quaterniond::Identity(),
-                 Eigen::Vector3d(options.speed_mps * moving / options.fps, 0, 0));
+  return Rigid3d(
+      Eigen::Quaterniond::Identity(),
+      Eigen::Vector3d(options.speed_mps * moving / options.fps, 0, 0));
 }
 
 cv::Mat RenderDepth(const CameraIntrinsics& camera,
@@ -227,7 +236,8 @@ std::vector<uint8_t> EncodeColorPixels(const cv::Mat& bgr,
     out = cv::Mat(bgr.rows, bgr.cols, CV_8UC2);
     const bool uyvy = encoding == "yuv422";  // ROS yuv422 = UYVY byte order
     auto clamp = [](double v) {
-      return static_cast<uint8_t>(std::min(255.0, std::max(0.0, std::round(v))));
+      return static_cast<uint8_t>(
+          std::min(255.0, std::max(0.0, std::round(v))));
     };
     for (int r = 0; r < bgr.rows; ++r) {
       const cv::Vec3b* in = bgr.ptr<cv::Vec3b>(r);
@@ -242,22 +252,25 @@ std::vector<uint8_t> EncodeColorPixels(const cv::Mat& bgr,
         }
         uint8_t* q = o + 2 * c;
         if (uyvy) {
-          q[0] = clamp(u), q[1] = clamp(y[0]), q[2] = clamp(v), q[3] = clamp(y[1]);
+          q[0] = clamp(u), q[1] = clamp(y[0]), q[2] = clamp(v),
+          q[3] = clamp(y[1]);
         } else {
-          q[0] = clamp(y[0]), q[1] = clamp(u), q[2] = clamp(y[1]), q[3] = clamp(v);
+          q[0] = clamp(y[0]), q[1] = clamp(u), q[2] = clamp(y[1]),
+          q[3] = clamp(v);
         }
       }
     }
   } else {
-    throw std::invalid_argument("EncodeColorPixels: unknown encoding " + encoding);
+    throw std::invalid_argument("EncodeColorPixels: unknown encoding " +
+                                encoding);
   }
   out = out.isContinuous() ? out : out.clone();
   *step = static_cast<uint32_t>(out.cols * out.elemSize());
-  return std::vector<uint8_t>(out.data, out.data + out.total() * out.elemSize());
+  return std::vector<uint8_t>(out.data,
+                              out.data + out.total() * out.elemSize());
 }
 
-void WriteSyntheticBag(const std::string& path,
-                       const SyntheticBagOptions& o) {
+void WriteSyntheticBag(const std::string& path, const SyntheticBagOptions& o) {
   o.Check();
   const bool rs = o.layout == BagLayout::kLibrealsense;
   const std::string depth_encoding =
@@ -265,7 +278,8 @@ void WriteSyntheticBag(const std::string& path,
   const std::string color_topic =
       rs ? "/device_0/sensor_1/Color_0/image/data" : "/camera/color/image_raw";
   const std::string color_info_topic =
-      rs ? "/device_0/sensor_1/Color_0/info/camera_info" : "/camera/color/camera_info";
+      rs ? "/device_0/sensor_1/Color_0/info/camera_info"
+         : "/camera/color/camera_info";
   const std::string depth_topic =
       rs ? "/device_0/sensor_0/Depth_0/image/data"
          : (o.aligned_depth ? "/camera/aligned_depth_to_color/image_raw"
@@ -275,16 +289,16 @@ void WriteSyntheticBag(const std::string& path,
          : (o.aligned_depth ? "/camera/aligned_depth_to_color/camera_info"
                             : "/camera/depth/camera_info");
   const std::string color_frame = "camera_color_optical_frame";
-  const std::string depth_frame = o.aligned_depth ? color_frame
-                                                  : "camera_depth_optical_frame";
+  const std::string depth_frame =
+      o.aligned_depth ? color_frame : "camera_depth_optical_frame";
   const std::string tmp = path + ".tmp";
   try {
     rosbag::Bag bag;
     bag.open(tmp, rosbag::bagmode::Write);
     if (o.compression == "lz4") bag.setCompression(rosbag::compression::LZ4);
     if (o.compression == "bz2") bag.setCompression(rosbag::compression::BZ2);
-    auto write = [&](const std::string& topic, double t, const MessageType& type,
-                     std::vector<uint8_t> bytes) {
+    auto write = [&](const std::string& topic, double t,
+                     const MessageType& type, std::vector<uint8_t> bytes) {
       RawMessage m;
       m.type = &type;
       m.bytes = std::move(bytes);
@@ -305,11 +319,11 @@ void WriteSyntheticBag(const std::string& path,
               EncodeCameraInfo(InfoFor(o.depth, "Brown Conrady", none)));
       }
       if (o.write_color_info) {
-        RosCameraInfo info = InfoFor(
-            o.color,
-            o.color.model == CameraModelId::kPinhole ? "Inverse Brown Conrady"
-                                                     : "Brown Conrady",
-            none);
+        RosCameraInfo info = InfoFor(o.color,
+                                     o.color.model == CameraModelId::kPinhole
+                                         ? "Inverse Brown Conrady"
+                                         : "Brown Conrady",
+                                     none);
         info.width += o.color_info_width_delta;
         write(color_info_topic, 0, kCameraInfoType, EncodeCameraInfo(info));
       }
@@ -321,8 +335,9 @@ void WriteSyntheticBag(const std::string& path,
               EncodeTransform(ToRos(color_from_depth)));
       }
       write("/device_0/sensor_0/Infrared_2/tf/0", 0, kTransformType,
-            EncodeTransform(ToRos(Rigid3d(Eigen::Quaterniond::Identity(),
-                                          Eigen::Vector3d(-o.baseline_m, 0, 0)))));
+            EncodeTransform(
+                ToRos(Rigid3d(Eigen::Quaterniond::Identity(),
+                              Eigen::Vector3d(-o.baseline_m, 0, 0)))));
     } else if (o.write_extrinsics) {
       // camera_link = the depth optical frame here; the colour frame at
       // depth_from_color from it (TF: parent_from_child).
@@ -333,7 +348,8 @@ void WriteSyntheticBag(const std::string& path,
       tfs[1].header = tfs[0].header;
       tfs[1].child_frame_id = color_frame;
       tfs[1].transform = ToRos(o.depth_from_color);
-      write("/tf_static", o.start_time_s - 0.5, kTfMessageType, EncodeTfMessage(tfs));
+      write("/tf_static", o.start_time_s - 0.5, kTfMessageType,
+            EncodeTfMessage(tfs));
     }
     if (!rs) {
       // The right IR camera's info (its P holds -fx * baseline), and with
@@ -343,10 +359,12 @@ void WriteSyntheticBag(const std::string& path,
       h.frame_id = "camera_infra2_optical_frame";
       RosCameraInfo ir2 = InfoFor(o.depth, "plumb_bob", h);
       ir2.P[3] = -o.depth.FocalX() * o.baseline_m;
-      write("/camera/infra2/camera_info", o.start_time_s - 0.5, kCameraInfoType, EncodeCameraInfo(ir2));
+      write("/camera/infra2/camera_info", o.start_time_s - 0.5, kCameraInfoType,
+            EncodeCameraInfo(ir2));
       if (o.aligned_depth) {
         h.frame_id = "camera_depth_optical_frame";
-        write("/camera/depth/camera_info", o.start_time_s - 0.5, kCameraInfoType,
+        write("/camera/depth/camera_info", o.start_time_s - 0.5,
+              kCameraInfoType,
               EncodeCameraInfo(InfoFor(o.depth, "plumb_bob", h)));
       }
     }
@@ -354,12 +372,14 @@ void WriteSyntheticBag(const std::string& path,
     const std::vector<Eigen::Vector3d> depth_rays = Rays(depth_camera);
     const double depth_fps = o.depth_fps > 0 ? o.depth_fps : o.fps;
     const double duration = (o.num_frames - 1) / o.fps;
-    const int num_depth = static_cast<int>(std::floor(duration * depth_fps + 1e-9)) + 1;
+    const int num_depth =
+        static_cast<int>(std::floor(duration * depth_fps + 1e-9)) + 1;
     // Interleave colour and depth frames in time order.
     int ci = 0, di = 0;
     while (ci < o.num_frames || di < num_depth) {
       const double tc = ci < o.num_frames ? ci / o.fps : 1e300;
-      const double td = di < num_depth ? di / depth_fps + o.depth_time_offset_s : 1e300;
+      const double td =
+          di < num_depth ? di / depth_fps + o.depth_time_offset_s : 1e300;
       const bool colour_next = tc <= td;
       const double t_rel = colour_next ? tc : td;
       const double stamp = o.start_time_s + t_rel;
@@ -373,7 +393,8 @@ void WriteSyntheticBag(const std::string& path,
       RosHeader header;
       header.stamp = RosTime::FromSeconds(stamp);
       // realsense-ros: the bag time is when the message arrived.
-      const double bag_time = rs ? stamp : stamp + (colour_next ? 0.004 : 0.007);
+      const double bag_time =
+          rs ? stamp : stamp + (colour_next ? 0.004 : 0.007);
       if (colour_next) {
         header.seq = ci;
         header.frame_id = color_frame;
@@ -384,14 +405,16 @@ void WriteSyntheticBag(const std::string& path,
           img.header = header;
           img.width = o.color.width;
           img.height = o.color.height;
-          img.encoding = o.color_encoding_label.empty() ? o.color_encoding
-                                                        : o.color_encoding_label;
+          img.encoding = o.color_encoding_label.empty()
+                             ? o.color_encoding
+                             : o.color_encoding_label;
           img.data = EncodeColorPixels(bgr, o.color_encoding, &img.step);
           write(color_topic, bag_time, kImageType, EncodeImage(img));
           if (!rs && o.write_color_info) {
             RosCameraInfo info = InfoFor(o.color, "plumb_bob", header);
             info.width += o.color_info_width_delta;
-            write(color_info_topic, bag_time, kCameraInfoType, EncodeCameraInfo(info));
+            write(color_info_topic, bag_time, kCameraInfoType,
+                  EncodeCameraInfo(info));
           }
         }
         ++ci;
@@ -400,9 +423,11 @@ void WriteSyntheticBag(const std::string& path,
         header.frame_id = depth_frame;
         if (o.write_depth) {
           const Rigid3d world_from_depth =
-              o.aligned_depth ? world_from_color : world_from_color * color_from_depth;
+              o.aligned_depth ? world_from_color
+                              : world_from_color * color_from_depth;
           cv::Mat depth;
-          Render(depth_camera, depth_rays, world_from_depth, o.depth_scale, &depth, nullptr);
+          Render(depth_camera, depth_rays, world_from_depth, o.depth_scale,
+                 &depth, nullptr);
           RosImage img;
           img.header = header;
           img.width = depth_camera.width;

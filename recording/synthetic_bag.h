@@ -20,7 +20,8 @@
 namespace treemorph::recording {
 
 enum class BagLayout { kLibrealsense, kRealsenseRos };
-const char* BagLayoutName(BagLayout layout);  // "librealsense" / "realsense-ros"
+const char* BagLayoutName(
+    BagLayout layout);  // "librealsense" / "realsense-ros"
 
 struct SyntheticBagOptions {
   BagLayout layout = BagLayout::kLibrealsense;
@@ -38,7 +39,7 @@ struct SyntheticBagOptions {
   double baseline_m = 0.05;  // written as the right IR stream's extrinsics / P
 
   std::string color_encoding = "rgb8";  // rgb8 bgr8 rgba8 bgra8 yuyv yuv422
-  std::string depth_encoding = "";      // "" = the layout's own (mono16 / 16UC1)
+  std::string depth_encoding = "";  // "" = the layout's own (mono16 / 16UC1)
   bool depth_big_endian = false;
   // realsense-ros only: publish /camera/aligned_depth_to_color/image_raw
   // (rendered in the colour camera) instead of /camera/depth/image_rect_raw.
@@ -53,10 +54,13 @@ struct SyntheticBagOptions {
   bool write_color_info = true, write_depth_info = true;
   bool write_extrinsics = true, write_depth_units = true;
   int color_info_width_delta = 0;  // camera_info width = image width + delta
-  std::string color_encoding_label;  // written as the encoding ("" = color_encoding)
+  std::string
+      color_encoding_label;  // written as the encoding ("" = color_encoding)
 
-  static CameraIntrinsics DefaultColor();  // 640x480 PINHOLE 615 615 319.5 239.5
-  static CameraIntrinsics DefaultDepth();  // 640x480 PINHOLE 385 385 320.2 238.7
+  static CameraIntrinsics
+  DefaultColor();  // 640x480 PINHOLE 615 615 319.5 239.5
+  static CameraIntrinsics
+  DefaultDepth();  // 640x480 PINHOLE 385 385 320.2 238.7
   static Rigid3d DefaultDepthFromColor();  // -15 mm in x, 0.5 degree yaw
   void Check() const;
 };
