@@ -2,7 +2,9 @@
 
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
+#include <console_bridge/console.h>
 #include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -49,6 +51,96 @@ std::string Fixed(double v, int digits) {
   return buf;
 }
 
+// rosbag_storage does not check every offset of a bag's index against the
+// chunk it points into: some corrupt files crash it (SIGSEGV) rather than
+// throw. So the bag is first read end to end in a child process; when the
+// child dies of a signal, the parent reports the file as corrupt, naming the
+// message the child was reading. The child only looks for crashes; every
+// other problem is found and reported by the parent's own reading.
+void ProbeBagInChild(const std::string& path) {
+  int fds[2];
+  if (::pipe(fds) != 0) return;  // no probe; the import itself still runs
+  std::fflush(nullptr);
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(fds[0]);
+    ::close(fds[1]);
+    return;
+  }
+  if (pid == 0) {
+    ::close(fds[0]);
+    console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_NONE);
+    auto say = [&](const std::string& line) {
+      const char* p = line.data();
+      size_t left = line.size();
+      while (left > 0) {
+        const ssize_t n = ::write(fds[1], p, left);
+        if (n <= 0) return;
+        p += n;
+        left -= static_cast<size_t>(n);
+      }
+    };
+    try {
+      rosbag::Bag bag;
+      bag.open(path, rosbag::bagmode::Read);
+      rosbag::View view(bag);
+      std::vector<uint8_t> buffer;
+      for (const rosbag::MessageInstance& m : view) {
+        char t[48];
+        std::snprintf(t, sizeof(t), "%.9f", m.getTime().toSec());
+        say(m.getTopic() + "\t" + t + "\n");
+        const uint32_t n = m.size();
+        if (n > kMaxMessageBytes) continue;
+        buffer.resize(n);
+        ros::serialization::OStream stream(buffer.data(), n);
+        m.write(stream);
+      }
+    } catch (...) {
+    }
+    ::close(fds[1]);
+    ::_exit(0);
+  }
+  ::close(fds[1]);
+  std::string last, pending;
+  double t0 = -1;
+  char chunk[4096];
+  for (;;) {
+    const ssize_t n = ::read(fds[0], chunk, sizeof(chunk));
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) break;
+    pending.append(chunk, static_cast<size_t>(n));
+    size_t nl;
+    while ((nl = pending.find('\n')) != std::string::npos) {
+      last = pending.substr(0, nl);
+      pending.erase(0, nl + 1);
+      const size_t tab = last.find('\t');
+      if (t0 < 0 && tab != std::string::npos) {
+        const double t = std::atof(last.c_str() + tab + 1);
+        if (t >= 1.0) t0 = t;
+      }
+    }
+  }
+  ::close(fds[0]);
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (!WIFSIGNALED(status)) return;
+  const std::string signal = std::to_string(WTERMSIG(status));
+  const size_t tab = last.find('\t');
+  if (tab == std::string::npos) {
+    throw InputError(path, "corrupt bag: the ROS bag library crashed (signal " +
+                               signal + ") opening it (damaged index?)");
+  }
+  const double t = std::atof(last.c_str() + tab + 1);
+  const std::string when =
+      t < 1.0 ? "at the start (static information)"
+              : "at t=" + Fixed(t - (t0 < 0 ? t : t0), 3) + " s";
+  throw InputError(path, "topic " + last.substr(0, tab) + " " + when +
+                             ": corrupt bag: the ROS bag library crashed "
+                             "(signal " + signal +
+                             ") reading this message (damaged chunk or index)");
+}
+
 // Reads messages of the bag, turning every failure into
 // InputError(bag, "topic T at t=... s: problem").
 class BagReader {
@@ -59,6 +151,8 @@ class BagReader {
       throw InputError(path, fs::exists(path, ec) ? "not a regular file"
                                                   : "file does not exist");
     }
+    console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_NONE);
+    ProbeBagInChild(path);
     try {
       bag_.open(path, rosbag::bagmode::Read);
     } catch (const rosbag::BagUnindexedException&) {

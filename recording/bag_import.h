@@ -25,6 +25,11 @@
 // SIDE/depth/NNNNNN.png into a temporary folder, checked as validate_row
 // checks a side, moved into ROW/SIDE, and ROW/rig.json is written last.
 // Any failure leaves ROW as it was (no PNG, no rig.json).
+//
+// rosbag_storage crashes (SIGSEGV) on some corrupt files instead of
+// throwing, so the bag is first read end to end in a forked child; a child
+// killed by a signal becomes an InputError naming the message it was
+// reading. This costs one more read of the bag.
 
 #include <functional>
 #include <optional>
