@@ -498,7 +498,10 @@ void WriteModelFiles(
     }
   };
   try {
-    for (const auto& [name, contents] : files) {
+    // (Not a structured binding: clang 14 cannot capture one in a lambda.)
+    for (const auto& file : files) {
+      const std::string& name = file.first;
+      const std::string& contents = file.second;
       const std::string final_path = Join(folder, name.c_str());
       const std::string tmp =
           Join(folder,

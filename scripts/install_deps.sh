@@ -13,6 +13,10 @@ PACKAGES=(
   libeigen3-dev libceres-dev libgoogle-glog-dev libgflags-dev
   libopencv-dev libflann-dev libpcl-dev libcgal-dev libsqlite3-dev
   nlohmann-json3-dev libgtest-dev libgmock-dev
+  # fuzzing and the sanitizer build (scripts/fuzz.sh, scripts/test.sh
+  # --sanitize): clang 14 with libFuzzer and the sanitizer runtimes, and
+  # llvm-14 for llvm-symbolizer (source lines in reports)
+  clang-14 libclang-rt-14-dev llvm-14
   # report plots, report checks and the batch workflow
   python3 python3-numpy python3-matplotlib chromium snakemake
 )

@@ -414,8 +414,11 @@ ImportReport ImportAnnotations(
     }
     plan.push_back(std::move(p));
   }
-  EnsureSchema(db);
+  // One transaction for everything, the treemorph tables included: a
+  // process killed at any point leaves the database as it was or with the
+  // whole import, never with new tables but no rows, or half the images.
   db.InTransaction([&] {
+    EnsureSchema(db);  // nested: a savepoint of this transaction
     for (const Planned& p : plan) {
       ReplaceAnnotationsForImage(db, p.image_name, p.shapes, p.source);
     }

@@ -30,3 +30,18 @@ set_tests_properties(run_row_lock_test PROPERTIES LABELS integration TIMEOUT 300
 add_test(NAME side_offsets_test
          COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/side_offsets_test.py)
 set_tests_properties(side_offsets_test PROPERTIES LABELS unit TIMEOUT 60)
+
+# A user's COLMAP database survives SIGKILL during import_annotations: 30
+# kills at seeded random moments (anywhere, during the write, inside the
+# transaction's WAL write), each leaving exactly the before or the after
+# state, integrity_check ok and openable by stock database_cleaner (Python
+# standard library, the built treemorph and stock COLMAP; ~30 s). The
+# benchmark runs it with >= 200 kills (bench/fuzz.md).
+if(COLMAP_EXECUTABLE)
+  add_test(NAME kill_import_test
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/kill_import_test.py
+                   --treemorph $<TARGET_FILE:treemorph>
+                   --colmap ${COLMAP_EXECUTABLE} --kills 30 --seed 1
+                   --images 150)
+  set_tests_properties(kill_import_test PROPERTIES LABELS integration TIMEOUT 600)
+endif()
