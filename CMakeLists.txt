@@ -69,7 +69,12 @@ add_subdirectory(synth)
 add_subdirectory(semantic)
 add_subdirectory(merge)
 add_subdirectory(morphology)
-add_subdirectory(cli)
+# The sanitizer build is of the unit tests: the CLI and the integration
+# tests (whole pipelines through the binary) are left out, they would take
+# hours under ASan.
+if(NOT TREEMORPH_SANITIZE)
+  add_subdirectory(cli)
+endif()
 endif()
 if(TREEMORPH_BUILD_TESTS)
   add_subdirectory(tests)

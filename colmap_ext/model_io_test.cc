@@ -694,3 +694,30 @@ TEST(Reconstruction, Helpers) {
 
 }  // namespace
 }  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// The hostile count (fuzz/corpus/images_bin/regress_*): images.bin
+// declaring 2^31 images in 72 bytes is refused before anything is
+// allocated (the fuzz harness runs it under a 2 GB malloc limit).
+TEST(ModelIo, FuzzRegressionHugeImageCountIsRefused) {
+  const auto inputs = test::FuzzRegressionInputs("images_bin");
+  ASSERT_GE(inputs.size(), 1u);
+  for (const std::string& input : inputs) {
+    SCOPED_TRACE(input);
+    TempDir dir;
+    fs::create_directories(dir / "m");
+    fs::copy_file(input, dir / "m/images.bin");
+    WriteFileAtomically(dir / "m/cameras.bin", [](std::ostream& out) {
+      out.write("\0\0\0\0\0\0\0\0", 8);
+    });
+    WriteFileAtomically(dir / "m/points3D.bin", [](std::ostream& out) {
+      out.write("\0\0\0\0\0\0\0\0", 8);
+    });
+    ExpectInputError([&] { ReadModel(dir / "m"); }, {"images.bin", "count"});
+  }
+}
+
+}  // namespace
+}  // namespace treemorph

@@ -1,5 +1,7 @@
 #include "colmap_ext/pcd_io.h"
 
+#include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -34,6 +36,12 @@ struct PcdHeader {
   size_t data_offset = 0;  // byte offset of the data in the file
 };
 
+// Bounds of the header's numbers: WIDTH, HEIGHT and POINTS at most 2^31
+// (their products stay far from overflowing), a field's SIZE or COUNT at
+// most 2^20.
+constexpr long long kMaxHeaderCount = 1LL << 31;
+constexpr long long kMaxFieldCount = 1LL << 20;
+
 std::vector<std::string> Tokens(const std::string& line) {
   std::istringstream in(line);
   std::vector<std::string> out;
@@ -42,12 +50,20 @@ std::vector<std::string> Tokens(const std::string& line) {
   return out;
 }
 
+// A header count in [0, max]: larger values (or ones strtoll cannot hold)
+// are refused here, so that no product of counts overflows later.
 long long ParseCount(const std::string& s, const std::string& path,
-                     const std::string& key) {
+                     const std::string& key,
+                     long long max = kMaxHeaderCount) {
   char* end = nullptr;
+  errno = 0;
   const long long v = std::strtoll(s.c_str(), &end, 10);
-  if (s.empty() || *end != '\0' || v < 0) {
+  if (s.empty() || *end != '\0' || v < 0 || errno == ERANGE) {
     throw InputError(path, "malformed PCD header: " + key + " \"" + s + "\"");
+  }
+  if (v > max) {
+    throw InputError(path, "malformed PCD header: " + key + " " + s +
+                               " is larger than " + std::to_string(max));
   }
   return v;
 }
@@ -75,7 +91,8 @@ PcdHeader ParseHeader(const std::string& bytes, const std::string& path) {
       }
     } else if (key == "SIZE") {
       for (size_t i = 1; i < tok.size(); ++i) {
-        sizes.push_back(static_cast<int>(ParseCount(tok[i], path, "SIZE")));
+        sizes.push_back(
+            static_cast<int>(ParseCount(tok[i], path, "SIZE", kMaxFieldCount)));
       }
     } else if (key == "TYPE") {
       for (size_t i = 1; i < tok.size(); ++i) {
@@ -88,7 +105,8 @@ PcdHeader ParseHeader(const std::string& bytes, const std::string& path) {
       }
     } else if (key == "COUNT") {
       for (size_t i = 1; i < tok.size(); ++i) {
-        counts.push_back(static_cast<int>(ParseCount(tok[i], path, "COUNT")));
+        counts.push_back(static_cast<int>(
+            ParseCount(tok[i], path, "COUNT", kMaxFieldCount)));
       }
     } else if (key == "WIDTH" && tok.size() == 2) {
       h.width = ParseCount(tok[1], path, "WIDTH");
@@ -231,12 +249,14 @@ PcdCloud ReadPcd(const std::string& path) {
   const PcdField& fz = FieldOf(h, "z");
   const size_t n = static_cast<size_t>(h.points);
   PcdCloud cloud;
-  cloud.points.reserve(n);
   const auto* data =
       reinterpret_cast<const unsigned char*>(bytes.data()) + h.data_offset;
   const size_t available = bytes.size() - h.data_offset;
+  // Memory follows the file, not the header: no more points are reserved
+  // than the data could hold (an ASCII point takes at least 2 bytes).
+  cloud.points.reserve(std::min(n, available / 2));
   if (h.data == "binary") {
-    if (available < n * h.point_bytes) {
+    if (h.point_bytes == 0 || n > available / h.point_bytes) {
       throw InputError(
           path, "truncated binary PCD data: " + std::to_string(available) +
                     " bytes for " + std::to_string(n) + " points of " +
@@ -253,7 +273,11 @@ PcdCloud ReadPcd(const std::string& path) {
     if (available < 8) throw InputError(path, "truncated compressed PCD data");
     const uint32_t compressed = LittleEndian32(data);
     const uint32_t uncompressed = LittleEndian32(data + 4);
-    if (uncompressed != n * h.point_bytes || available - 8 < compressed) {
+    // LZF expands at most 264 bytes out of a 3-byte back reference, so
+    // an uncompressed size beyond 88 x the compressed one is a lie (and
+    // would be allocated up front).
+    if (uncompressed != n * h.point_bytes || available - 8 < compressed ||
+        uncompressed > 88 * static_cast<uint64_t>(compressed)) {
       throw InputError(path, "inconsistent binary_compressed PCD sizes");
     }
     std::vector<unsigned char> raw;

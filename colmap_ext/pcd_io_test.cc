@@ -197,3 +197,22 @@ TEST(LidarSlices, RealTreescopeSlices) {
 
 }  // namespace
 }  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// Fuzzing findings (fuzz/corpus/pcd/regress_*): header counts that overflow
+// (WIDTH * HEIGHT, POINTS * point size), that reserve more than the file
+// holds, an LZF size no data could expand to; each one is an InputError
+// before any large allocation.
+TEST(Pcd, FuzzRegressionInputsAreRefused) {
+  const auto inputs = test::FuzzRegressionInputs("pcd");
+  ASSERT_GE(inputs.size(), 4u);
+  for (const std::string& path : inputs) {
+    SCOPED_TRACE(path);
+    test::ExpectInputErrorAt(path, [&] { ReadPcd(path); }, {});
+  }
+}
+
+}  // namespace
+}  // namespace treemorph

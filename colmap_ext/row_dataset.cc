@@ -100,15 +100,20 @@ ImageHeader JpegHeader(const std::string& path) {
         marker == 0x01) {
       continue;  // markers without a length
     }
-    const int length = (byte() << 8) | byte();
+    const int length_hi = byte();
+    const int length = (length_hi << 8) | byte();
     if (length < 2) throw InputError(path, "malformed JPEG");
     const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 &&
                      marker != 0xC8 && marker != 0xCC;
     if (sof) {
       ImageHeader h;
       h.bit_depth = byte();
-      const int height = (byte() << 8) | byte();
-      const int width = (byte() << 8) | byte();
+      // One call per statement: the operands of | are unsequenced, so
+      // (byte() << 8) | byte() may read the two bytes in either order.
+      const int height_hi = byte();
+      const int height = (height_hi << 8) | byte();
+      const int width_hi = byte();
+      const int width = (width_hi << 8) | byte();
       h.channels = byte();
       h.size = cv::Size(width, height);
       return h;
@@ -140,12 +145,30 @@ void WriteEncoded(const std::string& path, const cv::Mat& image) {
   });
 }
 
+// Largest image decoded: 2^26 pixels (8192 x 8192; a row's frames are far
+// smaller). A PNG or JPEG header declaring more is refused before decoding,
+// which would allocate the whole image up front (a 200-byte PNG can declare
+// 30000 x 30000 RGBA: 3.6 GB).
+constexpr int64_t kMaxImagePixels = int64_t{1} << 26;
+
 cv::Mat DecodeFile(const std::string& path) {
   if (!fs::is_regular_file(path)) {
     throw InputError(path, "file does not exist");
   }
   const std::string data = ReadFileToString(path);
   if (data.empty()) throw InputError(path, "empty image file");
+  // Only PNG and JPEG are decoded (the formats of a row; OpenCV's other
+  // decoders are not offered to outside files).
+  const ImageHeader header = ReadImageHeader(path);
+  if (header.size.width <= 0 || header.size.height <= 0 ||
+      int64_t{header.size.width} * header.size.height > kMaxImagePixels) {
+    throw InputError(path, "image header declares " +
+                               std::to_string(header.size.width) + " x " +
+                               std::to_string(header.size.height) +
+                               " pixels (at most " +
+                               std::to_string(kMaxImagePixels) +
+                               " pixels are read)");
+  }
   cv::Mat image;
   try {
     image = cv::imdecode(cv::Mat(1, static_cast<int>(data.size()), CV_8U,

@@ -453,3 +453,24 @@ TEST(Side, Names) {
 
 }  // namespace
 }  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// Fuzzing finding (fuzz/corpus/color_png/regress_*): a 200-byte PNG whose
+// header declares 30000 x 30000 RGBA made OpenCV allocate 3.6 GB before
+// failing; the header is now checked first (at most 2^26 pixels).
+TEST(RowDataset, FuzzRegressionImageBombsAreRefusedBeforeDecoding) {
+  const auto inputs = test::FuzzRegressionInputs("color_png");
+  ASSERT_GE(inputs.size(), 1u);
+  for (const std::string& path : inputs) {
+    SCOPED_TRACE(path);
+    test::ExpectInputErrorAt(path, [&] { ReadColorImage(path); },
+                             {"pixels"});
+    test::ExpectInputErrorAt(path, [&] { ReadDepthPng(path, 0.001); },
+                             {"pixels"});
+  }
+}
+
+}  // namespace
+}  // namespace treemorph

@@ -17,14 +17,16 @@ inline void FuzzModelFile(const std::string& fuzzed, const uint8_t* data,
                       fuzzed.compare(fuzzed.size() - 4, 4, ".bin") == 0;
   const char* names[3] = {"cameras", "images", "points3D"};
   const uint8_t empty_bin[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  static bool others_written = false;  // the two empty files, once
   for (const char* n : names) {
     const std::string file = std::string("model/") + n + (binary ? ".bin" : ".txt");
     if (file == "model/" + fuzzed) {
       WriteScratchFile(file, data, size);
-    } else {
+    } else if (!others_written) {
       WriteScratchFile(file, empty_bin, binary ? sizeof(empty_bin) : 0);
     }
   }
+  others_written = true;
   const std::string folder = (ScratchDir() / "model").string();
   ExpectOnlyInputError([&] {
     const Reconstruction rec =

@@ -1,5 +1,7 @@
 #include "morphology/ply_io.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <map>
@@ -196,6 +198,26 @@ Header ParseHeader(const std::string& data, const std::string& path) {
 
 // Reads every element's rows into doubles (lists: count then values).
 // Returns rows of the elements up to and including `last_needed`.
+// Throws unless `count` rows of at least `min_row_bytes` (at least 1) fit
+// in the `remaining` bytes of the body: a header's count never allocates
+// more than the file can hold.
+void CheckRowCount(const Element& el, size_t min_row_bytes, size_t remaining,
+                   const std::string& path) {
+  if (el.count > remaining / std::max<size_t>(min_row_bytes, 1)) {
+    throw InputError(path, "PLY element '" + el.name + "' declares " +
+                               std::to_string(el.count) +
+                               " rows but the body has only " +
+                               std::to_string(remaining) + " bytes left");
+  }
+}
+
+// A list length read from the file: a whole number in [0, 1e6).
+int ListLength(double count, const Element& el, const std::string& path) {
+  RequireInput(count >= 0 && count < 1e6 && count == std::floor(count), path,
+               "bad PLY list length in '" + el.name + "'");
+  return static_cast<int>(count);
+}
+
 std::vector<std::vector<std::vector<double>>> ReadBody(
     const std::string& data, const Header& h, size_t last_needed,
     const std::string& path) {
@@ -204,6 +226,12 @@ std::vector<std::vector<std::vector<double>>> ReadBody(
     size_t pos = h.body_offset;
     for (size_t e = 0; e <= last_needed; ++e) {
       const Element& el = h.elements[e];
+      size_t min_row_bytes = 0;
+      for (const Property& p : el.properties) {
+        min_row_bytes += TypeSize(p.is_list ? p.count_type : p.type);
+      }
+      CheckRowCount(el, min_row_bytes, data.size() - std::min(pos, data.size()),
+                    path);
       out[e].resize(el.count);
       for (size_t r = 0; r < el.count; ++r) {
         auto& row = out[e][r];
@@ -214,10 +242,9 @@ std::vector<std::vector<std::vector<double>>> ReadBody(
                          "PLY body truncated in element '" + el.name + "'");
             const double count = ReadBinary(data.data() + pos, p.count_type);
             pos += cs;
-            RequireInput(count >= 0 && count < 1e6, path,
-                         "bad PLY list length in '" + el.name + "'");
+            const int length = ListLength(count, el, path);
             row.push_back(count);
-            for (int i = 0; i < static_cast<int>(count); ++i) {
+            for (int i = 0; i < length; ++i) {
               RequireInput(pos + TypeSize(p.type) <= data.size(), path,
                            "PLY body truncated in element '" + el.name + "'");
               row.push_back(ReadBinary(data.data() + pos, p.type));
@@ -236,8 +263,11 @@ std::vector<std::vector<std::vector<double>>> ReadBody(
     }
   } else {
     std::istringstream in(data.substr(h.body_offset));
+    const size_t body_bytes = data.size() - std::min(h.body_offset, data.size());
     for (size_t e = 0; e <= last_needed; ++e) {
       const Element& el = h.elements[e];
+      // Every row is a non-blank line: at least 1 byte each.
+      CheckRowCount(el, 1, body_bytes, path);
       out[e].resize(el.count);
       for (size_t r = 0; r < el.count; ++r) {
         std::string line;
@@ -256,7 +286,8 @@ std::vector<std::vector<std::vector<double>>> ReadBody(
                            " of element '" + el.name + "'");
           row.push_back(v);
           if (p.is_list) {
-            for (int i = 0; i < static_cast<int>(v); ++i) {
+            const int length = ListLength(v, el, path);
+            for (int i = 0; i < length; ++i) {
               double x;
               RequireInput(static_cast<bool>(row_in >> x), path,
                            "malformed PLY list in element '" + el.name + "'");
@@ -313,11 +344,20 @@ PointCloud ReadPointCloudPly(const std::string& path) {
                  "vertex " + std::to_string(r) + " is not finite");
     cloud.positions.push_back(p);
     if (ir >= 0 && ig >= 0 && ib >= 0) {
+      for (const int c : {ir, ig, ib}) {
+        RequireInput(row[c] >= 0 && row[c] < 256, path,
+                     "vertex " + std::to_string(r) +
+                         ": colour outside 0-255");
+      }
       cloud.colors.push_back({static_cast<uint8_t>(row[ir]),
                               static_cast<uint8_t>(row[ig]),
                               static_cast<uint8_t>(row[ib])});
     }
-    if (is >= 0) cloud.sides.push_back(static_cast<int8_t>(row[is]));
+    if (is >= 0) {
+      RequireInput(row[is] > -129 && row[is] < 128, path,
+                   "vertex " + std::to_string(r) + ": side outside -128-127");
+      cloud.sides.push_back(static_cast<int8_t>(row[is]));
+    }
   }
   return cloud;
 }
@@ -386,14 +426,21 @@ TriangleMesh ReadMeshPly(const std::string& path) {
   TriangleMesh mesh;
   for (const auto& row : body[vertex])
     mesh.vertices.emplace_back(row[ix], row[iy], row[iz]);
+  const Element& fe = h.elements[face];
+  RequireInput(!fe.properties.empty() && fe.properties[0].is_list, path,
+               "PLY face element does not start with a list property");
   for (const auto& row : body[face]) {
-    RequireInput(!row.empty() && row[0] == 3, path,
+    RequireInput(!row.empty() && row[0] == 3 && row.size() >= 4, path,
                  "PLY face is not a triangle");
+    // Indices are checked as doubles, before any conversion.
+    for (int k = 1; k <= 3; ++k) {
+      RequireInput(row[k] >= 0 &&
+                       row[k] < static_cast<double>(mesh.vertices.size()) &&
+                       row[k] == std::floor(row[k]),
+                   path, "PLY face index out of range");
+    }
     Eigen::Vector3i t(static_cast<int>(row[1]), static_cast<int>(row[2]),
                       static_cast<int>(row[3]));
-    RequireInput(t.minCoeff() >= 0 &&
-                     t.maxCoeff() < static_cast<int>(mesh.vertices.size()),
-                 path, "PLY face index out of range");
     mesh.triangles.push_back(t);
   }
   return mesh;

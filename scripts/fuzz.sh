@@ -18,6 +18,8 @@
 #   FUZZ_RUNS       stop each harness after this many executions instead of
 #                   SECONDS (-runs=N; SECONDS still bounds the time)
 #   FUZZ_NICE       nice level of the fuzzing runs (default 0)
+#   FUZZ_TMPDIR     where harnesses write their per-process input files
+#                   (default /dev/shm when writable: no disk I/O per input)
 #   FUZZ_ARGS       extra libFuzzer flags
 #   JOBS            build jobs (default nproc)
 set -euo pipefail
@@ -57,6 +59,12 @@ if command -v llvm-symbolizer-14 >/dev/null 2>&1; then
   export ASAN_SYMBOLIZER_PATH
 fi
 
+# The harnesses' per-input files (fuzz/fuzz_util.h: ScratchDir under TMPDIR).
+FUZZ_TMPDIR=${FUZZ_TMPDIR:-}
+if [ -z "$FUZZ_TMPDIR" ] && [ -d /dev/shm ] && [ -w /dev/shm ]; then
+  FUZZ_TMPDIR=/dev/shm
+fi
+
 failed=0
 total_start=$(date +%s)
 printf '%-14s %12s %9s %7s %7s %8s  %s\n' harness executions exec/s cov ft corpus findings
@@ -76,7 +84,7 @@ for exe in "$BUILD"/fuzz/*_fuzzer; do
   if [ -n "${FUZZ_RUNS:-}" ]; then args+=(-runs="$FUZZ_RUNS"); fi
   # shellcheck disable=SC2086
   set +e
-  (cd "$OUT" && nice -n "$NICE" "$exe" "${args[@]}" ${FUZZ_ARGS:-} "$corpus" \
+  (cd "$OUT" && TMPDIR=${FUZZ_TMPDIR:-${TMPDIR:-/tmp}} nice -n "$NICE" "$exe" "${args[@]}" ${FUZZ_ARGS:-} "$corpus" \
      > "$log" 2>&1)
   rc=$?
   set -e

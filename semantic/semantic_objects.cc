@@ -1,5 +1,7 @@
 #include "semantic/semantic_objects.h"
 
+#include <cmath>
+
 #include <nlohmann/json.hpp>
 
 #include "colmap_ext/atomic_file.h"
@@ -49,6 +51,18 @@ double Number(const json& j, const char* key, const std::string& path,
     throw InputError(path, what + " \"" + key + "\" must be a number");
   }
   return v.get<double>();
+}
+
+// A count: a whole number in [0, 2^31), checked before any conversion (a
+// negative or huge double converted to size_t / int is undefined).
+int64_t Count(const json& j, const char* key, const std::string& path,
+              const std::string& what) {
+  const double v = Number(j, key, path, what);
+  if (!(v >= 0 && v < 2147483648.0 && v == std::floor(v))) {
+    throw InputError(path, what + " \"" + key +
+                               "\" must be a whole number from 0 to 2^31-1");
+  }
+  return static_cast<int64_t>(v);
 }
 
 std::string String(const json& j, const char* key, const std::string& path,
@@ -211,7 +225,7 @@ SideSemantics ParseSideSemantics(const std::string& text,
                                       what + " frame fit " + f.image_name);
         f.height_min = Number(jf, "height_min", path, what);
         f.height_max = Number(jf, "height_max", path, what);
-        f.num_inliers = static_cast<size_t>(Number(jf, "num_inliers", path, what));
+        f.num_inliers = static_cast<size_t>(Count(jf, "num_inliers", path, what));
         f.rms_point_m = Number(jf, "rms_point_m", path, what);
         f.status = String(jf, "status", path, what);
         t.frame_fits.push_back(f);
@@ -253,7 +267,7 @@ SideSemantics ParseSideSemantics(const std::string& text,
       if (!(p.height_max > p.height_min)) {
         throw InputError(path, what + " height_max must exceed height_min");
       }
-      p.num_inliers = static_cast<size_t>(Number(jp, "num_inliers", path, what));
+      p.num_inliers = static_cast<size_t>(Count(jp, "num_inliers", path, what));
       p.rms_m = Number(jp, "rms_m", path, what);
       p.coverage = Number(jp, "coverage", path, what);
       s.poles.push_back(std::move(p));
@@ -272,7 +286,7 @@ SideSemantics ParseSideSemantics(const std::string& text,
       throw InputError(path, what + " sigmas must be positive");
     }
     t.num_wire_points =
-        static_cast<int>(Number(jt, "num_wire_points", path, what));
+        static_cast<int>(Count(jt, "num_wire_points", path, what));
     t.rms_m = Number(jt, "rms_m", path, what);
     t.along_span_m = Number(jt, "along_span_m", path, what);
     t.height_span_m = Number(jt, "height_span_m", path, what);

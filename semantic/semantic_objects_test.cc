@@ -136,3 +136,22 @@ TEST(SemanticObjects, RejectsMalformedFiles) {
 
 }  // namespace
 }  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+// Fuzzing findings (fuzz/corpus/semantics/regress_*): a negative or huge
+// count (num_inliers, num_wire_points) was converted to size_t / int
+// unchecked (undefined behaviour); now an InputError naming the field.
+TEST(SideSemantics, FuzzRegressionInputsAreRefused) {
+  const auto inputs = test::FuzzRegressionInputs("semantics");
+  ASSERT_GE(inputs.size(), 2u);
+  for (const std::string& path : inputs) {
+    SCOPED_TRACE(path);
+    test::ExpectInputErrorAt(path, [&] { ReadSideSemantics(path); },
+                             {"whole number"});
+  }
+}
+
+}  // namespace
+}  // namespace treemorph

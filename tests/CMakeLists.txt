@@ -8,8 +8,12 @@ target_compile_definitions(treemorph_test_support PRIVATE
   TREEMORPH_BINARY_DIR="${PROJECT_BINARY_DIR}"
   COLMAP_EXECUTABLE="${COLMAP_EXECUTABLE}")
 
-# Integration tests: *_itest.cc drive the built binaries.
-file(GLOB _itests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_itest.cc)
+# Integration tests: *_itest.cc drive the built binaries (not in the
+# sanitizer build, which has no CLI: see CMakeLists.txt).
+set(_itests)
+if(NOT TREEMORPH_SANITIZE)
+  file(GLOB _itests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_itest.cc)
+endif()
 foreach(t ${_itests})
   get_filename_component(_tn ${t} NAME_WE)
   add_executable(${_tn} ${t})
@@ -37,7 +41,7 @@ set_tests_properties(side_offsets_test PROPERTIES LABELS unit TIMEOUT 60)
 # state, integrity_check ok and openable by stock database_cleaner (Python
 # standard library, the built treemorph and stock COLMAP; ~30 s). The
 # benchmark runs it with >= 200 kills (bench/fuzz.md).
-if(COLMAP_EXECUTABLE)
+if(COLMAP_EXECUTABLE AND NOT TREEMORPH_SANITIZE)
   add_test(NAME kill_import_test
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/kill_import_test.py
                    --treemorph $<TARGET_FILE:treemorph>

@@ -146,4 +146,19 @@ void ExpectJacobiansMatch(const ceres::CostFunction& autodiff,
   }
 }
 
+std::vector<std::string> FuzzRegressionInputs(const std::string& harness) {
+  namespace fs = std::filesystem;
+  std::vector<std::string> out;
+  const fs::path dir = fs::path(TREEMORPH_SOURCE_DIR) / "fuzz" / "corpus" / harness;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (entry.is_regular_file() && name.rfind("regress_", 0) == 0) {
+      out.push_back(entry.path().string());
+    }
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
 }  // namespace treemorph::test

@@ -158,4 +158,9 @@ void ExpectJacobiansMatch(const ceres::CostFunction& autodiff,
                           const double* const* parameters,
                           const JacobianTolerance& tolerance);
 
+// The regression inputs of the fuzzing findings of one harness:
+// SOURCE/fuzz/corpus/<harness>/regress_* (fuzz/README.md), sorted. Each
+// library's tests feed them to the reader and expect InputError.
+std::vector<std::string> FuzzRegressionInputs(const std::string& harness);
+
 }  // namespace treemorph::test

@@ -1,0 +1,50 @@
+#include "morphology/ply_io.h"
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "colmap_ext/error.h"
+#include "tests/test_support.h"
+
+namespace treemorph {
+namespace {
+
+// Fuzzing findings (fuzz/corpus/ply/regress_*): an element count larger
+// than the body (a huge allocation), list lengths and colours / face
+// indices outside their type's range (undefined conversions), a face row
+// shorter than a triangle (read past the row). Each one is an InputError
+// naming the file, from both readers.
+TEST(Ply, FuzzRegressionInputsAreRefused) {
+  const auto inputs = test::FuzzRegressionInputs("ply");
+  ASSERT_GE(inputs.size(), 5u);
+  for (const std::string& path : inputs) {
+    SCOPED_TRACE(path);
+    test::ExpectInputErrorAt(path, [&] { ReadPointCloudPly(path); }, {});
+    test::ExpectInputErrorAt(path, [&] { ReadMeshPly(path); }, {});
+  }
+}
+
+TEST(Ply, ValidCloudAndMeshStillRead) {
+  test::TempDir dir;
+  PointCloud cloud;
+  cloud.positions = {{0, 0, 0}, {1, 2, 3}};
+  cloud.colors = {{255, 0, 10}, {0, 128, 255}};
+  cloud.sides = {0, 1};
+  const std::string path = dir / "c.ply";
+  WritePointCloudPly(path, cloud);
+  const PointCloud back = ReadPointCloudPly(path);
+  ASSERT_EQ(back.positions.size(), 2u);
+  EXPECT_EQ(back.colors[1], cloud.colors[1]);
+  EXPECT_EQ(back.sides[1], 1);
+  TriangleMesh mesh;
+  mesh.vertices = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+  mesh.triangles = {{0, 1, 2}};
+  WriteMeshPly(dir / "m.ply", mesh);
+  const TriangleMesh m = ReadMeshPly(dir / "m.ply");
+  ASSERT_EQ(m.triangles.size(), 1u);
+  EXPECT_EQ(m.triangles[0], mesh.triangles[0]);
+}
+
+}  // namespace
+}  // namespace treemorph
