@@ -19,7 +19,9 @@ Python standard library only (run it with Debian's /usr/bin/python3).
        the state after (B / A+B), never anything else;
      * stock `colmap database_cleaner` opens the database and exits 0
        (--type matches: there are no matches, so nothing is removed).
-   When the kill comes (seeded), in turn: a uniform delay over the measured
+   KILLS counts the SIGKILLs delivered (a run that ends before its kill
+   moment is checked as well, but not counted). When the kill comes
+   (seeded), in turn: a uniform delay over the measured
    duration of an uninterrupted run; a uniform delay between the moment the
    run opened the database (its -wal file appears) and its end, i.e. during
    the validation against the database and the write; and the moment the
@@ -240,7 +242,10 @@ def main():
         victim = os.path.join(work, "victim.db")
         outcome = {"before": 0, "after": 0, "finished": 0}
         bad = []
-        for k in range(args.kills):
+        kills, k = 0, 0
+        # --kills counts SIGKILLs delivered; a run that ends before its kill
+        # moment is checked too but not counted (at most 3 x --kills runs).
+        while kills < args.kills and k < 3 * args.kills:
             before_name, after_name, src, dur, wal_size, t_open = (
                 ("empty", "B", empty, dur_b, wal_size_b, open_b)
                 if k % 2 == 0 else
@@ -251,7 +256,8 @@ def main():
             elif mode == 1:  # after the database is opened: the write
                 kill = ("delay", rnd.uniform(t_open or 0.0, dur))
             else:  # once the transaction has written part of its pages
-                kill = ("wal", max(1, int(rnd.uniform(0.0, 1.0) * wal_size)))
+                # (below 95 %: the last frames may come and go between polls)
+                kill = ("wal", max(1, int(rnd.uniform(0.0, 0.95) * wal_size)))
             copy_db(src, victim)
             killed, rc, _ = run_import(args.treemorph, victim, coco_b, kill)
             integrity, content = state(victim)
@@ -262,21 +268,30 @@ def main():
             else:
                 which = None
             ok_cleaner, cleaner_err = cleaner_opens(args.colmap, victim)
-            if not killed:
+            k += 1
+            if killed:
+                kills += 1
+            else:
                 outcome["finished"] += 1
             if integrity != [("ok",)] or which is None or not ok_cleaner:
                 bad.append((k, kill, killed, integrity[:3], which, cleaner_err))
                 print("kill %d (%s %.4g): BAD integrity=%s state=%s cleaner=%s"
                       % (k, kill[0], kill[1], integrity[:3], which,
                          ok_cleaner), flush=True)
-            else:
+            elif killed:
                 outcome[which] += 1
-        print("kill_import_test: %d kills (seed %d): %d left the before "
-              "state, %d the after state (%d of them finished before the "
-              "kill), %d bad; integrity_check ok and database_cleaner opened "
-              "every good one; %.1f s" %
-              (args.kills, args.seed, outcome["before"], outcome["after"],
-               outcome["finished"], len(bad), time.monotonic() - t0))
+        print("kill_import_test: %d runs, %d killed with SIGKILL (seed %d): "
+              "%d left the before state, %d the after state; %d more runs "
+              "finished before their kill moment (after state); %d bad; "
+              "integrity_check ok and database_cleaner opened every good "
+              "one; %.1f s" %
+              (k, kills, args.seed, outcome["before"],
+               outcome["after"], outcome["finished"],
+               len(bad), time.monotonic() - t0))
+        if kills < args.kills:
+            print("kill_import_test: only %d of %d kills landed" %
+                  (kills, args.kills))
+            return 1
         return 1 if bad else 0
     finally:
         if not args.keep and not args.work:
