@@ -444,8 +444,9 @@ SideExtractionResult ExtractSideSemantics(
     // otherwise missing, but joined to normal fits they made a diameter
     // worse (back T-03 of seed 4: -3.7 mm -> +15.3 mm).
     const bool any_with_normals = std::any_of(
-        ok.begin(), ok.end(), [&](size_t f) {
-          return !tree.frames[f].fit.ransac_nine_point_fallback;
+        ok.begin(), ok.end(), [&frames = tree.frames](size_t f) {
+          // (An init-capture: clang 14 cannot capture a structured binding.)
+          return !frames[f].fit.ransac_nine_point_fallback;
         });
     if (any_with_normals) {
       std::vector<size_t> kept;
