@@ -366,8 +366,12 @@ TwoViewGeometry InvertTwoViewGeometry(const TwoViewGeometry& g) {
     inv.qvec = Eigen::Vector4d(q_inv[0], q_inv[1], q_inv[2], q_inv[3]);
     inv.tvec = cam1_from_cam2.translation;
   }
-  inv.inlier_matches.col(0) = g.inlier_matches.col(1);
-  inv.inlier_matches.col(1) = g.inlier_matches.col(0);
+  // An empty matrix has a null data pointer: Eigen's col(1) of it would
+  // offset a null pointer (undefined; UBSan reports it).
+  if (g.inlier_matches.rows() > 0) {
+    inv.inlier_matches.col(0) = g.inlier_matches.col(1);
+    inv.inlier_matches.col(1) = g.inlier_matches.col(0);
+  }
   return inv;
 }
 
@@ -948,7 +952,10 @@ MatchMatrix Database::ReadMatches(image_t image_id1, image_t image_id2) const {
   MatchMatrix m(0, 2);
   if (!stmt.Step()) return m;
   ReadMatrixBlob(*this, stmt, 0, PairWhere("matches", pair_id), &m);
-  if (ShouldSwapImagePair(image_id1, image_id2)) m.col(0).swap(m.col(1));
+  // (Not on an empty matrix: col(1) of a null data pointer is undefined.)
+  if (ShouldSwapImagePair(image_id1, image_id2) && m.rows() > 0) {
+    m.col(0).swap(m.col(1));
+  }
   return m;
 }
 
@@ -977,7 +984,7 @@ void Database::WriteMatches(image_t image_id1, image_t image_id2,
   }
   const image_pair_t pair_id = PairIdFromImageIds(image_id1, image_id2);
   MatchMatrix stored = matches;
-  if (ShouldSwapImagePair(image_id1, image_id2)) {
+  if (ShouldSwapImagePair(image_id1, image_id2) && stored.rows() > 0) {
     stored.col(0).swap(stored.col(1));
   }
   Transaction transaction(*this);

@@ -46,6 +46,7 @@ void PoseToCv(const Rigid3d& pose, cv::Mat* rvec, cv::Mat* tvec) {
 
 MatchMatrix SwapColumns(const MatchMatrix& m) {
   MatchMatrix s(m.rows(), 2);
+  if (m.rows() == 0) return s;  // col(1) of a null data pointer: undefined
   s.col(0) = m.col(1);
   s.col(1) = m.col(0);
   return s;

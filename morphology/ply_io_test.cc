@@ -14,15 +14,23 @@ namespace {
 // than the body (a huge allocation), list lengths and colours / face
 // indices outside their type's range (undefined conversions), a face row
 // shorter than a triangle (read past the row). Each one is an InputError
-// naming the file, from both readers.
+// naming the file as a mesh; as a point cloud (faces are ignored there) it
+// is read or refused with InputError, nothing else.
 TEST(Ply, FuzzRegressionInputsAreRefused) {
   const auto inputs = test::FuzzRegressionInputs("ply");
   ASSERT_GE(inputs.size(), 5u);
+  int clouds_refused = 0;
   for (const std::string& path : inputs) {
     SCOPED_TRACE(path);
-    test::ExpectInputErrorAt(path, [&] { ReadPointCloudPly(path); }, {});
     test::ExpectInputErrorAt(path, [&] { ReadMeshPly(path); }, {});
+    try {
+      ReadPointCloudPly(path);
+    } catch (const InputError& e) {
+      EXPECT_EQ(e.path(), path);
+      ++clouds_refused;
+    }
   }
+  EXPECT_GE(clouds_refused, 2);  // the vertex count and the colour
 }
 
 TEST(Ply, ValidCloudAndMeshStillRead) {
