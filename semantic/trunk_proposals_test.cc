@@ -355,7 +355,7 @@ TEST(TrunkProposals, PolygonsCoverTheTrueBandWithTheMargin) {
     }
     const TestTree& t =
         *std::find_if(Trees().begin(), Trees().end(),
-                      [&](const TestTree& x) { return x.id == key.first; });
+                      [&id = key.first](const TestTree& x) { return x.id == id; });
     const Rigid3d pose = Pose(CameraX(key.second));
     const auto top = TrueLimbs(t, pose, z1);
     const auto bottom = TrueLimbs(t, pose, z0);
@@ -386,7 +386,7 @@ TEST(TrunkProposals, GroundRectanglesLieInsideTheImageBelowTheTrunk) {
     EXPECT_GE((hi - lo).minCoeff(), 20);
     const TestTree& t =
         *std::find_if(Trees().begin(), Trees().end(),
-                      [&](const TestTree& x) { return x.id == key.first; });
+                      [&id = key.first](const TestTree& x) { return x.id == id; });
     const Rigid3d pose = Pose(CameraX(key.second));
     const Vec2 base = Pixel(pose, Vec3(t.x, 0, 0));
     const Vec2 band = Pixel(pose, Vec3(t.x, 0, options.measurement_height_m));
