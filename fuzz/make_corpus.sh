@@ -119,6 +119,8 @@ EOF
 "$TREEMORPH" import_annotations --database_path "$DB" \
   --annotations "$TMP/coco.json" > /dev/null
 put coco colmap_db_import.json < "$TMP/coco.json"
+# The stored source names the scratch file: keep no machine path in a seed.
+sqlite3 "$DB" "UPDATE treemorph_annotations SET source = replace(source, '$TMP/', 'WORK/');" > /dev/null
 sqlite3 "$DB" "PRAGMA journal_mode=DELETE;" > /dev/null
 cp "$DB" "$TMP/small.db"
 sqlite3 "$TMP/small.db" "PRAGMA page_size=512; VACUUM;" > /dev/null
