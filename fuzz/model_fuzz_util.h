@@ -4,6 +4,7 @@
 // model folder fuzzed, the other two empty models of the same format.
 
 #include <cstring>
+#include <stdexcept>
 #include <string>
 
 #include "colmap_ext/model_io.h"
@@ -40,9 +41,16 @@ inline void FuzzModelFile(const std::string& fuzzed, const uint8_t* data,
       (void)SerializeImagesBinary(rec);
       (void)SerializePoints3DBinary(rec);
     } else {
-      (void)SerializeCamerasText(rec);
-      (void)SerializeImagesText(rec);
-      (void)SerializePoints3DText(rec);
+      // The text serialisers refuse, by contract, an image name the text
+      // format cannot hold with std::invalid_argument (WriteTextModel turns
+      // it into InputError); the reader accepts more (a name with \v or
+      // \f inside is one field).
+      try {
+        (void)SerializeCamerasText(rec);
+        (void)SerializeImagesText(rec);
+        (void)SerializePoints3DText(rec);
+      } catch (const std::invalid_argument&) {
+      }
     }
   });
 }

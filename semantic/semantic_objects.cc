@@ -194,7 +194,9 @@ SideSemantics ParseSideSemantics(const std::string& text,
   json j;
   try {
     j = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
+    // Any parser error, a number that overflows a double (out_of_range)
+    // included (fuzzing finding), is this file's error.
     throw InputError(path, std::string("malformed JSON: ") + e.what());
   }
   SideSemantics s;

@@ -142,14 +142,14 @@ namespace {
 
 // Fuzzing findings (fuzz/corpus/semantics/regress_*): a negative or huge
 // count (num_inliers, num_wire_points) was converted to size_t / int
-// unchecked (undefined behaviour); now an InputError naming the field.
+// unchecked (undefined behaviour); a number overflowing a double escaped
+// as nlohmann's out_of_range; now each is an InputError naming the file.
 TEST(SideSemantics, FuzzRegressionInputsAreRefused) {
   const auto inputs = test::FuzzRegressionInputs("semantics");
   ASSERT_GE(inputs.size(), 2u);
   for (const std::string& path : inputs) {
     SCOPED_TRACE(path);
-    test::ExpectInputErrorAt(path, [&] { ReadSideSemantics(path); },
-                             {"whole number"});
+    test::ExpectInputErrorAt(path, [&] { ReadSideSemantics(path); }, {});
   }
 }
 
