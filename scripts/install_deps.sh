@@ -16,6 +16,10 @@ PACKAGES=(
   # treemorph import_bag (recording/): ROS1 rosbag storage (reads and writes
   # .bag v2, bz2/lz4 chunks) and the roscpp_core headers it includes
   librosbag-storage-dev libroscpp-core-dev
+  # fuzzing and the sanitizer build (scripts/fuzz.sh, scripts/test.sh
+  # --sanitize): clang 14 with libFuzzer and the sanitizer runtimes, and
+  # llvm-14 for llvm-symbolizer (source lines in reports)
+  clang-14 libclang-rt-14-dev llvm-14
   # report plots, report checks and the batch workflow
   python3 python3-numpy python3-matplotlib chromium snakemake
 )
