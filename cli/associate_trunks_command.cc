@@ -71,23 +71,9 @@ int RunAssociateTrunks(int argc, char** argv) {
                        std::string(SideName(side)) + " first)");
       det[k] = ReadTrunkDetections(p.string());
     }
-    // Each side's along-row axis is its cameras' right: the back's is the
-    // front's reversed, so the back's positions are mirrored.
-    std::vector<RowObject> objs[2];
-    for (int k = 0; k < 2; ++k) {
-      for (const DetectedStem& s : det[k].stems) {
-        RowObject o;
-        o.position_m = k == 0 ? s.along_row_m : -s.along_row_m;
-        o.radius_m = s.cylinder.radius;
-        o.is_post = s.kind == StemKind::kPost;
-        // How clearly a post or a trunk (for a kind the sides disagree on).
-        o.post_margin = s.post_test.determined
-                            ? s.post_test.support -
-                                  TrunkDetectionOptions().post_min_support
-                            : 0.0;
-        objs[k].push_back(o);
-      }
-    }
+    const std::vector<RowObject> objs[2] = {
+        RowObjectsFromDetections(det[0], false),
+        RowObjectsFromDetections(det[1], true)};
     TrunkAssociation a = AssociateTrunks(objs[0], objs[1], ao);
     const std::vector<std::string> dropped =
         DropOneSidedTrunksAtPosts(objs[0], objs[1], ao, &a);

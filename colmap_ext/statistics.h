@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <utility>
 #include <vector>
 
 namespace treemorph {
@@ -30,6 +31,16 @@ inline double UpperMedian(std::vector<double> v) {
   const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
   std::nth_element(v.begin(), mid, v.end());
   return *mid;
+}
+
+// The normal-consistent robust spread: 1.4826 x the upper median of the
+// absolute deviations from the upper median (0 for an empty vector).
+inline double RobustSigma(const std::vector<double>& v) {
+  const double med = UpperMedian(v);
+  std::vector<double> a;
+  a.reserve(v.size());
+  for (double x : v) a.push_back(std::abs(x - med));
+  return 1.4826 * UpperMedian(std::move(a));
 }
 
 // The q-quantile as one of the values: the element of rank

@@ -20,6 +20,12 @@ TEST(Statistics, UpperMedianIsTheValueOfRankHalfN) {
   EXPECT_EQ(UpperMedian({4.0, 1.0, 3.0, 10.0}), 4.0);
 }
 
+TEST(Statistics, RobustSigmaIsTheScaledMedianAbsoluteDeviation) {
+  EXPECT_EQ(RobustSigma({}), 0.0);
+  // Upper median 3; deviations 2, 1, 0, 1, 97 -> upper median 1.
+  EXPECT_DOUBLE_EQ(RobustSigma({1.0, 2.0, 3.0, 4.0, 100.0}), 1.4826);
+}
+
 TEST(Statistics, QuantileIsTheValueOfRankFloorQNMinusOne) {
   std::vector<double> v;
   for (int i = 10; i >= 0; --i) v.push_back(i);  // 0..10, reversed

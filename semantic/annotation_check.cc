@@ -57,14 +57,9 @@ std::vector<AnnotationFinding> CheckAnnotations(
       out.push_back({"unannotated_trunk", names[k], "", buf});
     }
   }
-  std::vector<RowObject> objs[2];
-  for (int k = 0; k < 2; ++k) {
-    for (const DetectedStem& s : in.detections[k].stems) {
-      // Each side's along-row axis is its cameras' right: mirrored.
-      objs[k].push_back({k == 0 ? s.along_row_m : -s.along_row_m,
-                         s.cylinder.radius, s.kind == StemKind::kPost, 1.0});
-    }
-  }
+  const std::vector<RowObject> objs[2] = {
+      RowObjectsFromDetections(in.detections[0], false),
+      RowObjectsFromDetections(in.detections[1], true)};
   const TrunkAssociation a = AssociateTrunks(objs[0], objs[1], ao);
   if (!a.ok || a.ambiguous) {
     out.push_back({"no_association", "", "",

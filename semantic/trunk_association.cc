@@ -110,9 +110,7 @@ Regularity EstimateRegularity(const std::vector<Obj>& F,
     // Radii: within 3 robust sigmas of the median, at least 4.
     if (radii.size() >= 4) {
       const double m = UpperMedian(radii);
-      std::vector<double> dev;
-      for (double r : radii) dev.push_back(std::abs(r - m));
-      const double mad = 1.4826 * UpperMedian(dev);
+      const double mad = RobustSigma(radii);
       const double var =
           ClippedVariance(radii, m - 3 * mad - 1e-12, m + 3 * mad + 1e-12, 4);
       if (var > 0)
@@ -326,6 +324,22 @@ Hypothesis Refine(const std::vector<Obj>& F, const std::vector<Obj>& B,
 double Sigmoid(double x) { return 1 / (1 + std::exp(-x)); }
 
 }  // namespace
+
+std::vector<RowObject> RowObjectsFromDetections(
+    const SideTrunkDetections& detections, bool mirror,
+    double post_min_support) {
+  std::vector<RowObject> objects;
+  for (const DetectedStem& s : detections.stems) {
+    RowObject o;
+    o.position_m = mirror ? -s.along_row_m : s.along_row_m;
+    o.radius_m = s.cylinder.radius;
+    o.is_post = s.kind == StemKind::kPost;
+    o.post_margin =
+        s.post_test.determined ? s.post_test.support - post_min_support : 0.0;
+    objects.push_back(o);
+  }
+  return objects;
+}
 
 void TrunkAssociationOptions::Check() const {
   if (!(clear_post_margin >= 0) || !std::isfinite(clear_post_margin)) {

@@ -72,6 +72,8 @@
 #include <string>
 #include <vector>
 
+#include "semantic/trunk_detection.h"
+
 namespace treemorph {
 
 // One detected object of one side, along the row line.
@@ -85,6 +87,15 @@ struct RowObject {
   // DropOneSidedTrunksAtPosts to settle a kind the two sides disagree on.
   double post_margin = 0;
 };
+
+// The objects of one side's trunk detections on the common along-row axis.
+// Each side's along-row axis is its cameras' right, so the back side's
+// positions are the front's mirrored (mirror = true for the back).
+// post_margin: the post test's support less `post_min_support`
+// (TrunkDetectionOptions), 0 when the test was not determined.
+std::vector<RowObject> RowObjectsFromDetections(
+    const SideTrunkDetections& detections, bool mirror,
+    double post_min_support = TrunkDetectionOptions().post_min_support);
 
 struct TrunkAssociationOptions {
   // Per-side position noise along the row, 1 sigma (m): the caller's 1-3 cm

@@ -611,3 +611,35 @@ TEST(TrunkAssociation, OneSidedTrunkAtTheOtherSidesPostIsDropped) {
 
 }  // namespace
 }  // namespace treemorph
+
+namespace treemorph {
+namespace {
+
+TEST(RowObjectsFromDetections, MirrorsTheBackAndCarriesThePostMargin) {
+  SideTrunkDetections d;
+  DetectedStem trunk;
+  trunk.along_row_m = 1.5;
+  trunk.cylinder.radius = 0.03;
+  trunk.kind = StemKind::kTrunk;
+  DetectedStem post;
+  post.along_row_m = -0.5;
+  post.cylinder.radius = 0.05;
+  post.kind = StemKind::kPost;
+  post.post_test.determined = true;
+  post.post_test.support = 0.95;
+  d.stems = {trunk, post};
+  const std::vector<RowObject> front = RowObjectsFromDetections(d, false, 0.8);
+  const std::vector<RowObject> back = RowObjectsFromDetections(d, true, 0.8);
+  ASSERT_EQ(front.size(), 2u);
+  EXPECT_EQ(front[0].position_m, 1.5);
+  EXPECT_EQ(back[0].position_m, -1.5);
+  EXPECT_EQ(back[1].position_m, 0.5);
+  EXPECT_EQ(front[0].radius_m, 0.03);
+  EXPECT_FALSE(front[0].is_post);
+  EXPECT_TRUE(front[1].is_post);
+  EXPECT_EQ(front[0].post_margin, 0.0);  // no post test determined
+  EXPECT_NEAR(front[1].post_margin, 0.15, 1e-12);
+}
+
+}  // namespace
+}  // namespace treemorph

@@ -354,15 +354,8 @@ PostTestResult PostTest(const std::vector<Eigen::Vector3d>& loc,
         n - 1, static_cast<int>((hrel[i] - lo) / o.post_slab_m));
     dist[k].push_back(d);
   }
-  auto robust_sigma = [](const std::vector<double>& v) {
-    const double med = UpperMedian(v);
-    std::vector<double> a;
-    a.reserve(v.size());
-    for (double d : v) a.push_back(std::abs(d - med));
-    return 1.4826 * UpperMedian(a);
-  };
   if (band_d.size() < 10) return out;
-  out.band_sigma_m = robust_sigma(band_d);
+  out.band_sigma_m = RobustSigma(band_d);
   // A slab supports the post when its points near the surface spread no
   // more than the band's (the same surface at the same range), not the
   // diffuse spread of a thin leader and its twigs.
@@ -372,7 +365,7 @@ PostTestResult PostTest(const std::vector<Eigen::Vector3d>& loc,
     if (static_cast<int>(dist[k].size()) < o.post_min_slab_points) continue;
     ++observed;
     out.observed_top_m = lo + (k + 1) * o.post_slab_m;
-    if (robust_sigma(dist[k]) > o.post_max_spread_ratio * out.band_sigma_m) {
+    if (RobustSigma(dist[k]) > o.post_max_spread_ratio * out.band_sigma_m) {
       continue;
     }
     hs.push_back(lo + (k + 0.5) * o.post_slab_m);
