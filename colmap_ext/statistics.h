@@ -47,10 +47,8 @@ inline double RobustSigma(const std::vector<double>& v) {
 // floor(q (n - 1)), q clamped to [0, 1] (q = 0 the minimum, 1 the maximum).
 inline double Quantile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
-  const size_t k = std::min(
-      v.size() - 1, static_cast<size_t>(std::floor(
-                        std::clamp(q, 0.0, 1.0) *
-                        static_cast<double>(v.size() - 1))));
+  const size_t k = static_cast<size_t>(std::floor(
+      std::clamp(q, 0.0, 1.0) * static_cast<double>(v.size() - 1)));
   std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k),
                    v.end());
   return v[k];

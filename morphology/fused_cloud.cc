@@ -124,10 +124,14 @@ void FuseCloudOptions::Check() const {
                 "must be >= 1");
   RequireOption(min_depth_m >= 0.0 && max_depth_m > min_depth_m, kName,
                 "max_depth_m", "must be > min_depth_m >= 0");
+  FreeSpace().Check();
+}
+
+FreeSpaceFilterOptions FuseCloudOptions::FreeSpace() const {
   FreeSpaceFilterOptions f = free_space;
   f.min_depth_m = min_depth_m;
   f.max_depth_m = max_depth_m;
-  f.Check();
+  return f;
 }
 
 FusedCloud FuseMergedCloud(const std::vector<MergedSide>& sides,
@@ -184,10 +188,7 @@ FusedCloud FuseMergedCloud(const std::vector<MergedSide>& sides,
   }
   // Second pass over the same depth maps: every fused point against every
   // view of both sides.
-  FreeSpaceFilterOptions fo = o.free_space;
-  fo.min_depth_m = o.min_depth_m;
-  fo.max_depth_m = o.max_depth_m;
-  FreeSpaceFilter filter(cloud.positions, fo);
+  FreeSpaceFilter filter(cloud.positions, o.FreeSpace());
   const int stride = o.frame_stride * o.free_space_stride;
   for (const MergedSide& s : sides) {
     for (size_t k = 0; k < s.frames.size(); k += stride) {

@@ -70,8 +70,10 @@ struct FuseCloudOptions {
   double min_depth_m = 0.1, max_depth_m = 4.0;  // depth pixels kept
   bool free_space_filter = true;
   int free_space_stride = 1;  // test against every n-th fused frame
-  // min/max_depth_m are taken from above.
+  // min/max_depth_m are taken from above (FreeSpace()).
   FreeSpaceFilterOptions free_space;
+  // free_space with the depth range above.
+  FreeSpaceFilterOptions FreeSpace() const;
   void Check() const;  // std::invalid_argument naming the field
 };
 

@@ -45,15 +45,6 @@ class BuildTempDir {
   fs::path path_;
 };
 
-CameraIntrinsics Pinhole(int w, int h, double f, double cx, double cy) {
-  CameraIntrinsics c;
-  c.model = CameraModelId::kPinhole;
-  c.width = w;
-  c.height = h;
-  c.params = {f, f, cx, cy};
-  return c;
-}
-
 // Small cameras for the fast tests (the 640x480 defaults in the known-answer
 // ones).
 SyntheticBagOptions Small(BagLayout layout, int frames) {

@@ -124,15 +124,6 @@ void Render(const CameraIntrinsics& camera,
   }
 }
 
-CameraIntrinsics Pinhole(int w, int h, double f, double cx, double cy) {
-  CameraIntrinsics c;
-  c.model = CameraModelId::kPinhole;
-  c.width = w;
-  c.height = h;
-  c.params = {f, f, cx, cy};
-  return c;
-}
-
 RosCameraInfo InfoFor(const CameraIntrinsics& c, const std::string& model,
                       const RosHeader& header) {
   RosCameraInfo info;
@@ -163,6 +154,15 @@ RosTransform ToRos(const Rigid3d& t) {
 }
 
 }  // namespace
+
+CameraIntrinsics Pinhole(int w, int h, double f, double cx, double cy) {
+  CameraIntrinsics c;
+  c.model = CameraModelId::kPinhole;
+  c.width = w;
+  c.height = h;
+  c.params = {f, f, cx, cy};
+  return c;
+}
 
 const char* BagLayoutName(BagLayout layout) {
   return layout == BagLayout::kLibrealsense ? "librealsense" : "realsense-ros";

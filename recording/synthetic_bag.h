@@ -23,6 +23,10 @@ enum class BagLayout { kLibrealsense, kRealsenseRos };
 const char* BagLayoutName(
     BagLayout layout);  // "librealsense" / "realsense-ros"
 
+// A PINHOLE camera of w x h pixels, focal f in both axes, principal point
+// (cx, cy) (the pixel convention of the row contract).
+CameraIntrinsics Pinhole(int w, int h, double f, double cx, double cy);
+
 struct SyntheticBagOptions {
   BagLayout layout = BagLayout::kLibrealsense;
   int num_frames = 10;
